@@ -1,0 +1,97 @@
+"""Hydra plumbing shared by every app: schema registration, validation and a clean CLI exit.
+
+Each module owns the dataclass schema of its config group and exposes it in a module-level
+``CONFIG_SCHEMAS = {group: DataclassType}``. :func:`register_configs` stores each as
+``<group>/base_<group>`` in Hydra's ConfigStore, so a YAML file in ``configs/<group>/`` starts with
+
+    defaults:
+      - base_<group>
+      - _self_
+
+and Hydra rejects wrong types at composition. Range checks live in each schema's
+``__post_init__`` (raising :class:`~jaxwheel.errors.ConfigError` naming the field) and run when
+:func:`to_object` turns a config node into its dataclass.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import os
+import sys
+from collections.abc import Callable
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from jaxwheel.errors import ConfigError, JaxwheelError
+
+# Modules that own config groups. Each must define CONFIG_SCHEMAS.
+SCHEMA_MODULES = (
+    "jaxwheel.robot.params",
+    "jaxwheel.maps.config",
+    "jaxwheel.planning.config",
+    "jaxwheel.control.config",
+    "jaxwheel.sim.config",
+)
+
+CONFIG_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "configs")
+
+
+@functools.cache
+def schemas() -> dict[str, type]:
+    out: dict[str, type] = {}
+    for name in SCHEMA_MODULES:
+        out.update(importlib.import_module(name).CONFIG_SCHEMAS)
+    return out
+
+
+@functools.cache
+def register_configs() -> None:
+    from hydra.core.config_store import ConfigStore
+
+    cs = ConfigStore.instance()
+    for group, schema in schemas().items():
+        cs.store(group=group, name=f"base_{group}", node=schema)
+
+
+def to_object(node: Any, group: str) -> Any:
+    """Validate a config node against its group's schema and return the dataclass instance."""
+    schema = schemas()[group]
+    try:
+        if isinstance(node, schema):
+            obj = node
+        else:
+            merged = OmegaConf.merge(OmegaConf.structured(schema), node)
+            obj = OmegaConf.to_object(merged)
+    except OmegaConfBaseException as exc:
+        raise ConfigError(f"{group}: {exc.msg if hasattr(exc, 'msg') else exc}") from None
+    except ConfigError as exc:
+        raise ConfigError(f"{group}.{exc}") from None
+    return obj
+
+
+def set_thread_env(threads: int = 1) -> None:
+    """Limit XLA/BLAS thread pools (call before importing jax when running parallel jobs)."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "intra_op_parallelism_threads" not in flags:
+        os.environ["XLA_FLAGS"] = (
+            flags + f" --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads={threads}"
+        ).strip()
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, str(threads))
+
+
+def run_app(main: Callable[[DictConfig], Any]) -> Callable[[DictConfig], Any]:
+    """Wrap a Hydra task function: user mistakes print one line and exit with status 2."""
+
+    @functools.wraps(main)
+    def wrapper(cfg: DictConfig) -> Any:
+        try:
+            return main(cfg)
+        except JaxwheelError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            sys.exit(2)
+
+    return wrapper

@@ -1,0 +1,20 @@
+"""Error types shared by all layers.
+
+Every user mistake (a bad file, field or value) raises a subclass of :class:`JaxwheelError` whose
+message names the file, field or value and what was expected. Command-line apps catch it, print one
+line and exit non-zero (see :func:`jaxwheel.config.run_app`).
+"""
+
+
+class JaxwheelError(Exception):
+    """Base class of the errors a user can cause and fix."""
+
+
+class ConfigError(JaxwheelError, ValueError):
+    """A configuration value is missing, of the wrong type or out of range."""
+
+
+def require(condition: bool, field: str, message: str) -> None:
+    """Raise :class:`ConfigError` naming ``field`` unless ``condition`` holds."""
+    if not condition:
+        raise ConfigError(f"{field}: {message}")

@@ -1,0 +1,75 @@
+"""Signed distance field for the MPC: metres to the nearest obstacle, differentiable in JAX.
+
+Built once per map update with scipy's exact Euclidean distance transform (outside the grid,
+numpy); queried inside jit by bilinear interpolation of the values at cell centres.
+Positive in free space, negative inside obstacles. Outside the grid the field is clamped to its
+border values (the MPC's local-map state bounds keep predictions inside anyway).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+from scipy import ndimage
+
+from jaxwheel.maps.grid import OccupancyGrid
+
+
+class SignedDistanceField(NamedTuple):
+    """A pytree: ``values`` (H, W) metres at cell centres; ``origin`` (3,) and ``resolution`` ()."""
+
+    values: jnp.ndarray
+    origin: jnp.ndarray
+    resolution: jnp.ndarray
+
+
+def signed_distance_field(
+    grid: OccupancyGrid,
+    occupied_threshold: int = 50,
+    unknown_is_obstacle: bool = False,
+    dtype=np.float32,
+) -> SignedDistanceField:
+    """Exact signed Euclidean distance (metres) from each cell centre to the nearest obstacle cell.
+
+    Distances are between cell centres minus half a cell, so a cell next to an obstacle has
+    distance ~0.5 * resolution (the obstacle's edge), and obstacle cells are negative.
+    """
+    occ = grid.occupied_mask(occupied_threshold, unknown_is_occupied=unknown_is_obstacle)
+    res = float(grid.resolution)
+    if not occ.any():
+        big = res * float(sum(occ.shape))
+        values = np.full(occ.shape, big, dtype=dtype)
+    else:
+        outside = ndimage.distance_transform_edt(~occ) * res
+        inside = ndimage.distance_transform_edt(occ) * res if (~occ).any() else np.full(occ.shape, res)
+        values = np.where(occ, -(inside - 0.5 * res), outside - 0.5 * res).astype(dtype)
+    return SignedDistanceField(
+        values=jnp.asarray(values),
+        origin=jnp.asarray(grid.origin, dtype=dtype),
+        resolution=jnp.asarray(res, dtype=dtype),
+    )
+
+
+def sdf_query(sdf: SignedDistanceField, points: jnp.ndarray) -> jnp.ndarray:
+    """Signed distance (metres) at world points (..., 2), bilinear and differentiable; pure JAX."""
+    ox, oy, yaw = sdf.origin[0], sdf.origin[1], sdf.origin[2]
+    dx, dy = points[..., 0] - ox, points[..., 1] - oy
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    gx, gy = c * dx + s * dy, -s * dx + c * dy
+    h, w = sdf.values.shape
+    # Continuous index with cell centres at integers.
+    fc = jnp.clip(gx / sdf.resolution - 0.5, 0.0, w - 1.0)
+    fr = jnp.clip(gy / sdf.resolution - 0.5, 0.0, h - 1.0)
+    r0 = jnp.clip(jnp.floor(fr), 0, max(h - 2, 0)).astype(jnp.int32)
+    c0 = jnp.clip(jnp.floor(fc), 0, max(w - 2, 0)).astype(jnp.int32)
+    r1 = jnp.minimum(r0 + 1, h - 1)
+    c1 = jnp.minimum(c0 + 1, w - 1)
+    tr = fr - r0
+    tc = fc - c0
+    v = sdf.values
+    v00, v01, v10, v11 = v[r0, c0], v[r0, c1], v[r1, c0], v[r1, c1]
+    top = v00 * (1 - tc) + v01 * tc
+    bot = v10 * (1 - tc) + v11 * tc
+    return top * (1 - tr) + bot * tr
