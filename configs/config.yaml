@@ -1,0 +1,19 @@
+# Shared base of every app (navigate, evaluate, ...). Scenario files (package _global_) set
+# name/start/goal/goals/map.path and may add sim.disturbances and sim.people.
+defaults:
+  - robot: whill_c2
+  - map: default
+  - planner: astar
+  - controller: slerp_mpc
+  - sim: default
+  - scenario: paper_corridor
+  - _self_
+
+seed: 0
+# ??? = "set by the scenario or on the command line": a missing value here never overrides the
+# scenario's (config.yaml's own keys merge last). Unset name -> "episode", unset goals -> [goal].
+name: ???
+start: ???
+goal: ???
+# goals: [[x, y, theta], ...]  a goal sequence (the user sends the next goal after arrival)
+goals: ???

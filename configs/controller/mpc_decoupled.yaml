@@ -1,0 +1,7 @@
+# Ablation: via points from decoupled interpolation (SLERP of rotation + linear translation).
+# Other fields: the schema defaults (= slerp_mpc.yaml).
+defaults:
+  - base_controller
+  - _self_
+
+via_method: decoupled

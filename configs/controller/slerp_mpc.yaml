@@ -1,0 +1,52 @@
+# The paper's SLERP-MPC local controller (default). Every field is documented in
+# jaxwheel/control/config.py (ControllerConfig, CostWeightsConfig); values equal the schema defaults.
+defaults:
+  - base_controller
+  - _self_
+
+name: slerp_mpc
+horizon: 30                 # N steps of dt: a 3 s prediction
+dt: 0.1                     # s, model discretisation (the control period is separate)
+use_accel_limits: true      # |du| <= (a_max, alpha_max) * dt between successive commands
+nominal_speed: 0.3          # m/s along the path
+goal_decel: 0.15            # m/s^2, reference slows as sqrt(2 a d) near the goal
+heading_blend_distance: 1.0 # m before the goal where headings blend into the goal heading
+via_method: sclerp          # sclerp | decoupled | paper_appendix | none
+via_taus: [0.25, 0.5, 0.75] # via point i enters the cost at step round(tau_i * N)
+weights:
+  lambda_: 1.0              # paper lambda: tracking J1 + J2
+  beta: 0.1                 # paper beta: v^2 effort J3
+  gamma: 0.5                # paper gamma: via points J4 + J5
+  via_heading: 0.1
+  heading: 0.2
+  omega: 0.1                # w^2 effort
+  rate_v: 20.0              # input-rate smoothness (rider comfort)
+  rate_w: 5.0
+  terminal: 5.0
+  terminal_heading: 2.0     # lets the chair turn in place to the goal heading
+  obstacle: 200.0
+  state_bounds: 100.0       # eq. 5 local-map window as a penalty
+  moving_obstacle: 200.0
+obstacle_margin: 0.15
+moving_obstacle_margin: 0.3
+max_moving_obstacles: 8
+local_window_half_size: 3.0
+state_bounds_margin: 0.3
+n_samples: 256
+n_refine: 4
+n_iters: 25
+learning_rate: 0.15
+sample_std_v: 0.12
+sample_std_w: 0.12
+sample_knots: 4
+safety_margin: 0.05
+safety_horizon_s: 1.5
+safety_escape_slack: 0.01
+recovery_gamma_scale: 0.1
+recovery_hold_cycles: 10
+max_recovery_cycles: 30
+stuck_time_s: 8.0
+stuck_progress_m: 0.05
+goal_tolerance_xy: 0.10
+goal_tolerance_theta: 0.10
+seed: 0

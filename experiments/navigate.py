@@ -1,0 +1,51 @@
+"""Run one closed-loop episode.
+
+    python experiments/navigate.py scenario=paper_corridor
+    python experiments/navigate.py map.path=/abs/world.yaml start=[x,y,theta] goal=[x,y,theta] seed=3
+
+Writes summary.json, trajectory.csv, figures, an optional animation (viz.animate=true) and a
+rosbag2 (MCAP) log into the Hydra run directory and prints a one-line result.
+"""
+
+import os
+
+from jaxwheel.config import set_thread_env
+
+set_thread_env(int(os.environ.get("JAXWHEEL_THREADS", "1")))  # before jax is imported
+
+import hydra  # noqa: E402
+from hydra.core.hydra_config import HydraConfig  # noqa: E402
+from omegaconf import DictConfig  # noqa: E402
+
+from jaxwheel.config import register_configs, run_app  # noqa: E402
+
+register_configs()
+
+
+@hydra.main(version_base="1.3", config_path="../configs", config_name="navigate")
+@run_app
+def main(cfg: DictConfig) -> dict:
+    from jaxwheel.sim.app import (
+        build_navigator,
+        episode_from_config,
+        load_world,
+        result_line,
+        tolerance_for,
+        write_episode_outputs,
+    )
+
+    spec = episode_from_config(cfg)
+    grid = load_world(spec.map_path)
+    nav = build_navigator(cfg)
+    record = nav.run(
+        grid, spec.start, spec.goals, name=spec.name, seed=int(cfg.seed),
+        map_path=str(spec.map_path), goal_tolerance=tolerance_for(nav.sim, {}),
+    )
+    out_dir = HydraConfig.get().runtime.output_dir
+    write_episode_outputs(record, out_dir, cfg)
+    print(result_line(record.summary, out_dir), flush=True)
+    return record.summary.to_dict()
+
+
+if __name__ == "__main__":
+    main()

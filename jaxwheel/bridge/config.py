@@ -1,0 +1,237 @@
+"""Config schemas of the deployment tools (``configs/bridge/*.yaml``) and their loader.
+
+The three console scripts take ``--config FILE.yaml`` plus ``key=value`` overrides (OmegaConf
+dotlist syntax, e.g. ``control_rate_hz=50 watchdog.odom_stale_periods=3``). Each YAML starts with
+``defaults: [base_<group>, _self_]`` like every config group of the project; the loader merges it
+onto the dataclass schema, so unknown keys and wrong types are rejected, and ``__post_init__``
+checks ranges, raising :class:`~jaxwheel.errors.ConfigError` naming the field.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+from omegaconf import OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from jaxwheel.errors import ConfigError, require
+from jaxwheel.maps.config import LidarConfig
+
+LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
+CONFIG_DIR = os.path.join(
+    os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "configs", "bridge"
+)
+
+
+def _positive(name: str, value: float) -> None:
+    require(math.isfinite(value) and value > 0, name, f"must be finite and > 0, got {value}")
+
+
+def _non_negative(name: str, value: float) -> None:
+    require(math.isfinite(value) and value >= 0, name, f"must be finite and >= 0, got {value}")
+
+
+def _loopback(name: str, host: str) -> None:
+    require(host in LOOPBACK_HOSTS, name, f"must be a loopback address {LOOPBACK_HOSTS}, got {host!r}")
+
+
+def _pose(name: str, value: list[float]) -> None:
+    require(len(value) == 3 and all(math.isfinite(float(v)) for v in value), name,
+            f"must be [x, y, theta] of finite numbers, got {list(value)}")
+
+
+@dataclass
+class ChairLimits:
+    """The simulated chair's own limits (a Model CR in its serial speed mode).
+
+    SET_VELOCITY's protocol range is -500..1500 x 0.004 km/h (-2..6 km/h); the chair clips to
+    these limits and ramps towards the commanded speed with these accelerations.
+    """
+
+    v_max_forward: float = 1.6667  # m/s (6 km/h)
+    v_max_reverse: float = 0.5556  # m/s (2 km/h), as a positive number
+    w_max: float = 1.5  # rad/s
+    accel_v: float = 1.0  # m/s^2 while speeding up
+    decel_v: float = 2.0  # m/s^2 while slowing down (stops are quicker than starts)
+    accel_w: float = 2.0  # rad/s^2
+    decel_w: float = 4.0
+
+    def __post_init__(self) -> None:
+        for name in ("v_max_forward", "v_max_reverse", "w_max", "accel_v", "decel_v", "accel_w",
+                     "decel_w"):
+            _positive(f"limits.{name}", getattr(self, name))
+
+
+@dataclass
+class ChairSimConfig:
+    """``jaxwheel-chair-sim``: a WHILL Model CR/CR2 on a pseudo-terminal, with a true world."""
+
+    map_yaml: str = ""  # true world (ROS map YAML); "" = an empty square world of empty_world_m
+    empty_world_m: float = 20.0
+    empty_world_resolution: float = 0.05
+    start_pose: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    wheel_radius: float = 0.1325  # WHILL/ros_whill WHILL.h
+    tread: float = 0.496
+    limits: ChairLimits = field(default_factory=ChairLimits)
+    physics_rate_hz: float = 200.0  # unicycle integration steps per second
+    command_timeout_s: float = 0.3  # no SET_VELOCITY / SET_JOYSTICK for this long -> brake to 0
+    speed_filter_tau_s: float = 0.05  # low-pass filter of the reported motor speeds
+    start_powered: bool = True
+    battery_level: int = 90
+    link_path: str = ""  # if set, a symlink to the current pty slave (stable across reconnects)
+    scan_host: str = "127.0.0.1"
+    scan_port: int = 0  # 0 = pick a free port (printed on stdout)
+    scan_rate_hz: float = 10.0
+    lidar: LidarConfig = field(default_factory=lambda: LidarConfig(n_beams=360, range_max=10.0))
+    seed: int = 0
+    corrupt_probability: float = 0.0  # fraction of data frames corrupted (fault injection)
+    status_interval_s: float = 0.0  # > 0: print a truth line on stdout this often
+
+    def __post_init__(self) -> None:
+        for name in ("empty_world_m", "empty_world_resolution", "wheel_radius", "tread",
+                     "physics_rate_hz", "command_timeout_s", "scan_rate_hz"):
+            _positive(name, getattr(self, name))
+        _non_negative("speed_filter_tau_s", self.speed_filter_tau_s)
+        _non_negative("status_interval_s", self.status_interval_s)
+        _pose("start_pose", self.start_pose)
+        _loopback("scan_host", self.scan_host)
+        require(0 <= self.scan_port <= 65535, "scan_port", f"must be 0..65535, got {self.scan_port}")
+        require(0 <= self.battery_level <= 100, "battery_level",
+                f"must be 0..100, got {self.battery_level}")
+        require(0 <= self.corrupt_probability <= 1, "corrupt_probability",
+                f"must be in [0, 1], got {self.corrupt_probability}")
+
+
+@dataclass
+class WatchdogConfig:
+    """When the bridge stops the chair (zero velocity at once, reason logged)."""
+
+    odom_stale_periods: float = 3.0  # no new data set 1 for this many control periods
+    scan_stale_s: float = 1.0  # no scan for this long (0 = scans not required)
+    overrun_periods: float = 1.0  # controller latency above this many periods is an overrun
+    resume_after_s: float = 0.5  # a fault must be clear this long before motion resumes
+    reconnect_interval_s: float = 0.5  # between attempts to reopen the serial port
+
+    def __post_init__(self) -> None:
+        _positive("watchdog.odom_stale_periods", self.odom_stale_periods)
+        _non_negative("watchdog.scan_stale_s", self.scan_stale_s)
+        _positive("watchdog.overrun_periods", self.overrun_periods)
+        _non_negative("watchdog.resume_after_s", self.resume_after_s)
+        _positive("watchdog.reconnect_interval_s", self.reconnect_interval_s)
+
+
+@dataclass
+class BridgeMapConfig:
+    """The bridge's own map, built from scans (an unknown world), or a prior map file."""
+
+    prior_map_yaml: str = ""  # a ROS map to start from ("" = all unknown)
+    width_m: float = 12.0
+    height_m: float = 12.0
+    resolution: float = 0.05
+    origin: list[float] = field(default_factory=lambda: [-6.0, -6.0, 0.0])
+
+    def __post_init__(self) -> None:
+        for name in ("width_m", "height_m", "resolution"):
+            _positive(f"map.{name}", getattr(self, name))
+        _pose("map.origin", self.origin)
+
+
+@dataclass
+class BridgeConfig:
+    """``jaxwheel-bridge``: the exported controller driving a chair over a serial port."""
+
+    port: str = ""  # serial device or the simulator's pty (or its link_path)
+    artifact: str = ""  # directory written by jaxwheel-export
+    control_rate_hz: float = 20.0
+    stream_interval_ms: int = 20  # data set 1 interval requested from the chair
+    serial_timeout_s: float = 0.02  # read timeout of the serial reader thread
+    frame_stale_s: float = 0.1  # a partial frame older than this is dropped as truncated
+    plan_rate_hz: float = 2.0  # mapping + A* replanning, off the control thread
+    scan_host: str = "127.0.0.1"
+    scan_port: int = 0  # 0 = no scans (then watchdog.scan_stale_s must be 0)
+    goal: list[float] = field(default_factory=list)  # [x, y, theta] in the odom frame
+    goal_host: str = "127.0.0.1"
+    goal_port: int = 0  # UDP port for JSON goals; 0 = none
+    goal_position_tolerance: float = 0.10  # m: arrived -> zero velocity
+    goal_heading_tolerance: float = 0.15  # rad
+    path_points: int = 64  # the path handed to the controller is resampled to this many poses
+    watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
+    map: BridgeMapConfig = field(default_factory=BridgeMapConfig)
+    bag_path: str = ""  # rosbag2 (MCAP) directory; "" = no bag
+    stats_path: str = ""  # stats JSON written at exit; "" = none
+    max_run_s: float = 0.0  # stop and exit after this long (0 = run until SIGINT/SIGTERM)
+    exit_on_arrival: bool = False
+    debug_controller_delay_s: float = 0.0  # artificial extra latency per step (overrun test)
+    status_interval_s: float = 0.0  # > 0: print a JSON status line on stdout this often
+    switch_interval_s: float = 0.0005  # sys.setswitchinterval: the control thread waits less
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("control_rate_hz", "serial_timeout_s", "frame_stale_s", "plan_rate_hz",
+                     "goal_position_tolerance", "goal_heading_tolerance", "switch_interval_s"):
+            _positive(name, getattr(self, name))
+        require(10 <= self.stream_interval_ms <= 65535, "stream_interval_ms",
+                f"must be 10..65535 (protocol), got {self.stream_interval_ms}")
+        require(self.path_points >= 2, "path_points", f"must be >= 2, got {self.path_points}")
+        _non_negative("max_run_s", self.max_run_s)
+        _non_negative("debug_controller_delay_s", self.debug_controller_delay_s)
+        _non_negative("status_interval_s", self.status_interval_s)
+        _loopback("scan_host", self.scan_host)
+        _loopback("goal_host", self.goal_host)
+        if self.goal:
+            _pose("goal", self.goal)
+        require(not (self.scan_port == 0 and self.watchdog.scan_stale_s > 0), "watchdog.scan_stale_s",
+                "must be 0 when scan_port is 0 (no scans to watch)")
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.control_rate_hz
+
+
+@dataclass
+class ExportConfig:
+    """``jaxwheel-export``: what the exported controller step is specialised to."""
+
+    out_dir: str = "deploy_artifact"
+    controller_yaml: str = ""  # configs/controller/*.yaml; "" = the schema defaults
+    robot_yaml: str = ""  # configs/robot/*.yaml; "" = the schema defaults
+    control_rate_hz: float = 20.0  # the bridge's period enters the controller's braking law
+    sdf_shape: list[int] = field(default_factory=lambda: [240, 240])  # = bridge map cells (rows, cols)
+    path_points: int = 64  # static length of the path input
+    platforms: list[str] = field(default_factory=lambda: ["cpu"])
+
+    def __post_init__(self) -> None:
+        require(len(self.sdf_shape) == 2 and all(int(s) >= 2 for s in self.sdf_shape), "sdf_shape",
+                f"must be [rows, cols] with each >= 2, got {list(self.sdf_shape)}")
+        require(self.path_points >= 2, "path_points", f"must be >= 2, got {self.path_points}")
+        _positive("control_rate_hz", self.control_rate_hz)
+        require(len(self.platforms) >= 1, "platforms", "must name at least one platform")
+
+
+CONFIG_SCHEMAS = {"bridge": BridgeConfig, "chair_sim": ChairSimConfig, "export": ExportConfig}
+
+
+def load_config(schema: type, path: str | None = None, overrides: list[str] | None = None) -> Any:
+    """YAML file (optional) + ``key=value`` overrides merged onto ``schema``; validated dataclass."""
+    try:
+        node = OmegaConf.structured(schema)
+        if path:
+            if not os.path.isfile(path):
+                raise ConfigError(f"{path}: config file not found")
+            loaded = OmegaConf.load(path)
+            if "defaults" in loaded:
+                loaded.pop("defaults")
+            node = OmegaConf.merge(node, loaded)
+        if overrides:
+            node = OmegaConf.merge(node, OmegaConf.from_dotlist(list(overrides)))
+        return OmegaConf.to_object(node)
+    except OmegaConfBaseException as exc:
+        where = path or schema.__name__
+        raise ConfigError(f"{where}: {exc.msg if hasattr(exc, 'msg') else exc}") from None
+
+
+def default_config_path(name: str) -> str:
+    return os.path.join(CONFIG_DIR, f"{name}.yaml")

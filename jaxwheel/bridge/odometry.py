@@ -1,0 +1,67 @@
+"""Wheel odometry of a WHILL Model CR from its motor angles (reference.md section 4).
+
+The chair reports each motor's angle wrapped to +-pi (s16 x 0.001 rad); the right motor's angle
+*decreases* when the chair drives forward. Between two samples::
+
+    ds_R = -r wrap(dphi_R),  ds_L = +r wrap(dphi_L)
+    ds = (ds_R + ds_L) / 2,  dth = (ds_R - ds_L) / b
+    x += ds cos(th + dth/2),  y += ds sin(th + dth/2),  th += dth
+
+which is exact for a constant-curvature step to second order. Samples must come often enough
+that a wheel turns less than pi between them (at 6 km/h: every < 250 ms).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from jaxwheel.bridge.protocol import KMH_PER_MPS, wrap_angle
+
+
+class WheelOdometry:
+    """Incremental odometry; the first sample (and the first after :meth:`reset_reference`) only
+    sets the reference angles, so a reconnect (the chair's angles may have moved) never jumps."""
+
+    def __init__(self, wheel_radius: float, tread: float, pose=(0.0, 0.0, 0.0)) -> None:
+        self.r = float(wheel_radius)
+        self.b = float(tread)
+        self.pose = np.array(pose, dtype=float)
+        self.velocity = np.zeros(2)
+        self._prev: tuple[float, float] | None = None
+        self.samples = 0
+
+    def reset_reference(self) -> None:
+        self._prev = None
+
+    def update(self, right_angle: float, left_angle: float, right_speed_kmh: float = 0.0,
+               left_speed_kmh: float = 0.0) -> np.ndarray:
+        v_right = -right_speed_kmh / KMH_PER_MPS
+        v_left = left_speed_kmh / KMH_PER_MPS
+        self.velocity = np.array([0.5 * (v_right + v_left), (v_right - v_left) / self.b])
+        self.samples += 1
+        if self._prev is None:
+            self._prev = (right_angle, left_angle)
+            return self.pose.copy()
+        ds_r = -self.r * wrap_angle(right_angle - self._prev[0])
+        ds_l = self.r * wrap_angle(left_angle - self._prev[1])
+        self._prev = (right_angle, left_angle)
+        ds, dth = 0.5 * (ds_r + ds_l), (ds_r - ds_l) / self.b
+        x, y, th = self.pose
+        mid = th + 0.5 * dth
+        self.pose = np.array([x + ds * math.cos(mid), y + ds * math.sin(mid), _wrap_pi(th + dth)])
+        return self.pose.copy()
+
+
+def _wrap_pi(a: float) -> float:
+    """Wrap to (-pi, pi] (the project's pose convention)."""
+    w = wrap_angle(a)
+    return math.pi if w == -math.pi else w
+
+
+def integrate_motor_angles(angles: np.ndarray, wheel_radius: float, tread: float,
+                           pose=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """(T, 2) [right, left] motor angles -> (T, 3) poses (the first is ``pose``)."""
+    odo = WheelOdometry(wheel_radius, tread, pose)
+    return np.stack([odo.update(float(a[0]), float(a[1])) for a in np.asarray(angles)])

@@ -1,0 +1,61 @@
+"""Local control: reference, dual-quaternion via points, the MPC cost and solver, safety, and the
+controller registry (config group ``controller``)."""
+
+from jaxwheel.control.config import ControllerConfig, CostWeightsConfig
+from jaxwheel.control.controller import (
+    SlerpMPCController,
+    available_controllers,
+    make_controller,
+    mpc_settings,
+    register_controller,
+)
+from jaxwheel.control.cost import (
+    CostSettings,
+    CostWeights,
+    MovingObstacles,
+    MPCProblem,
+    ObstacleField,
+    cost_terms,
+    field_distance,
+    mpc_cost,
+    pack_sdf,
+    predict_states,
+    total_cost,
+)
+from jaxwheel.control.interface import ControlInput, ControlOutput, LocalController
+from jaxwheel.control.mpc import MPCResult, MPCSettings, MPCState, init_state, solve_mpc
+from jaxwheel.control.reference import Reference, build_reference
+from jaxwheel.control.via_points import via_points, via_steps
+
+__all__ = [
+    "ControlInput",
+    "ControlOutput",
+    "ControllerConfig",
+    "CostSettings",
+    "CostWeights",
+    "CostWeightsConfig",
+    "LocalController",
+    "MPCProblem",
+    "MPCResult",
+    "MPCSettings",
+    "MPCState",
+    "MovingObstacles",
+    "ObstacleField",
+    "Reference",
+    "SlerpMPCController",
+    "available_controllers",
+    "build_reference",
+    "cost_terms",
+    "field_distance",
+    "init_state",
+    "make_controller",
+    "mpc_cost",
+    "mpc_settings",
+    "pack_sdf",
+    "predict_states",
+    "register_controller",
+    "solve_mpc",
+    "total_cost",
+    "via_points",
+    "via_steps",
+]

@@ -1,0 +1,202 @@
+"""Config schema of the ``controller`` group: the SLERP-MPC local controller.
+
+YAML files live in ``configs/controller/`` (``slerp_mpc.yaml`` is the default). The cost weights
+keep the paper's names (eq. 4): ``lambda_`` (tracking, J1 + J2; ``lambda`` is a Python keyword,
+so the field carries a trailing underscore: ``controller.weights.lambda_=2``), ``beta`` (effort
+v^2, J3) and ``gamma`` (via points, J4 + J5). Every other term a real chair needs has its own
+weight; ``weights.<term> = 0`` switches a term off.
+
+Discretisation: the MPC predicts ``horizon`` steps of ``dt`` seconds (default 30 x 0.1 s = 3 s).
+``dt`` is the model's step, independent of how often the controller is called (10 Hz in the
+simulator, 20 Hz on the bridge); the control period only enters the braking law of the safety
+layer (``make_controller(cfg, robot, dt=control_period)``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+from jaxwheel.errors import require
+
+VIA_METHODS = ("sclerp", "decoupled", "paper_appendix", "none")
+
+
+@dataclass
+class CostWeightsConfig:
+    """Weights of the MPC cost terms (each term is a sum over the horizon's steps k = 1..N).
+
+    Units: positions in metres, headings enter as 2 (1 - cos(error)) ~ error^2 (rad^2), inputs in
+    m/s and rad/s. The defaults were chosen so that tracking dominates effort (the steady lag
+    behind a reference moving at 0.3 m/s is ~1 cm) and a 5 cm intrusion into the obstacle margin
+    costs as much as ~0.25 m of tracking error over the whole horizon.
+    """
+
+    lambda_: float = 1.0  # paper's lambda: squared x/y error to the reference (J1 + J2)
+    beta: float = 0.1  # paper's beta: v^2 effort (J3)
+    gamma: float = 0.5  # paper's gamma: squared x/y error to the via points (J4 + J5)
+    via_heading: float = 0.1  # heading error at the via points (not in the paper)
+    heading: float = 0.2  # heading error to the reference at every step (directional movement)
+    omega: float = 0.1  # w^2 effort
+    rate_v: float = 20.0  # (v_k - v_{k-1})^2 incl. the previous command: rider comfort
+    rate_w: float = 5.0  # (w_k - w_{k-1})^2
+    terminal: float = 5.0  # squared x/y error of the last predicted pose to the last reference
+    terminal_heading: float = 2.0  # heading error of the last predicted pose (turn to goal heading)
+    obstacle: float = 200.0  # squared hinge of (obstacle_margin - clearance) at footprint circles
+    state_bounds: float = 100.0  # squared violation of the local-map window (eq. 5) as a penalty
+    moving_obstacle: float = 200.0  # squared hinge of the clearance to predicted moving discs
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            require(
+                isinstance(value, int | float) and not isinstance(value, bool),
+                f"weights.{f.name}",
+                f"must be a number, got {value!r}",
+            )
+            require(
+                math.isfinite(value) and value >= 0,
+                f"weights.{f.name}",
+                f"must be finite and >= 0, got {value}",
+            )
+
+
+@dataclass
+class ControllerConfig:
+    """The SLERP-MPC local controller (and the registry key of the baselines: ``name``)."""
+
+    name: str = "slerp_mpc"
+    # --- prediction model -------------------------------------------------------------------
+    horizon: int = 30  # N steps
+    dt: float = 0.1  # s per MPC step (model discretisation, not the control period)
+    use_accel_limits: bool = True  # rate bounds |u_k - u_{k-1}| <= (a_max, alpha_max) * dt
+    # --- reference (jaxwheel.control.reference) ---------------------------------------------
+    nominal_speed: float = 0.3  # m/s along the path (v_max 0.4 leaves room to catch up)
+    goal_decel: float = 0.15  # m/s^2: reference speed sqrt(2 a d) near the goal (gentle stop)
+    heading_blend_distance: float = 1.0  # m before the goal where headings blend to the goal's
+    # --- via points (jaxwheel.control.via_points) -------------------------------------------
+    via_method: str = "sclerp"
+    via_taus: list[float] = field(default_factory=lambda: [0.25, 0.5, 0.75])
+    # --- cost ----------------------------------------------------------------------------
+    weights: CostWeightsConfig = field(default_factory=CostWeightsConfig)
+    obstacle_margin: float = 0.15  # m: clearance below which the obstacle cost starts
+    moving_obstacle_margin: float = 0.3  # m: same for predicted moving discs (people)
+    max_moving_obstacles: int = 8  # static K of the moving-obstacle hook (nearest kept)
+    local_window_half_size: float = 3.0  # m: eq. 5 state bounds = pose +- this, within the map
+    state_bounds_margin: float = 0.3  # m kept inside the window before the penalty starts
+    # --- solver (jaxwheel.control.mpc) ------------------------------------------------------
+    n_samples: int = 256  # sampled control sequences besides the fixed candidates (0..thousands)
+    n_refine: int = 4  # best candidates refined by gradient iterations
+    n_iters: int = 25  # Adam iterations per refined candidate (unrolled, differentiable)
+    learning_rate: float = 0.15  # Adam step in the bounded parametrisation (atanh units)
+    sample_std_v: float = 0.12  # m/s: std of the smooth sampling noise on v
+    sample_std_w: float = 0.12  # rad/s: std of the smooth sampling noise on w
+    sample_knots: int = 4  # knots of the piecewise-linear sampling noise over the horizon
+    # --- safety (jaxwheel.control.safety) ---------------------------------------------------
+    safety_margin: float = 0.05  # m: required footprint clearance of a used prediction
+    safety_horizon_s: float = 1.5  # s of the prediction that must keep that clearance
+    safety_escape_slack: float = 0.01  # m: when already closer than the margin, do not get closer
+    recovery_gamma_scale: float = 0.1  # via weight multiplier while recovering
+    recovery_hold_cycles: int = 10  # successful cycles kept in recovery mode after a failure
+    max_recovery_cycles: int = 30  # failed cycles (infeasible or stuck) before a safe stop
+    stuck_time_s: float = 8.0  # s without progress that count as blocked
+    stuck_progress_m: float = 0.05  # m (remaining path + 0.5 m/rad heading error) per window
+    # --- arrival --------------------------------------------------------------------------
+    goal_tolerance_xy: float = 0.10  # m
+    goal_tolerance_theta: float = 0.10  # rad
+    seed: int = 0  # PRNG seed of the sampled candidates
+
+    def __post_init__(self) -> None:
+        if isinstance(self.weights, dict):
+            self.weights = CostWeightsConfig(**self.weights)
+        require(isinstance(self.name, str) and self.name != "", "name", "must be non-empty")
+        require(self.horizon >= 2, "horizon", f"must be >= 2, got {self.horizon}")
+        require(math.isfinite(self.dt) and self.dt > 0, "dt", f"must be > 0, got {self.dt}")
+        require(
+            self.nominal_speed > 0, "nominal_speed", f"must be > 0, got {self.nominal_speed}"
+        )
+        require(self.goal_decel > 0, "goal_decel", f"must be > 0, got {self.goal_decel}")
+        require(
+            self.heading_blend_distance >= 0,
+            "heading_blend_distance",
+            f"must be >= 0, got {self.heading_blend_distance}",
+        )
+        require(
+            self.via_method in VIA_METHODS,
+            "via_method",
+            f"must be one of {list(VIA_METHODS)}, got {self.via_method!r}",
+        )
+        taus = list(self.via_taus)
+        require(len(taus) >= 1, "via_taus", "must hold at least one value")
+        require(
+            all(0.0 < t <= 1.0 for t in taus),
+            "via_taus",
+            f"each tau must be in (0, 1], got {taus}",
+        )
+        for name in ("obstacle_margin", "moving_obstacle_margin", "state_bounds_margin"):
+            value = getattr(self, name)
+            require(value >= 0, name, f"must be >= 0, got {value}")
+        require(
+            self.max_moving_obstacles >= 1,
+            "max_moving_obstacles",
+            f"must be >= 1, got {self.max_moving_obstacles}",
+        )
+        require(
+            self.local_window_half_size > self.state_bounds_margin,
+            "local_window_half_size",
+            f"must be > state_bounds_margin, got {self.local_window_half_size}",
+        )
+        require(self.n_samples >= 0, "n_samples", f"must be >= 0, got {self.n_samples}")
+        require(self.n_refine >= 1, "n_refine", f"must be >= 1, got {self.n_refine}")
+        require(self.n_iters >= 0, "n_iters", f"must be >= 0, got {self.n_iters}")
+        require(
+            self.learning_rate > 0, "learning_rate", f"must be > 0, got {self.learning_rate}"
+        )
+        for name in ("sample_std_v", "sample_std_w"):
+            value = getattr(self, name)
+            require(value >= 0, name, f"must be >= 0, got {value}")
+        require(self.sample_knots >= 2, "sample_knots", f"must be >= 2, got {self.sample_knots}")
+        require(self.safety_margin >= 0, "safety_margin", f"must be >= 0, got {self.safety_margin}")
+        require(
+            0 < self.safety_horizon_s <= self.horizon * self.dt + 1e-9,
+            "safety_horizon_s",
+            f"must be in (0, horizon * dt = {self.horizon * self.dt:g}], "
+            f"got {self.safety_horizon_s}",
+        )
+        require(
+            self.safety_escape_slack >= 0,
+            "safety_escape_slack",
+            f"must be >= 0, got {self.safety_escape_slack}",
+        )
+        require(
+            0 <= self.recovery_gamma_scale <= 1,
+            "recovery_gamma_scale",
+            f"must be in [0, 1], got {self.recovery_gamma_scale}",
+        )
+        for name in ("recovery_hold_cycles", "max_recovery_cycles"):
+            value = getattr(self, name)
+            require(value >= 1, name, f"must be >= 1, got {value}")
+        require(self.stuck_time_s > 0, "stuck_time_s", f"must be > 0, got {self.stuck_time_s}")
+        require(
+            self.stuck_progress_m > 0,
+            "stuck_progress_m",
+            f"must be > 0, got {self.stuck_progress_m}",
+        )
+        require(
+            self.goal_tolerance_xy > 0,
+            "goal_tolerance_xy",
+            f"must be > 0, got {self.goal_tolerance_xy}",
+        )
+        require(
+            self.goal_tolerance_theta > 0,
+            "goal_tolerance_theta",
+            f"must be > 0, got {self.goal_tolerance_theta}",
+        )
+
+    @property
+    def safety_steps(self) -> int:
+        """Prediction steps checked by the safety layer: ceil(safety_horizon_s / dt)."""
+        return min(self.horizon, max(1, math.ceil(self.safety_horizon_s / self.dt - 1e-9)))
+
+
+CONFIG_SCHEMAS = {"controller": ControllerConfig}

@@ -1,0 +1,308 @@
+"""The MPC solver: batched multi-start sampling plus unrolled Adam refinement, one jit boundary.
+
+``solve_mpc(problem, mpc_state, key, settings) -> (MPCResult, MPCState)`` is compiled once per
+shape and static ``settings``. One solve:
+
+1. Candidates (all projected onto the feasible set, see below): the previous solution shifted
+   one step (warm start), a reference-following sequence, braking, rotating in place both ways,
+   and ``n_samples`` sampled sequences: piecewise-linear (``sample_knots`` knots) Gaussian noise
+   around the warm start (half of them) and the reference follower (the other half), drawn from
+   ``key``.
+2. All candidates are evaluated at once as batched rollouts (the cost broadcasts over a leading
+   batch axis; rollouts are cumulative sums, no sequential scan).
+3. The ``n_refine`` cheapest are refined by ``n_iters`` Adam iterations in a bounded
+   parametrisation; the best iterate of each is kept and the cheapest of those is the solution.
+4. The solution's prediction and the fallback motions (brake, rotate left/right) are checked by
+   :func:`jaxwheel.control.safety.check_predictions`; the status is ``ok``, ``infeasible`` (the
+   solution is not safe) or ``nan`` (non-finite solution: zero command).
+
+Bounds are held exactly by construction. Without acceleration limits u = mid + half tanh(z).
+With them, the increments are bounded, du_k = du_max tanh(z_k), and
+u = clip(u_prev + cumsum(du), u_min, u_max): clip is 1-Lipschitz, so the clipped sequence keeps
+|u_k - u_{k-1}| <= du_max (including against the previous command) and stays in the box.
+
+Gradients: the Adam iterations are unrolled (``lax.scan``) and differentiable, so ``jax.grad`` of
+``result.cost`` (or of ``result.command``) w.r.t. ``problem.weights`` flows through every
+iteration's gradient step back to the weights (Adam with ``eps_root > 0`` so that its square root
+is differentiable at zero). The discrete choices (which candidates are refined, which iterate is
+best) are piecewise constant and carry no gradient; the result is differentiable wherever those
+choices do not switch (tested against finite differences).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from jaxwheel.control.cost import CostSettings, MPCProblem, cost_terms, predict_states, total_cost
+from jaxwheel.control.safety import check_predictions
+
+STATUS_CODES = {"ok": 0, "infeasible": 1, "nan": 2}
+STATUS_NAMES = {v: k for k, v in STATUS_CODES.items()}
+_ATANH_CLIP = 0.999  # |tanh(z)| kept below this when encoding, so z stays finite
+_EPS_ROOT = 1e-12  # Adam's sqrt(nu + eps_root): differentiable at nu = 0
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """Static settings of the solver (hashable: changing one recompiles)."""
+
+    cost: CostSettings
+    horizon: int
+    v_min: float
+    v_max: float
+    w_min: float
+    w_max: float
+    dv_max: float | None = None  # per MPC step; None = no acceleration limits
+    dw_max: float | None = None
+    n_samples: int = 256
+    n_refine: int = 4
+    n_iters: int = 25
+    learning_rate: float = 0.15
+    sample_std_v: float = 0.12
+    sample_std_w: float = 0.12
+    sample_knots: int = 4
+    safety_steps: int = 15
+    safety_margin: float = 0.05
+    safety_escape_slack: float = 0.01
+
+    @property
+    def accel_limited(self) -> bool:
+        return self.dv_max is not None and self.dw_max is not None
+
+    @property
+    def n_candidates(self) -> int:
+        return 5 + self.n_samples
+
+
+class MPCState(NamedTuple):
+    """What one solve hands the next: the solution (N, 2) and whether it is valid."""
+
+    controls: jax.Array
+    valid: jax.Array
+
+
+class MPCResult(NamedTuple):
+    command: jax.Array  # (2,) u_0 of the solution
+    controls: jax.Array  # (N, 2) solution
+    states: jax.Array  # (N+1, 3) predicted poses (headings wrapped)
+    cost: jax.Array  # () total cost of the solution
+    terms: dict  # {term: () weighted value}
+    status: jax.Array  # () int32, see STATUS_CODES
+    clearance: jax.Array  # () min clearance of the prediction over the safety steps (m)
+    clearance_now: jax.Array  # () clearance of the current pose (m)
+    fallback_controls: jax.Array  # (3, N, 2) brake, rotate left, rotate right
+    fallback_safe: jax.Array  # (3,) bool: those motions pass the safety check
+    n_candidates: jax.Array  # () candidates evaluated
+
+
+def init_state(horizon: int, dtype=jnp.float32) -> MPCState:
+    """An empty warm start (the first solve starts from the reference follower)."""
+    return MPCState(controls=jnp.zeros((horizon, 2), dtype), valid=jnp.asarray(False))
+
+
+def status_name(code) -> str:
+    return STATUS_NAMES[int(code)]
+
+
+# --- bounded parametrisation --------------------------------------------------------------
+
+
+def _bounds(settings: MPCSettings, dtype):
+    lo = jnp.asarray([settings.v_min, settings.w_min], dtype)
+    hi = jnp.asarray([settings.v_max, settings.w_max], dtype)
+    return lo, hi
+
+
+def _step_max(settings: MPCSettings, dtype):
+    return jnp.asarray([settings.dv_max, settings.dw_max], dtype)
+
+
+def project(controls: jax.Array, u_prev: jax.Array, settings: MPCSettings) -> jax.Array:
+    """A feasible sequence (..., N, 2) tracking ``controls``: rate-limited from u_prev, in bounds."""
+    lo, hi = _bounds(settings, controls.dtype)
+    if not settings.accel_limited:
+        return jnp.clip(controls, lo, hi)
+    step = _step_max(settings, controls.dtype)
+
+    def body(prev, target):
+        nxt = jnp.clip(prev + jnp.clip(target - prev, -step, step), lo, hi)
+        return nxt, nxt
+
+    prev = jnp.broadcast_to(u_prev, controls.shape[:-2] + (2,))
+    _, out = jax.lax.scan(body, prev, jnp.moveaxis(controls, -2, 0))
+    return jnp.moveaxis(out, 0, -2)
+
+
+def decode(z: jax.Array, u_prev: jax.Array, settings: MPCSettings) -> jax.Array:
+    """Unconstrained z (..., N, 2) -> controls that satisfy the bounds (and rate limits)."""
+    lo, hi = _bounds(settings, z.dtype)
+    if not settings.accel_limited:
+        return 0.5 * (lo + hi) + 0.5 * (hi - lo) * jnp.tanh(z)
+    step = _step_max(settings, z.dtype)
+    return jnp.clip(u_prev + jnp.cumsum(step * jnp.tanh(z), axis=-2), lo, hi)
+
+
+def encode(controls: jax.Array, u_prev: jax.Array, settings: MPCSettings) -> jax.Array:
+    """Inverse of :func:`decode` for feasible controls (tanh kept below 0.999)."""
+    lo, hi = _bounds(settings, controls.dtype)
+    if not settings.accel_limited:
+        unit = (controls - 0.5 * (lo + hi)) / (0.5 * (hi - lo))
+    else:
+        prev = jnp.broadcast_to(u_prev, controls.shape[:-2] + (1, 2))
+        unit = jnp.diff(jnp.concatenate([prev, controls], -2), axis=-2) / _step_max(
+            settings, controls.dtype
+        )
+    return jnp.arctanh(jnp.clip(unit, -_ATANH_CLIP, _ATANH_CLIP))
+
+
+# --- candidates ---------------------------------------------------------------------------
+
+
+def _wrap(a):
+    return a - 2 * jnp.pi * jnp.ceil((a - jnp.pi) / (2 * jnp.pi))
+
+
+def reference_controls(reference: jax.Array, dt: float) -> jax.Array:
+    """Controls (N, 2) that move along the reference poses (N+1, 3) (forward speed, turn rate)."""
+    delta = jnp.diff(reference, axis=0)
+    heading = reference[:-1, 2]
+    v = (delta[:, 0] * jnp.cos(heading) + delta[:, 1] * jnp.sin(heading)) / dt
+    w = _wrap(delta[:, 2]) / dt
+    return jnp.stack([v, w], axis=-1)
+
+
+def _knot_matrix(horizon: int, knots: int) -> np.ndarray:
+    """(N, knots) weights of piecewise-linear interpolation between evenly spaced knots."""
+    pos = np.linspace(0.0, knots - 1.0, horizon)
+    eye = np.eye(knots)
+    return np.stack([np.interp(pos, np.arange(knots), eye[j]) for j in range(knots)], axis=-1)
+
+
+def candidates(problem: MPCProblem, state: MPCState, key: jax.Array, settings: MPCSettings):
+    """All candidate sequences (5 + n_samples, N, 2), projected; fallbacks are rows 2..4."""
+    dtype = problem.x0.dtype
+    n = settings.horizon
+    follow = reference_controls(problem.reference, settings.cost.dt).astype(dtype)
+    shifted = jnp.concatenate([state.controls[1:], state.controls[-1:]], axis=0)
+    warm = jnp.where(state.valid, shifted, follow)
+    zeros = jnp.zeros((n, 2), dtype)
+    left = zeros.at[:, 1].set(settings.w_max)
+    right = zeros.at[:, 1].set(settings.w_min)
+    fixed = jnp.stack([warm, follow, zeros, left, right])
+    if settings.n_samples > 0:
+        basis = jnp.asarray(_knot_matrix(n, settings.sample_knots), dtype)
+        std = jnp.asarray([settings.sample_std_v, settings.sample_std_w], dtype)
+        noise = jax.random.normal(key, (settings.n_samples, settings.sample_knots, 2), dtype)
+        noise = jnp.einsum("nk,bkc->bnc", basis, noise * std)
+        around_warm = jnp.arange(settings.n_samples) % 2 == 0
+        centre = jnp.where(around_warm[:, None, None], warm, follow)
+        fixed = jnp.concatenate([fixed, centre + noise], axis=0)
+    return project(fixed, problem.u_prev, settings)
+
+
+# --- the solve ----------------------------------------------------------------------------
+
+
+def _finite_cost(c):
+    return jnp.where(jnp.isfinite(c), c, jnp.inf)
+
+
+def _refine(z0, problem: MPCProblem, settings: MPCSettings):
+    """Unrolled Adam on the batch z0 (R, N, 2); returns the best iterate of each and its cost."""
+    optimizer = optax.adam(settings.learning_rate, eps_root=_EPS_ROOT)
+
+    def batch_cost(z):
+        c = total_cost(decode(z, problem.u_prev, settings), problem, problem.weights, settings.cost)
+        return jnp.sum(c), c
+
+    value_and_grad = jax.value_and_grad(batch_cost, has_aux=True)
+
+    def body(carry, _):
+        z, opt_state, best_z, best_c = carry
+        (_, c), g = value_and_grad(z)
+        c = _finite_cost(c)
+        better = c < best_c
+        best_z = jnp.where(better[:, None, None], z, best_z)
+        best_c = jnp.where(better, c, best_c)
+        g = jnp.where(jnp.isfinite(g), g, 0.0)
+        updates, opt_state = optimizer.update(g, opt_state, z)
+        return (optax.apply_updates(z, updates), opt_state, best_z, best_c), None
+
+    inf = jnp.full(z0.shape[:1], jnp.inf, z0.dtype)
+    carry = (z0, optimizer.init(z0), z0, inf)
+    (z, _, best_z, best_c), _ = jax.lax.scan(body, carry, None, length=settings.n_iters)
+    c = _finite_cost(batch_cost(z)[1])
+    better = c < best_c
+    return jnp.where(better[:, None, None], z, best_z), jnp.where(better, c, best_c)
+
+
+def _solve(problem: MPCProblem, state: MPCState, key: jax.Array, settings: MPCSettings):
+    cost_settings = settings.cost
+    cands = candidates(problem, state, key, settings)
+    costs = _finite_cost(total_cost(cands, problem, problem.weights, cost_settings))
+    n_refine = min(settings.n_refine, cands.shape[0])
+    _, top = jax.lax.top_k(-costs, n_refine)
+    z0 = encode(cands[top], problem.u_prev, settings)
+    if settings.n_iters > 0:
+        z_best, c_best = _refine(z0, problem, settings)
+    else:
+        z_best, c_best = z0, _finite_cost(
+            total_cost(decode(z0, problem.u_prev, settings), problem, problem.weights,
+                       cost_settings))
+    # The decoded refined sequences vs the raw candidates (encode clips tanh at 0.999).
+    refined = decode(z_best, problem.u_prev, settings)
+    pool = jnp.concatenate([refined, cands[top]], axis=0)
+    pool_cost = jnp.concatenate([c_best, costs[top]])
+    best = jnp.argmin(pool_cost)
+    controls = pool[best]
+    terms = cost_terms(controls, problem, problem.weights, cost_settings)
+    cost = sum(terms.values())
+
+    fallback = cands[2:5]
+    motions = jnp.concatenate([controls[None], fallback], axis=0)
+    states = predict_states(problem.x0, motions, cost_settings.dt)
+    safe, clearance, now = check_predictions(
+        problem.field,
+        problem.moving,
+        states,
+        cost_settings,
+        settings.safety_steps,
+        settings.safety_margin,
+        settings.safety_escape_slack,
+    )
+    finite = jnp.all(jnp.isfinite(controls)) & jnp.isfinite(cost) & jnp.all(jnp.isfinite(states))
+    status = jnp.where(
+        finite, jnp.where(safe[0], STATUS_CODES["ok"], STATUS_CODES["infeasible"]),
+        STATUS_CODES["nan"],
+    ).astype(jnp.int32)
+    controls = jnp.where(finite, controls, 0.0)
+    pred = states[0].at[:, 2].set(_wrap(states[0, :, 2]))
+    result = MPCResult(
+        command=controls[0],
+        controls=controls,
+        states=pred,
+        cost=cost,
+        terms=terms,
+        status=status,
+        clearance=clearance[0],
+        clearance_now=now[0],
+        fallback_controls=fallback,
+        fallback_safe=safe[1:],
+        n_candidates=jnp.asarray(cands.shape[0], jnp.int32),
+    )
+    return result, MPCState(controls=controls, valid=finite)
+
+
+_solve_jit = jax.jit(_solve, static_argnames=("settings",))
+
+
+def solve_mpc(problem: MPCProblem, mpc_state: MPCState, key: jax.Array, settings: MPCSettings):
+    """Solve one MPC problem -> ``(MPCResult, MPCState)``; ``settings`` is static (one compile
+    per shape and settings). See the module docstring for the algorithm and gradient flow."""
+    return _solve_jit(problem, mpc_state, key, settings=settings)

@@ -1,0 +1,184 @@
+"""Config schemas of the map layer: map source, costmap inflation, simulated LiDAR, mapper.
+
+Only ``map`` is a top-level Hydra group; the planner and simulator groups nest
+:class:`CostmapConfig`, :class:`LidarConfig` and :class:`MapperConfig`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+from jaxwheel.errors import require
+
+UNKNOWN_POLICIES = ("free", "lethal", "unknown")
+
+
+@dataclass
+class MapConfig:
+    """Where the map comes from.
+
+    ``path``: a ROS map_server YAML file, or None to start from an all-unknown map of
+    ``unknown_size`` metres at ``unknown_resolution`` (the mapping-from-scratch case).
+    """
+
+    path: Optional[str] = None  # noqa: UP045 (OmegaConf needs Optional, not X | None)
+    unknown_size: tuple[float, float] = (20.0, 20.0)  # (width x, height y) metres
+    unknown_resolution: float = 0.05  # m/cell, the resolution of Nav2's shipped maps
+    unknown_origin: tuple[float, float, float] = (-10.0, -10.0, 0.0)
+
+    def __post_init__(self) -> None:
+        require(
+            math.isfinite(self.unknown_resolution) and self.unknown_resolution > 0,
+            "unknown_resolution",
+            f"must be > 0, got {self.unknown_resolution}",
+        )
+        require(
+            len(self.unknown_size) == 2 and all(s > 0 for s in self.unknown_size),
+            "unknown_size",
+            f"must be two positive lengths (m), got {list(self.unknown_size)}",
+        )
+        require(
+            len(self.unknown_origin) == 3,
+            "unknown_origin",
+            f"must be (x, y, yaw), got {list(self.unknown_origin)}",
+        )
+
+
+@dataclass
+class CostmapConfig:
+    """Nav2 inflation-layer parameters for the wheelchair.
+
+    The chair's footprint (x -0.25..0.735 m, y +-0.277 m around the rear axle) has an inscribed
+    radius of 0.25 m and a circumscribed radius of ~0.785 m. Nav2's defaults (0.55 m, factor 10)
+    are tuned for small round robots: with them the cost has decayed to ~1 at the chair's
+    circumscribed radius. We inflate to 1.0 m (> circumscribed, as Nav2's tuning guide asks for
+    non-circular robots) with a gentler decay of 3.0 /m, giving ~51 at the circumscribed radius
+    and ~26 at 1 m, so A* paths keep a margin from walls.
+    """
+
+    inflation_radius: float = 1.0  # m
+    cost_scaling_factor: float = 3.0  # 1/m
+    # Unknown cells (-1): "free" = optimistic (plan through unexplored space, the mapping case),
+    # "lethal" = obstacles (inflated like walls), "unknown" = Nav2's track_unknown_space: stay 255
+    # unless within the inscribed radius of an obstacle (inflate_unknown = false).
+    unknown_policy: str = "free"
+    # Occupancy (0..100) at or above which a cell is an obstacle. 50 matches
+    # OccupancyGrid.occupied_mask and the SDF, so planner and MPC see the same obstacles; on
+    # trinary map_server maps (0/100/-1) any value in 1..100 gives the same result.
+    lethal_threshold: int = 50
+
+    def __post_init__(self) -> None:
+        require(
+            math.isfinite(self.inflation_radius) and self.inflation_radius >= 0,
+            "inflation_radius",
+            f"must be >= 0 m, got {self.inflation_radius}",
+        )
+        require(
+            math.isfinite(self.cost_scaling_factor) and self.cost_scaling_factor >= 0,
+            "cost_scaling_factor",
+            f"must be >= 0, got {self.cost_scaling_factor}",
+        )
+        require(
+            self.unknown_policy in UNKNOWN_POLICIES,
+            "unknown_policy",
+            f"must be one of {list(UNKNOWN_POLICIES)}, got {self.unknown_policy!r}",
+        )
+        require(
+            1 <= self.lethal_threshold <= 100,
+            "lethal_threshold",
+            f"must be in 1..100, got {self.lethal_threshold}",
+        )
+
+
+@dataclass
+class LidarConfig:
+    """A simulated 2-D scan; defaults follow the chair's RS-Helios 5515 (360 deg, 0.5 deg steps).
+
+    The Helios reaches ~150 m outdoors; indoors we simulate 20 m, which covers every room the
+    chair drives in and keeps the ray caster's static size small. The mount pose is relative to
+    base_link (the rear-axle centre): the Helios sits on the left front of the chair.
+    """
+
+    n_beams: int = 720
+    fov_deg: float = 360.0
+    angle_min_deg: float = -180.0  # angle of beam 0 in the sensor frame
+    range_min: float = 0.1  # m; closer returns are invalid (reported as range_min)
+    range_max: float = 20.0  # m; beams that hit nothing report exactly range_max
+    noise_std: float = 0.01  # m, Gaussian range noise on returns (0 = exact)
+    mount_x: float = 0.6  # m, ahead of the rear axle
+    mount_y: float = 0.2  # m, to the left
+    mount_yaw: float = 0.0  # rad
+    mount_height: float = 0.95  # m above the floor (for the 3-D point-cloud band)
+    floor_margin: float = 0.05  # m; points below this height are floor, ignored
+    max_obstacle_height: float = 1.0  # m; points above the chair (0.945 m high) are ignored
+
+    def __post_init__(self) -> None:
+        require(self.n_beams >= 1, "n_beams", f"must be >= 1, got {self.n_beams}")
+        require(0 < self.fov_deg <= 360, "fov_deg", f"must be in (0, 360], got {self.fov_deg}")
+        require(self.range_min >= 0, "range_min", f"must be >= 0 m, got {self.range_min}")
+        require(
+            math.isfinite(self.range_max) and self.range_max > self.range_min,
+            "range_max",
+            f"must be finite and > range_min, got {self.range_max} <= {self.range_min}",
+        )
+        require(self.noise_std >= 0, "noise_std", f"must be >= 0 m, got {self.noise_std}")
+        require(
+            self.max_obstacle_height > self.floor_margin,
+            "max_obstacle_height",
+            f"must be > floor_margin, got {self.max_obstacle_height} <= {self.floor_margin}",
+        )
+
+    @property
+    def angle_increment(self) -> float:
+        """Radians between beams (a full circle spreads n_beams without repeating 360 deg)."""
+        span = math.radians(self.fov_deg)
+        if self.fov_deg >= 360.0 or self.n_beams == 1:
+            return span / self.n_beams
+        return span / (self.n_beams - 1)
+
+    @property
+    def mount(self) -> tuple[float, float, float]:
+        return (self.mount_x, self.mount_y, self.mount_yaw)
+
+
+@dataclass
+class MapperConfig:
+    """Log-odds occupancy mapping (OctoMap's sensor model and clamping defaults).
+
+    A hit adds logit(0.7), a miss adds logit(0.4); log-odds are clamped to
+    [logit(0.12), logit(0.97)] so the map can still change when the world does.
+    A cell is occupied when p >= occupied_prob, free when p <= free_prob, else unknown;
+    with these values one hit marks a cell occupied and two misses mark it free.
+    """
+
+    prob_hit: float = 0.7
+    prob_miss: float = 0.4
+    prob_prior: float = 0.5
+    clamp_min_prob: float = 0.12
+    clamp_max_prob: float = 0.97
+    occupied_prob: float = 0.65
+    free_prob: float = 0.35
+    max_range: float = 10.0  # m; beyond this a beam neither clears nor marks (unreliable)
+
+    def __post_init__(self) -> None:
+        for name in ("prob_hit", "prob_miss", "prob_prior", "clamp_min_prob", "clamp_max_prob"):
+            value = getattr(self, name)
+            require(0 < value < 1, name, f"must be in (0, 1), got {value}")
+        require(self.prob_hit > 0.5, "prob_hit", f"must be > 0.5, got {self.prob_hit}")
+        require(self.prob_miss < 0.5, "prob_miss", f"must be < 0.5, got {self.prob_miss}")
+        require(
+            self.clamp_min_prob < self.prob_prior < self.clamp_max_prob,
+            "prob_prior",
+            f"must lie strictly between clamp_min_prob and clamp_max_prob, got {self.prob_prior}",
+        )
+        require(
+            self.free_prob < self.occupied_prob,
+            "free_prob",
+            f"must be < occupied_prob, got {self.free_prob} >= {self.occupied_prob}",
+        )
+        require(self.max_range > 0, "max_range", f"must be > 0 m, got {self.max_range}")
+
+
+CONFIG_SCHEMAS = {"map": MapConfig}

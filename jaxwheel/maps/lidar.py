@@ -1,0 +1,337 @@
+"""Simulated 2-D LiDAR: exact ray casting on an occupancy grid in JAX, and 3-D cloud -> 2-D scan.
+
+Ray casting is exact for the cell model (a beam stops where it first enters an occupied cell):
+every cell a ray visits after its start cell is entered through a vertical grid line
+(x = integer) or a horizontal one (y = integer). We enumerate the first K crossings with each
+family in closed form, gather the occupancy of the cell entered at each crossing and take the
+nearest occupied one: no loop, so XLA vectorises over beams x crossings. K is static (the
+number of lines a ray can cross within range or inside the grid), so each grid shape compiles
+once.
+
+Range conventions (ROS LaserScan-like, but always finite so jit code needs no masking):
+a beam that hits nothing within ``range_max`` reports exactly ``range_max``; a hit closer than
+``range_min`` (or a sensor inside an obstacle) reports ``range_min``. Cells outside the grid
+are free. The sensor should lie inside the grid.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxwheel.maps.config import LidarConfig
+
+
+def beam_angles(cfg: LidarConfig) -> jnp.ndarray:
+    """Beam angles (rad, sensor frame) of a scan: angle_min + i * angle_increment."""
+    return jnp.asarray(
+        math.radians(cfg.angle_min_deg) + cfg.angle_increment * np.arange(cfg.n_beams),
+        dtype=jnp.float32,
+    )
+
+
+def lidar_pose(robot_pose, mount=(0.0, 0.0, 0.0)) -> jnp.ndarray:
+    """World pose (x, y, theta) of the sensor: robot pose (..., 3) composed with the mount.
+
+    ``mount`` = (x, y, yaw) of the sensor in the robot frame (base_link), plain floats.
+    """
+    robot_pose = jnp.asarray(robot_pose)
+    mx, my, myaw = (float(v) for v in mount)
+    x, y, th = robot_pose[..., 0], robot_pose[..., 1], robot_pose[..., 2]
+    c, s = jnp.cos(th), jnp.sin(th)
+    theta = th + myaw
+    theta = jnp.arctan2(jnp.sin(theta), jnp.cos(theta))
+    return jnp.stack([x + c * mx - s * my, y + s * mx + c * my, theta], axis=-1)
+
+
+def max_crossings(shape: tuple[int, int], resolution: float, range_max: float) -> int:
+    """Static number of grid lines per family a ray can cross: within range or inside the grid."""
+    in_range = math.ceil(range_max / resolution) + 2
+    return int(max(1, min(in_range, max(shape) + 1)))
+
+
+def _beam_crossings(p, direction, first_x, first_y, n_lines: int):
+    """Crossings ``first .. first + n_lines - 1`` of rays from p with each family of grid lines.
+
+    p: (2,) in cell units (x = col, y = row); direction: (B, 2) unit vectors; first_x, first_y:
+    () or (B, 1) int32, the first crossing index per family (vertical, horizontal lines).
+    Returns t (B, 2n)
+    distances in cells to each crossing (inf where the ray is parallel to that family) and the
+    (row, col) of the cell entered there.
+    """
+    px, py = p[0], p[1]
+    dx, dy = direction[:, 0:1], direction[:, 1:2]
+    ar = jnp.arange(n_lines, dtype=jnp.int32)[None, :]
+    i = (first_x + ar).astype(p.dtype)
+
+    # Vertical lines x = k: going right the first is floor(px) + 1, going left floor(px)
+    # (a ray starting exactly on a line going left enters the cell to the left at t = 0).
+    right = dx > 0
+    kx = jnp.where(right, jnp.floor(px) + 1 + i, jnp.floor(px) - i)
+    safe_dx = jnp.where(dx == 0, 1.0, dx)
+    tx = jnp.where(dx == 0, jnp.inf, (kx - px) / safe_dx)
+    col_x = jnp.where(right, kx, kx - 1)
+    # The cell just after the crossing: through an exact grid corner that is the diagonal one.
+    y_at = py + jnp.where(dx == 0, 0.0, tx) * dy
+    row_x = jnp.where(dy >= 0, jnp.floor(y_at), jnp.ceil(y_at) - 1)
+
+    up = dy > 0
+    i = (first_y + ar).astype(p.dtype)
+    ky = jnp.where(up, jnp.floor(py) + 1 + i, jnp.floor(py) - i)
+    safe_dy = jnp.where(dy == 0, 1.0, dy)
+    ty = jnp.where(dy == 0, jnp.inf, (ky - py) / safe_dy)
+    row_y = jnp.where(up, ky, ky - 1)
+    x_at = px + jnp.where(dy == 0, 0.0, ty) * dx
+    col_y = jnp.where(dx >= 0, jnp.floor(x_at), jnp.ceil(x_at) - 1)
+
+    t = jnp.concatenate([tx, ty], axis=1)
+    rows = jnp.concatenate([row_x, row_y], axis=1)
+    cols = jnp.concatenate([col_x, col_y], axis=1)
+    return t, rows, cols
+
+
+def _lines_before(p, direction, t):
+    """Per family, how many grid lines each ray crosses strictly before distance t (B,), minus 1.
+
+    Used to resume the fine search at a coarse hit; one line of slack absorbs rounding.
+    """
+    px, py = p[0], p[1]
+    tt = jnp.where(jnp.isfinite(t), t, 0.0)
+    x, y = px + tt * direction[:, 0], py + tt * direction[:, 1]
+    nx = jnp.where(direction[:, 0] > 0, jnp.ceil(x) - jnp.floor(px) - 1, jnp.floor(px) - jnp.floor(x))
+    ny = jnp.where(direction[:, 1] > 0, jnp.ceil(y) - jnp.floor(py) - 1, jnp.floor(py) - jnp.floor(y))
+    first_x = jnp.maximum(nx - 1, 0).astype(jnp.int32)[:, None]
+    first_y = jnp.maximum(ny - 1, 0).astype(jnp.int32)[:, None]
+    return first_x, first_y
+
+
+def _sensor_in_cells(origin, resolution, sensor_pose, angles):
+    """Sensor position in cell units (x=col, y=row) and beam directions in the grid frame."""
+    ox, oy, oyaw = origin[0], origin[1], origin[2]
+    c, s = jnp.cos(oyaw), jnp.sin(oyaw)
+    dx, dy = sensor_pose[0] - ox, sensor_pose[1] - oy
+    p = jnp.stack([c * dx + s * dy, -s * dx + c * dy]) / resolution
+    phi = sensor_pose[2] - oyaw + angles
+    return p, jnp.stack([jnp.cos(phi), jnp.sin(phi)], axis=-1)
+
+
+def _exit_distance(p, direction, shape):
+    """Distance (cells) along each ray to where it leaves the grid box (slab method)."""
+    h, w = shape
+    out = []
+    for axis, size in ((0, w), (1, h)):
+        d = direction[:, axis]
+        safe_d = jnp.where(d == 0, 1.0, d)
+        far = jnp.where(d > 0, (size - p[axis]) / safe_d, (0.0 - p[axis]) / safe_d)
+        out.append(jnp.where(d == 0, jnp.inf, far))
+    return jnp.minimum(out[0], out[1])
+
+
+def _lookup(table, rows, cols):
+    """table[rows, cols] of a uint8 table; cells outside the grid read as free (0)."""
+    h, w = table.shape
+    inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+    r = jnp.clip(rows, 0, h - 1).astype(jnp.int32)
+    c = jnp.clip(cols, 0, w - 1).astype(jnp.int32)
+    vals = table.reshape(-1).at[r * w + c].get(mode="promise_in_bounds")
+    return inside & (vals > 0)
+
+
+def _window_hits(occ, p, direction, t_from, window: int):
+    """Nearest hit among ``window`` crossings per family starting just before t_from, and the
+    distance up to which every entered cell was examined."""
+    fx, fy = _lines_before(p, direction, t_from)
+    tt, rows, cols = _beam_crossings(p, direction, fx, fy, window)
+    hit = _lookup(occ, rows, cols)
+    t_h = jnp.min(jnp.where(hit, tt, jnp.inf), axis=1)
+    t_w = jnp.minimum(tt[:, window - 1], tt[:, 2 * window - 1])
+    return t_h, t_w
+
+
+def _walk(occ, p, direction, t0, done, limit, window: int):
+    """Exact fallback: examine ``window`` crossings per family per step from t0 until a hit."""
+
+    def body(state):
+        t, t_hit, done = state
+        t_h, t_w = _window_hits(occ, p, direction, t, window)
+        found = t_h <= t_w
+        t_hit = jnp.where(done | ~found, t_hit, t_h)
+        return t_w, t_hit, done | found | (t_w > limit)
+
+    init = (jnp.where(done, 0.0, t0), jnp.full_like(t0, jnp.inf), done | (t0 > limit))
+    return jax.lax.while_loop(lambda st: ~jnp.all(st[2]), body, init)[1]
+
+
+def _first_hit(occ, p, direction, block: int, n_tiles: int, t_limit):
+    """Distance (cells) to the first occupied cell entered by each ray; inf if none by t_limit.
+
+    Level 1: the crossings of each ray with a coarse grid of block x block tiles ("does the
+    tile hold an obstacle?") give the entries of the first n_tiles obstacle tiles along it.
+    Level 2: each such tile is searched exactly (a ray crosses at most block + 1 lines per
+    family inside a tile). Every cell before the (n_tiles+1)-th obstacle tile was examined or
+    lies in an empty tile, so a hit found before that tile is the first one; the remaining
+    rays (a ray grazing several obstacle tiles) finish with an exact walk, usually never run.
+    """
+    h, w = occ.shape
+    limit = jnp.minimum(t_limit, _exit_distance(p, direction, (h, w)))
+    n_beams = direction.shape[0]
+    if block <= 1:
+        t0 = jnp.zeros((n_beams,), p.dtype)
+        return _walk(occ, p, direction, t0, limit < 0, limit, 32)
+
+    hb, wb = -(-h // block), -(-w // block)
+    padded = jnp.zeros((hb * block, wb * block), dtype=jnp.uint8).at[:h, :w].set(occ)
+    coarse = padded.reshape(hb, block, wb, block).max(axis=(1, 3))
+    pc = p / block
+    tc, rows, cols = _beam_crossings(pc, direction, 0, 0, max(hb, wb) + 1)
+    tc = tc * block
+    entries = jnp.where(_lookup(coarse, rows, cols) & (tc <= limit[:, None]), tc, jnp.inf)
+    start_tile = _lookup(coarse, jnp.floor(pc[1]), jnp.floor(pc[0]))
+    entries = jnp.concatenate(
+        [jnp.where(start_tile, 0.0, jnp.inf) * jnp.ones((n_beams, 1), p.dtype), entries], axis=1
+    )
+    first = -jax.lax.top_k(-entries, n_tiles + 1)[0]  # ascending tile entries (B, n+1)
+
+    t_from = first[:, :n_tiles].reshape(-1)
+    rep_dir = jnp.repeat(direction, n_tiles, axis=0)
+    t_h, _ = _window_hits(occ, p, rep_dir, jnp.where(jnp.isfinite(t_from), t_from, 0.0), block + 2)
+    t_h = jnp.where(jnp.isfinite(t_from), t_h, jnp.inf).reshape(n_beams, n_tiles)
+    t_best = jnp.min(t_h, axis=1)
+    t_next_tile = first[:, n_tiles]
+    resolved = (t_best <= t_next_tile) | ~jnp.isfinite(t_next_tile)
+    t_walk = _walk(occ, p, direction, t_next_tile, resolved, limit, 32)
+    return jnp.minimum(t_best, t_walk)
+
+
+@functools.partial(jax.jit, static_argnames=("block", "n_tiles"))
+def _raycast(occ, origin, resolution, sensor_pose, angles, range_min, range_max, block, n_tiles):
+    dtype = angles.dtype
+    occ = (occ > 0).astype(jnp.uint8)
+    resolution = jnp.asarray(resolution, dtype)
+    p, direction = _sensor_in_cells(
+        jnp.asarray(origin, dtype), resolution, jnp.asarray(sensor_pose, dtype), angles
+    )
+    t_hit = _first_hit(occ, p, direction, block, n_tiles, range_max / resolution)
+    start_occupied = _lookup(occ, jnp.floor(p[1]), jnp.floor(p[0]))
+    t_hit = jnp.where(start_occupied, 0.0, t_hit)
+    r = t_hit * resolution
+    r = jnp.where(r > range_max, range_max, r)
+    return jnp.maximum(r, range_min).astype(dtype)
+
+
+def raycast(
+    grid_occ,
+    origin,
+    resolution: float,
+    sensor_pose,
+    angles,
+    range_min: float,
+    range_max: float,
+    block: int = 8,
+    n_tiles: int = 3,
+) -> jnp.ndarray:
+    """Exact ranges (metres) of beams from ``sensor_pose`` (x, y, theta) on an occupancy grid.
+
+    grid_occ: (H, W) bool/uint8 mask, nonzero = obstacle, row 0 at the smallest y; origin
+    (x, y, yaw) of cell (0, 0)'s lower-left corner; angles (B,) beam angles (rad) in the
+    sensor frame. Returns (B,) ranges in [range_min, range_max] (see the module docstring).
+    ``block`` (tile size of the coarse level, 1 = plain walk) and ``n_tiles`` (obstacle tiles
+    searched in one shot) only trade speed. Pure JAX; compiled once per (grid shape, number of
+    beams, dtype, block, n_tiles).
+    """
+    occ = grid_occ if isinstance(grid_occ, jax.Array) else jnp.asarray(grid_occ)
+    if occ.ndim != 2:
+        raise ValueError(f"raycast: grid_occ must be 2-D, got shape {occ.shape}")
+    angles = angles if isinstance(angles, jax.Array) else jnp.asarray(angles, jnp.float32)
+    if not jnp.issubdtype(angles.dtype, jnp.floating):
+        angles = angles.astype(jnp.float32)
+    return _raycast(
+        occ,
+        origin,
+        resolution,
+        sensor_pose,
+        angles,
+        range_min,
+        range_max,
+        block=int(block),
+        n_tiles=int(n_tiles),
+    )
+
+
+def add_range_noise(key, ranges, noise_std: float, range_min: float, range_max: float):
+    """Gaussian range noise on returns only; no-return beams stay exactly at range_max."""
+    noisy = ranges + noise_std * jax.random.normal(key, ranges.shape, dtype=ranges.dtype)
+    noisy = jnp.clip(noisy, range_min, range_max)
+    return jnp.where(ranges >= range_max, range_max, noisy)
+
+
+def simulate_scan(key, grid_occ, origin, resolution: float, sensor_pose, cfg: LidarConfig):
+    """One noisy scan with the beams of ``cfg`` (see :func:`beam_angles`); returns (angles, ranges).
+
+    The noise is drawn from ``key`` (N(0, cfg.noise_std) per returning beam).
+    """
+    angles = beam_angles(cfg)
+    ranges = raycast(grid_occ, origin, resolution, sensor_pose, angles, cfg.range_min, cfg.range_max)
+    if cfg.noise_std > 0:
+        ranges = add_range_noise(key, ranges, cfg.noise_std, cfg.range_min, cfg.range_max)
+    return angles, ranges
+
+
+def pointcloud_band_mask(points, mount_height: float, floor_margin: float, max_height: float):
+    """Points (N, 3, sensor frame) whose height above the floor lies in [floor_margin, max_height].
+
+    The sensor frame is level (z up) at ``mount_height`` above the floor; floor returns and
+    overhangs above the chair cannot be hit by the chair's 2-D footprint, so both are dropped.
+    """
+    z = jnp.asarray(points)[..., 2] + mount_height
+    return (z >= floor_margin) & (z <= max_height)
+
+
+def pointcloud_to_scan(
+    points,
+    n_beams: int,
+    range_max: float,
+    mount_height: float,
+    floor_margin: float,
+    max_height: float,
+    range_min: float = 0.0,
+    angle_min: float = -math.pi,
+) -> jnp.ndarray:
+    """Flatten a 3-D cloud (N, 3, sensor frame) into a 360-deg scan of ``n_beams`` ranges.
+
+    Beam i covers azimuths [angle_min + (i - 1/2) inc, angle_min + (i + 1/2) inc) with
+    inc = 2 pi / n_beams and reports the nearest in-band point's horizontal distance there
+    (like pointcloud_to_laserscan); beams without points report range_max. Points closer than
+    range_min (horizontally) are ignored.
+    """
+    pts = jnp.asarray(points)
+    dtype = pts.dtype if jnp.issubdtype(pts.dtype, jnp.floating) else jnp.float32
+    pts = pts.astype(dtype)
+    keep = pointcloud_band_mask(pts, mount_height, floor_margin, max_height)
+    rng = jnp.hypot(pts[:, 0], pts[:, 1])
+    keep = keep & (rng >= range_min) & (rng < range_max)
+    inc = 2 * math.pi / n_beams
+    az = jnp.arctan2(pts[:, 1], pts[:, 0])
+    beam = jnp.floor(jnp.mod(az - angle_min + 0.5 * inc, 2 * math.pi) / inc).astype(jnp.int32)
+    beam = jnp.clip(beam, 0, n_beams - 1)
+    rng = jnp.where(keep, rng, range_max)
+    return jnp.full((n_beams,), range_max, dtype=dtype).at[beam].min(rng)
+
+
+def pointcloud_to_grid_hits(points, sensor_pose, mount_height, floor_margin, max_height):
+    """World (x, y) of the in-band points of a cloud (N, 3, sensor frame) and their band mask.
+
+    Returns (xy (N, 2), mask (N,)); out-of-band points keep their position but mask False, so
+    shapes stay static inside jit.
+    """
+    pts = jnp.asarray(points)
+    keep = pointcloud_band_mask(pts, mount_height, floor_margin, max_height)
+    pose = jnp.asarray(sensor_pose, dtype=pts.dtype)
+    c, s = jnp.cos(pose[2]), jnp.sin(pose[2])
+    x = pose[0] + c * pts[:, 0] - s * pts[:, 1]
+    y = pose[1] + s * pts[:, 0] + c * pts[:, 1]
+    return jnp.stack([x, y], axis=-1), keep

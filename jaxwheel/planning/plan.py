@@ -1,0 +1,159 @@
+"""World-coordinate global planning on a Nav2 costmap: poses in, a smoothed resampled Path out."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from jaxwheel.maps.grid import (
+    INSCRIBED_INFLATED_OBSTACLE,
+    LETHAL_OBSTACLE,
+    MAX_NON_OBSTACLE,
+    NO_INFORMATION,
+    Costmap,
+)
+from jaxwheel.planning.astar import NoPathError, PlannerInputError, astar
+from jaxwheel.planning.config import PlannerConfig
+from jaxwheel.planning.path import (
+    Path,
+    gradient_smooth,
+    headings,
+    polyline_passable,
+    resample,
+    shortcut,
+    wrap_angle,
+)
+
+_COST_NAMES = {
+    INSCRIBED_INFLATED_OBSTACLE: "inscribed",
+    LETHAL_OBSTACLE: "lethal",
+    NO_INFORMATION: "unknown",
+}
+
+
+def traversal_costs(data: np.ndarray, cfg: PlannerConfig) -> np.ndarray:
+    """Per-cell traversal costs (float64, ``np.inf`` = impassable) of Nav2 costmap values.
+
+    ``1 + cost_weight * c / 252`` for c <= 252; inf for inscribed/lethal; unknown (255) as free
+    (cost 1) when ``cfg.allow_unknown``, else inf.
+    """
+    table = np.empty(256, dtype=np.float64)
+    table[: MAX_NON_OBSTACLE + 1] = 1.0 + cfg.cost_weight * (
+        np.arange(MAX_NON_OBSTACLE + 1) / MAX_NON_OBSTACLE)
+    table[INSCRIBED_INFLATED_OBSTACLE] = np.inf
+    table[LETHAL_OBSTACLE] = np.inf
+    table[NO_INFORMATION] = 1.0 if cfg.allow_unknown else np.inf
+    return table[np.asarray(data, dtype=np.uint8)]
+
+
+def _as_pose(pose, name: str) -> np.ndarray:
+    arr = np.asarray(pose, dtype=np.float64).reshape(-1)
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise PlannerInputError(f"{name}: expected a finite (x, y, theta) pose, got {pose!r}")
+    return arr
+
+
+def _fmt_pose(pose: np.ndarray) -> str:
+    return f"({pose[0]:.3f}, {pose[1]:.3f}, {pose[2]:.3f})"
+
+
+def _resolve_endpoint(
+    costmap: Costmap, traversal: np.ndarray, pose: np.ndarray, name: str, cfg: PlannerConfig
+) -> tuple[tuple[int, int], np.ndarray, bool]:
+    """Cell, grid-coordinate point and whether it was moved, for a start or goal pose."""
+    geom = costmap.geometry
+    point = geom.world_to_cell_float(pose[:2])
+    cell = np.floor(point).astype(np.int64)
+    rows, cols = traversal.shape
+    if not geom.in_bounds(cell):
+        raise NoPathError(
+            f"{name} pose {_fmt_pose(pose)} is outside the costmap (cell ({cell[0]}, {cell[1]}) of a "
+            f"{rows}x{cols} grid, extent x/y {tuple(round(v, 3) for v in geom.extent)})")
+    r, c = int(cell[0]), int(cell[1])
+    if np.isfinite(traversal[r, c]):
+        return (r, c), point, False
+    value = int(costmap.data[r, c])
+    what = f"{name} pose {_fmt_pose(pose)} lies on an impassable cell ({r}, {c}) (costmap value " \
+           f"{value}, {_COST_NAMES.get(value, 'impassable')})"
+    if cfg.start_goal_policy == "error":
+        raise NoPathError(f"{what}; planner.start_goal_policy='nearest_free' would move it to "
+                          "the nearest passable cell")
+    radius = cfg.nearest_free_radius_m / geom.resolution
+    reach = int(math.ceil(radius)) + 1
+    r0, r1 = max(0, r - reach), min(rows, r + reach + 1)
+    c0, c1 = max(0, c - reach), min(cols, c + reach + 1)
+    rr, cc = np.mgrid[r0:r1, c0:c1]
+    dist = np.hypot(rr + 0.5 - point[0], cc + 0.5 - point[1])
+    candidates = np.isfinite(traversal[r0:r1, c0:c1]) & (dist <= radius)
+    if not candidates.any():
+        raise NoPathError(f"{what}, and no passable cell lies within nearest_free_radius_m = "
+                          f"{cfg.nearest_free_radius_m} m")
+    dist = np.where(candidates, dist, np.inf)
+    k = int(np.argmin(dist))  # row-major first among equals: deterministic
+    moved = (int(rr.flat[k]), int(cc.flat[k]))
+    return moved, np.array([moved[0] + 0.5, moved[1] + 0.5]), True
+
+
+def plan(
+    costmap: Costmap, start_pose, goal_pose, cfg: PlannerConfig | None = None
+) -> Path:
+    """Optimal A* path between two world poses on a Nav2 costmap, smoothed and resampled.
+
+    Args:
+        costmap: Nav2 costs (uint8) with their grid geometry.
+        start_pose, goal_pose: (x, y, theta) in the costmap's frame.
+        cfg: planner settings (cost conversion, start/goal policy, smoothing, spacing).
+
+    Returns:
+        A :class:`~jaxwheel.planning.path.Path` from the start position (or the free cell it was
+        moved to) to the goal position (likewise) at uniform spacing <= ``cfg.spacing_m``, headings
+        along the tangent and the goal heading at the end. Every segment avoids cells the planner
+        treats as impassable (checked at ``smoothing.check_step_cells`` samples); smoothing keeps
+        the shortcut polyline's cost no higher than the raw cells' (see PathSmoothingConfig).
+
+    Raises:
+        NoPathError: no path, or a start/goal outside the map, or on an impassable cell under the
+            ``error`` policy (or with no passable cell within the radius).
+        PlannerInputError: malformed poses.
+    """
+    cfg = PlannerConfig() if cfg is None else cfg
+    start = _as_pose(start_pose, "start_pose")
+    goal = _as_pose(goal_pose, "goal_pose")
+    traversal = traversal_costs(costmap.data, cfg)
+    start_cell, start_point, start_moved = _resolve_endpoint(costmap, traversal, start, "start", cfg)
+    goal_cell, goal_point, goal_moved = _resolve_endpoint(costmap, traversal, goal, "goal", cfg)
+    try:
+        cells, cost = astar(traversal, start_cell, goal_cell, cfg.heuristic)
+    except NoPathError as exc:
+        raise NoPathError(f"no path from start pose {_fmt_pose(start)} to goal pose "
+                          f"{_fmt_pose(goal)}: {exc}") from None
+
+    # Raw polyline in grid coordinates: the actual start/goal positions and the cell centres between.
+    raw = np.concatenate([start_point[None], cells[1:-1] + 0.5, goal_point[None]], axis=0)
+    res = float(costmap.resolution)
+    sm = cfg.smoothing
+    step = sm.check_step_cells
+    spacing = cfg.spacing_m / res
+    corners = raw
+    if sm.shortcut:
+        corners = shortcut(traversal, raw, step, sm.shortcut_cost_rtol, sm.shortcut_max_length_m / res)
+    candidates = []
+    if sm.iterations > 0:
+        dense = resample(corners, min(spacing, 1.0))
+        smooth = gradient_smooth(traversal, dense, sm.iterations, sm.weight_data, sm.weight_smooth,
+                                 step)
+        candidates.append(resample(smooth, spacing))
+    candidates += [resample(corners, spacing), resample(raw, spacing)]
+    # Resampled chords can cut a polyline's corners; take the first candidate that stays passable.
+    final = next((p for p in candidates if polyline_passable(traversal, p, step)), candidates[-1])
+
+    xy = costmap.geometry.cell_to_world(final - 0.5)
+    if start_moved is False:
+        xy[0] = start[:2]
+    if goal_moved is False:
+        xy[-1] = goal[:2]
+    theta = headings(xy, float(wrap_angle(goal[2])))
+    poses = np.concatenate([xy, theta[:, None]], axis=1)
+    return Path(poses=poses, cost=float(cost) * res, cells=cells, start_moved=start_moved,
+                goal_moved=goal_moved)

@@ -1,0 +1,588 @@
+"""The closed loop: true world -> LiDAR -> mapper -> A* -> MPC -> chair, with outcome rules.
+
+:class:`Navigator` owns everything that should be built (and compiled) once: the controller, the
+chair step, the scan and mapper functions. ``Navigator.run(...)`` runs one episode on a true
+:class:`~jaxwheel.maps.grid.OccupancyGrid` and returns its :class:`EpisodeRecord` (with
+``record.summary``); :func:`run_episode` is the one-call convenience.
+
+Per control step (period ``sim.dt``):
+
+1. scan the *true* map from the LiDAR's true pose (noise, range limits; people as discs);
+2. mapping (``sim.map_known=false``): fuse the scan into the known map at the *estimated* pose;
+3. replan with A* on the inflated known map every ``replan_period_s``, when a newly seen obstacle
+   blocks the path ahead, when the controller asks, and after a new goal;
+4. the controller gets the estimated pose, measured velocity, path and the SDF of a fixed-size
+   window of the known map around the chair;
+5. the chair executes the command for one period (lag, limits, disturbances, odometry);
+6. outcome checks on the *true* pose: collision (exact rectangle vs cells, people), goal reached
+   (then the next goal of the sequence), safe stop, timeout.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+from typing import Any
+
+import jax
+import numpy as np
+
+from jaxwheel.control.interface import (
+    STATUS_ARRIVED,
+    STATUS_STOPPED,
+    ControlInput,
+    ControlOutput,
+    LocalController,
+)
+from jaxwheel.errors import ConfigError, JaxwheelError
+from jaxwheel.maps.grid import OccupancyGrid
+from jaxwheel.robot import WheelchairParams, footprint_corners, inscribed_radius
+from jaxwheel.sim.chair import chair_params, initial_state, make_chair_step
+from jaxwheel.sim.collision import CollisionChecker, chassis_rectangle, disc_clearance
+from jaxwheel.sim.config import GoalToleranceConfig, SimConfig
+from jaxwheel.sim.local_map import local_sdf, sdf_lookup, window_size_cells
+from jaxwheel.sim.outcomes import at_goal, goal_errors, path_length, rms_jerk
+from jaxwheel.sim.record import (
+    OUTCOME_COLLISION,
+    OUTCOME_ERROR,
+    OUTCOME_REACHED,
+    OUTCOME_SAFE_STOP,
+    OUTCOME_TIMEOUT,
+    EpisodeRecord,
+    EpisodeSummary,
+    PlanSnapshot,
+    ScanRecord,
+    solve_stats,
+)
+
+
+def validate_episode(
+    grid: OccupancyGrid, start: np.ndarray, goals: np.ndarray, checker: CollisionChecker
+) -> None:
+    """Bad input -> ConfigError naming the pose: NaN, off the map, start in collision."""
+    start = np.asarray(start, dtype=float)
+    goals = np.asarray(goals, dtype=float).reshape(-1, 3)
+    if start.shape != (3,) or not np.all(np.isfinite(start)):
+        raise ConfigError(f"start: must be a finite [x, y, theta], got {start.tolist()}")
+    if goals.shape[0] == 0:
+        raise ConfigError("goal: no goal given")
+    for i, g in enumerate(goals):
+        if not np.all(np.isfinite(g)):
+            raise ConfigError(f"goal[{i}]: must be a finite [x, y, theta], got {g.tolist()}")
+    geom = grid.geometry
+    x0, x1, y0, y1 = geom.extent
+    if not geom.in_bounds(geom.world_to_cell(start[:2])):
+        raise ConfigError(
+            f"start: ({start[0]:g}, {start[1]:g}) is off the map "
+            f"(x in [{x0:g}, {x1:g}], y in [{y0:g}, {y1:g}])"
+        )
+    for i, g in enumerate(goals):
+        if not geom.in_bounds(geom.world_to_cell(g[:2])):
+            raise ConfigError(
+                f"goal[{i}]: ({g[0]:g}, {g[1]:g}) is off the map "
+                f"(x in [{x0:g}, {x1:g}], y in [{y0:g}, {y1:g}])"
+            )
+    collides, _ = checker.check(start)
+    if collides:
+        raise ConfigError(
+            f"start: pose ({start[0]:g}, {start[1]:g}, {start[2]:g}) puts the footprint "
+            "on an occupied cell of the map"
+        )
+
+
+def _bucket(n: int, b: int) -> int:
+    return int(math.ceil(n / b) * b)
+
+
+def pad_grid(grid: OccupancyGrid, bucket: int) -> OccupancyGrid:
+    """Pad the map at its top/right with unknown cells to a multiple of ``bucket`` cells.
+
+    Maps of similar size then share compiled scan/mapper functions. Unknown cells are not
+    obstacles for collisions (an unknown area beyond a wall is unreachable anyway).
+    """
+    h, w = grid.shape
+    hb, wb = _bucket(h, bucket), _bucket(w, bucket)
+    if (hb, wb) == (h, w):
+        return grid
+    data = np.full((hb, wb), -1, dtype=np.int8)
+    data[:h, :w] = grid.data
+    return OccupancyGrid(data, grid.resolution, grid.origin)
+
+
+class _Scanner:
+    """Simulated LiDAR on the true map (jitted through jaxwheel.maps.lidar)."""
+
+    def __init__(self, sim: SimConfig, robot: WheelchairParams):
+        from jaxwheel.maps import lidar
+
+        self._lidar = lidar
+        self.cfg = sim.lidar
+        self.mount = sim.lidar.mount
+        self.angles = np.asarray(lidar.beam_angles(self.cfg))
+
+    def bind(self, grid: OccupancyGrid) -> None:
+        import jax.numpy as jnp
+
+        self.occ = jnp.asarray(grid.occupied_mask())
+        self.origin = jnp.asarray(grid.origin, jnp.float32)
+        self.resolution = float(grid.resolution)
+
+    def sensor_pose(self, pose) -> np.ndarray:
+        return np.asarray(self._lidar.lidar_pose(np.asarray(pose, np.float32), self.mount))
+
+    def scan(self, key, sensor_pose) -> np.ndarray:
+        _, ranges = self._lidar.simulate_scan(
+            key, self.occ, self.origin, self.resolution, sensor_pose, self.cfg
+        )
+        return np.asarray(ranges)
+
+
+class _KnownMap:
+    """The planner's and MPC's map: the true map (map_known) or the mapper's estimate."""
+
+    def __init__(self, sim: SimConfig):
+        self.sim = sim
+        self.mapper = None
+
+    def reset(self, true_grid: OccupancyGrid, angles: np.ndarray) -> None:
+        self.true_grid = true_grid
+        self.changed = True
+        if self.sim.map_known:
+            self._grid = true_grid
+            return
+        from jaxwheel.maps.mapper import OccupancyMapper
+
+        unknown = OccupancyGrid(
+            np.full(true_grid.shape, -1, np.int8), true_grid.resolution, true_grid.origin
+        )
+        self.mapper = OccupancyMapper(unknown, self.sim.mapper, angles, self.sim.lidar)
+        self._grid = None
+
+    def update(self, ranges: np.ndarray, sensor_pose: np.ndarray) -> None:
+        if self.sim.map_known:
+            return
+        self.mapper.update(ranges, sensor_pose)
+        self._grid = None
+        self.changed = True
+
+    @property
+    def grid(self) -> OccupancyGrid:
+        if self._grid is None:
+            self._grid = self.mapper.grid()
+        return self._grid
+
+
+class Navigator:
+    """Build once, run many episodes (compiled functions are shared across episodes)."""
+
+    def __init__(
+        self,
+        robot: WheelchairParams,
+        sim: SimConfig,
+        planner_cfg: Any,
+        controller_cfg: Any = None,
+        controller: LocalController | None = None,
+    ):
+        self.robot = robot
+        self.sim = sim
+        self.planner_cfg = planner_cfg
+        if controller is None:
+            from jaxwheel.control import make_controller
+
+            controller = make_controller(controller_cfg, robot, dt=sim.dt)
+        self.controller = controller
+        self.controller_name = str(getattr(controller, "name", getattr(controller_cfg, "name", "?")))
+        self.chair_step = make_chair_step(sim.dt, sim.chair.substeps, sim.chair.localization)
+        self.scanner = _Scanner(sim, robot)
+        self.known = _KnownMap(sim)
+        self.rect = chassis_rectangle(robot)
+        self.inscribed = float(inscribed_radius(robot))
+
+    # ------------------------------------------------------------------ planning
+    def _plan(self, grid: OccupancyGrid, pose: np.ndarray, goal: np.ndarray):
+        from jaxwheel.maps.costmap import inflate_costmap
+        from jaxwheel.planning import NoPathError, plan
+
+        costmap = inflate_costmap(grid, self.robot, self.planner_cfg.costmap)
+        try:
+            return plan(costmap, pose, goal, self.planner_cfg), ""
+        except NoPathError as exc:
+            return None, str(exc)
+
+    # ------------------------------------------------------------------ episode
+    def run(
+        self,
+        grid: OccupancyGrid,
+        start,
+        goals,
+        *,
+        name: str = "episode",
+        seed: int = 0,
+        map_path: str = "",
+        goal_tolerance: GoalToleranceConfig | None = None,
+        time_limit_s: float | None = None,
+        disturbances: list | None = None,
+        people: list | None = None,
+        keep_scans: bool = True,
+    ) -> EpisodeRecord:
+        wall0 = time.perf_counter()
+        sim = self.sim
+        robot = self.robot
+        tol = goal_tolerance or sim.goal_tolerance
+        time_limit = float(time_limit_s or sim.time_limit_s)
+        disturbances = sim.disturbances if disturbances is None else disturbances
+        people_cfg = sim.people if people is None else people
+        start = np.asarray(start, dtype=float).reshape(3)
+        goals = np.asarray(goals, dtype=float).reshape(-1, 3)
+        dt = sim.dt
+
+        world = pad_grid(grid, sim.shape_bucket)
+        checker = CollisionChecker(world, robot, sim.clearance_window_m)
+        # Cells added by padding count as map border for collisions.
+        validate_episode(grid, start, goals, checker)
+
+        self.scanner.bind(world)
+        self.known.reset(world, self.scanner.angles)
+        crowd = None
+        if people_cfg:
+            from jaxwheel.sim.people import Crowd
+
+            crowd = Crowd(people_cfg, seed=seed)
+        self.controller.reset()
+        params = chair_params(robot, sim.chair, disturbances)
+        state = initial_state(start)
+        key = jax.random.PRNGKey(seed)
+        win = window_size_cells(sim.local_window_m, float(world.resolution))
+
+        # Per-step logs.
+        log: dict[str, list] = {k: [] for k in (
+            "t", "pose_true", "pose_est", "command", "vel_true", "vel_meas", "status", "goal_index",
+            "solve_ms", "clearance", "prediction", "via", "reference", "people")}
+        scans_t, scans_r, scans_p = [], [], []
+        plans: list[PlanSnapshot] = []
+        events: list[tuple[float, str]] = []
+
+        goal_index = 0
+        path = None
+        path_poses = None
+        last_plan_t = -np.inf
+        need_plan = True
+        no_path_since = None
+        no_path_msg = ""
+        recoveries = 0
+        hold_since = None
+        replans = 0
+        outcome = None
+        message = ""
+        vel_true = np.zeros(2)
+        vel_meas = np.zeros(2)
+        pose_est = start.copy()
+        progress_ref = (0.0, start.copy())
+        min_clear = np.inf
+        target = goals[0]
+        step = 0
+        t = 0.0
+        command = np.zeros(2)
+        status = "ok"
+        out = None
+
+        while True:
+            t = step * dt
+            pose_true = np.asarray(state.pose, dtype=float)
+            collides, clearance = checker.check(pose_true)
+            min_clear = min(min_clear, clearance)
+            people_xy = crowd.positions(t) if crowd is not None else None
+            if collides:
+                outcome, message = OUTCOME_COLLISION, (
+                    f"footprint touched an occupied cell at ({pose_true[0]:.2f}, {pose_true[1]:.2f})"
+                )
+            if outcome is None and crowd is not None and len(people_xy):
+                d = disc_clearance(pose_true, self.rect, people_xy, crowd.radii)
+                if np.any(d <= 0.0):
+                    if abs(vel_true[0]) > sim.person_contact_speed or abs(vel_true[1]) > 0.05:
+                        outcome, message = OUTCOME_COLLISION, "hit a person"
+                    else:
+                        events.append((t, "a person walked into the stopped chair"))
+                min_clear = min(min_clear, max(float(np.min(d)), 0.0))
+
+            # Goal test on the true pose.
+            if outcome is None and at_goal(pose_true, vel_true, target, tol):
+                hold_since = t if hold_since is None else hold_since
+                if t - hold_since >= tol.hold_s - 1e-9:
+                    events.append((t, f"goal {goal_index} reached"))
+                    goal_index += 1
+                    hold_since = None
+                    if goal_index >= len(goals):
+                        outcome = OUTCOME_REACHED
+                    else:
+                        target = goals[goal_index]
+                        self.controller.reset()
+                        need_plan = True
+                        path = None
+                        progress_ref = (t, pose_true.copy())
+            else:
+                hold_since = None
+            if outcome is None and t >= time_limit - 1e-9:
+                outcome, message = OUTCOME_TIMEOUT, f"time limit {time_limit:g} s reached"
+
+            if outcome is not None:
+                self._log_step(log, t, pose_true, pose_est, np.zeros(2), vel_true, vel_meas,
+                               status, goal_index, 0.0, clearance, None, people_xy)
+                break
+
+            # 1-2. scan and map.
+            key, k_scan, k_chair = jax.random.split(key, 3)
+            if step % sim.scan_every == 0:
+                sensor_true = self.scanner.sensor_pose(pose_true)
+                ranges = self.scanner.scan(k_scan, sensor_true)
+                if crowd is not None and len(people_xy):
+                    ranges = crowd.occlude_scan(ranges, self.scanner.angles, sensor_true, people_xy,
+                                                sim.lidar.range_max)
+                if keep_scans:
+                    scans_t.append(t)
+                    scans_r.append(ranges.astype(np.float32))
+                    scans_p.append(sensor_true)
+                self.known.update(ranges, self.scanner.sensor_pose(pose_est))
+
+            known = self.known.grid
+            sdf, sdf_values, sdf_window = local_sdf(known, pose_est[:2], win)
+
+            # 3. replan when due, blocked, requested or after a new goal.
+            due = t - last_plan_t >= sim.replan_period_s - 1e-9
+            blocked = False
+            if path_poses is not None and sim.replan_on_blocked:
+                blocked = self._blocked(path_poses, pose_est, sdf_values, sdf_window)
+            requested = bool(out is not None and out.request_replan)
+            if need_plan or due or blocked or requested:
+                new_path, why = self._plan(known, pose_est, target)
+                last_plan_t = t
+                replans += 1
+                need_plan = False
+                if blocked:
+                    events.append((t, "replan: path blocked by a new obstacle"))
+                if new_path is None:
+                    path = None
+                    path_poses = None
+                    no_path_msg = why
+                    no_path_since = t if no_path_since is None else no_path_since
+                else:
+                    path = new_path
+                    path_poses = np.asarray(new_path.poses, dtype=float)
+                    no_path_since = None
+                    plans.append(PlanSnapshot(t, path_poses.copy(), goal_index))
+                    if getattr(new_path, "goal_moved", False):
+                        events.append((t, f"goal {goal_index} inside an obstacle: planner moved it"))
+            if path is None and no_path_since is not None and t - no_path_since >= sim.no_path_timeout_s:
+                outcome, message = OUTCOME_SAFE_STOP, f"no path to goal {goal_index}: {no_path_msg}"
+                self._log_step(log, t, pose_true, pose_est, np.zeros(2), vel_true, vel_meas,
+                               "safe_stop", goal_index, 0.0, clearance, None, people_xy)
+                break
+
+            # 4. controller.
+            goal_for_controller = target
+            if path is not None and getattr(path, "goal_moved", False):
+                goal_for_controller = path_poses[-1]
+            if path is None:
+                out = ControlOutput(command=np.zeros(2), status="no_path", message=no_path_msg)
+                # Brake to zero: the chair waits for the map to change or the timeout.
+            else:
+                obstacle_centres = obstacle_radii = None
+                if crowd is not None:
+                    obstacle_centres, obstacle_radii = crowd.tracked_predictions(
+                        t, self.controller_horizon())
+                inp = ControlInput(
+                    pose=pose_est.copy(),
+                    velocity=vel_meas.copy(),
+                    path=path_poses,
+                    goal=np.asarray(goal_for_controller, dtype=float),
+                    sdf=sdf,
+                    time=t,
+                    obstacle_centres=obstacle_centres,
+                    obstacle_radii=obstacle_radii,
+                )
+                t0 = time.perf_counter()
+                out = self.controller.compute(inp)
+                if not out.solve_ms:
+                    out.solve_ms = 1e3 * (time.perf_counter() - t0)
+            command = np.asarray(out.command, dtype=float).reshape(2)
+            if not np.all(np.isfinite(command)):
+                command = np.zeros(2)
+            status = out.status
+            if status == STATUS_STOPPED:
+                if recoveries < sim.recovery_attempts:
+                    recoveries += 1
+                    events.append((t, f"controller safe stop ({out.message}); goal re-sent"))
+                    self.controller.reset()
+                    need_plan = True
+                else:
+                    outcome = OUTCOME_SAFE_STOP
+                    message = out.message or "controller stopped and could not recover"
+            elif status == STATUS_ARRIVED:
+                command = np.zeros(2)
+
+            # Stall watchdog (no controller verdict but no motion either).
+            t_ref, p_ref = progress_ref
+            moved = float(np.hypot(*(pose_true[:2] - p_ref[:2]))) + 0.5 * abs(
+                float(np.angle(np.exp(1j * (pose_true[2] - p_ref[2]))))
+            )
+            if moved >= sim.stall_distance_m:
+                progress_ref = (t, pose_true.copy())
+            elif outcome is None and t - t_ref >= sim.stall_timeout_s:
+                outcome = OUTCOME_SAFE_STOP
+                message = f"no progress for {sim.stall_timeout_s:g} s (last status {status})"
+
+            self._log_step(log, t, pose_true, pose_est, command, vel_true, vel_meas, status,
+                           goal_index, out.solve_ms if path is not None else np.nan, clearance, out,
+                           people_xy)
+            if outcome is not None:
+                break
+
+            # 5. the chair moves.
+            state, info = self.chair_step(params, state, command.astype(np.float32), k_chair)
+            vel_true = np.asarray(info.velocity_true, dtype=float)
+            vel_meas = np.asarray(info.velocity_measured, dtype=float)
+            pose_est = np.asarray(info.pose_estimate, dtype=float)
+            step += 1
+
+        wall = time.perf_counter() - wall0
+        record = self._make_record(
+            name, seed, start, goals, log, scans_t, scans_r, scans_p, plans, events, grid,
+            crowd)
+        pos_err, head_err = goal_errors(record.pose_true[-1], goals[min(goal_index, len(goals) - 1)])
+        record.summary = EpisodeSummary(
+            name=name,
+            seed=int(seed),
+            controller=self.controller_name,
+            outcome=outcome,
+            sim_time_s=float(t),
+            wall_time_s=float(wall),
+            path_length_m=path_length(record.pose_true),
+            min_clearance_m=float(min_clear),
+            final_pose=[float(v) for v in record.pose_true[-1]],
+            goal_position_error_m=pos_err,
+            goal_heading_error_rad=head_err,
+            control_steps=int(step),
+            solve_ms=solve_stats(record.solve_ms),
+            message=message,
+            map=map_path,
+            goals_reached=int(goal_index),
+            goals_total=int(len(goals)),
+            realtime_factor=float(t / wall) if wall > 0 else float("nan"),
+            replans=int(replans),
+            rms_jerk=rms_jerk(record.velocity_true[:, 0], dt),
+        )
+        return record
+
+    def controller_horizon(self) -> int:
+        cfg = getattr(self.controller, "cfg", None)
+        return int(getattr(cfg, "horizon", getattr(self.controller, "horizon", 30)))
+
+    def _blocked(self, path_poses, pose, sdf_values, sdf_window) -> bool:
+        """A newly seen obstacle within the inscribed radius of the path ahead of the chair."""
+        d = np.hypot(path_poses[:, 0] - pose[0], path_poses[:, 1] - pose[1])
+        i0 = int(np.argmin(d))
+        ahead = path_poses[i0:]
+        seg = np.hypot(*np.diff(ahead[:, :2], axis=0).T)
+        along = np.concatenate([[0.0], np.cumsum(seg)])
+        ahead = ahead[along <= self.sim.blocked_check_distance_m]
+        if ahead.shape[0] == 0:
+            return False
+        clear = sdf_lookup(sdf_values, sdf_window, ahead[:, :2])
+        return bool(np.any(clear < self.inscribed - 0.5 * sdf_window.resolution))
+
+    @staticmethod
+    def _log_step(log, t, pose_true, pose_est, command, vel_true, vel_meas, status, goal_index,
+                  solve_ms, clearance, out, people_xy):
+        log["t"].append(t)
+        log["pose_true"].append(np.asarray(pose_true, float))
+        log["pose_est"].append(np.asarray(pose_est, float))
+        log["command"].append(np.asarray(command, float))
+        log["vel_true"].append(np.asarray(vel_true, float))
+        log["vel_meas"].append(np.asarray(vel_meas, float))
+        log["status"].append(str(status))
+        log["goal_index"].append(int(goal_index))
+        log["solve_ms"].append(float(solve_ms))
+        log["clearance"].append(float(clearance))
+        log["prediction"].append(None if out is None or out.prediction is None else np.asarray(out.prediction))
+        log["via"].append(None if out is None or out.via_points is None else np.asarray(out.via_points))
+        log["reference"].append(None if out is None or out.reference is None else np.asarray(out.reference))
+        log["people"].append(people_xy)
+
+    def _make_record(self, name, seed, start, goals, log, scans_t, scans_r, scans_p, plans, events,
+                     grid, crowd) -> EpisodeRecord:
+        cfg = self.sim.lidar
+        scans = None
+        if scans_t:
+            scans = ScanRecord(
+                t=np.asarray(scans_t),
+                ranges=np.stack(scans_r),
+                mount_pose=np.stack(scans_p),
+                angle_min=math.radians(cfg.angle_min_deg),
+                angle_increment=cfg.angle_increment,
+                range_min=cfg.range_min,
+                range_max=cfg.range_max,
+            )
+        known = self.known.grid
+        h, w = grid.shape
+        known = OccupancyGrid(known.data[:h, :w], known.resolution, known.origin)
+        people_xy = people_radius = None
+        if crowd is not None:
+            people_xy = np.stack([np.asarray(p) for p in log["people"]])
+            people_radius = np.asarray(crowd.radii, float)
+        return EpisodeRecord(
+            name=name,
+            seed=int(seed),
+            controller=self.controller_name,
+            dt=self.sim.dt,
+            goals=goals,
+            start=start,
+            t=np.asarray(log["t"]),
+            pose_true=np.stack(log["pose_true"]),
+            pose_est=np.stack(log["pose_est"]),
+            command=np.stack(log["command"]),
+            velocity_true=np.stack(log["vel_true"]),
+            velocity_measured=np.stack(log["vel_meas"]),
+            status=log["status"],
+            goal_index=np.asarray(log["goal_index"]),
+            solve_ms=np.asarray(log["solve_ms"]),
+            clearance=np.asarray(log["clearance"]),
+            prediction=log["prediction"],
+            via_points=log["via"],
+            reference=log["reference"],
+            plans=plans,
+            scans=scans,
+            footprint=np.asarray(footprint_corners(replace(self.robot, footprint_padding=0.0))),
+            true_map=grid,
+            known_map=known,
+            people_xy=people_xy,
+            people_radius=people_radius,
+            events=events,
+        )
+
+
+def run_episode(
+    grid: OccupancyGrid,
+    start,
+    goals,
+    *,
+    robot: WheelchairParams,
+    sim: SimConfig,
+    planner_cfg: Any,
+    controller_cfg: Any = None,
+    controller: LocalController | None = None,
+    **kwargs,
+) -> EpisodeSummary:
+    """One episode from scratch (build a :class:`Navigator` and run); see ``Navigator.run``."""
+    nav = Navigator(robot, sim, planner_cfg, controller_cfg, controller)
+    return nav.run(grid, start, goals, **kwargs).summary
+
+
+def safe_run(nav: Navigator, load_grid, name: str, seed: int, map_path: str, **kwargs) -> EpisodeRecord | EpisodeSummary:
+    """Run an episode; a user mistake (JaxwheelError) becomes an ``error`` summary."""
+    try:
+        grid = load_grid()
+        return nav.run(grid, name=name, seed=seed, map_path=map_path, **kwargs)
+    except JaxwheelError as exc:
+        return EpisodeSummary(name=name, seed=int(seed), controller=nav.controller_name,
+                              outcome=OUTCOME_ERROR, message=str(exc), map=map_path)

@@ -1,0 +1,48 @@
+"""Goal tests and episode metrics (numpy; evaluated on the *true* pose)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from jaxwheel.sim.config import GoalToleranceConfig
+
+
+def wrap(angle):
+    """Wrap to (-pi, pi]."""
+    a = np.mod(np.asarray(angle, dtype=float) + np.pi, 2 * np.pi) - np.pi
+    return np.where(a == -np.pi, np.pi, a)
+
+
+def goal_errors(pose, goal) -> tuple[float, float]:
+    """(position error [m], absolute heading error [rad]) of a pose w.r.t. a goal pose."""
+    pose = np.asarray(pose, dtype=float)
+    goal = np.asarray(goal, dtype=float)
+    return float(np.hypot(*(pose[:2] - goal[:2]))), float(abs(wrap(pose[2] - goal[2])))
+
+
+def at_goal(pose, velocity, goal, tol: GoalToleranceConfig) -> bool:
+    """Within position and heading tolerance (heading ignored if ``tol.heading_rad`` is None)."""
+    pos_err, head_err = goal_errors(pose, goal)
+    if not pos_err <= tol.position_m:
+        return False
+    if tol.heading_rad is not None and not head_err <= tol.heading_rad:
+        return False
+    return bool(abs(float(velocity[0])) < tol.speed_mps)
+
+
+def path_length(poses) -> float:
+    xy = np.asarray(poses, dtype=float)[:, :2]
+    if xy.shape[0] < 2:
+        return 0.0
+    return float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
+
+
+def rms_jerk(v: np.ndarray, dt: float) -> float:
+    """RMS of the third difference of forward speed: a comfort measure (m/s^3)."""
+    v = np.asarray(v, dtype=float)
+    if v.shape[0] < 3:
+        return float("nan")
+    jerk = np.diff(v, n=2) / (dt * dt)
+    return float(math.sqrt(np.mean(jerk * jerk)))

@@ -1,0 +1,166 @@
+"""What one closed-loop episode leaves behind: the per-step record and the summary.
+
+:class:`EpisodeRecord` holds plain numpy arrays (one row per control step, SI units, map frame) and
+is what the figure, CSV and rosbag writers read (``jaxwheel.viz``, ``jaxwheel.io``).
+:class:`EpisodeSummary` is the small JSON-able result (``summary.json``, one row of ``results.json``).
+
+Step ``k`` of the record is the state *at* time ``t[k]`` (before the command ``command[k]`` is
+applied for one control period); the last row is the final state with a zero command.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from jaxwheel.maps.grid import OccupancyGrid
+
+# Episode outcomes.
+OUTCOME_REACHED = "reached"
+OUTCOME_SAFE_STOP = "safe_stop"
+OUTCOME_COLLISION = "collision"
+OUTCOME_TIMEOUT = "timeout"
+OUTCOME_ERROR = "error"
+OUTCOMES = (OUTCOME_REACHED, OUTCOME_SAFE_STOP, OUTCOME_COLLISION, OUTCOME_TIMEOUT, OUTCOME_ERROR)
+
+
+@dataclass
+class PlanSnapshot:
+    """A global path as planned at time ``t`` (for /plan and the trajectory figure)."""
+
+    t: float
+    poses: np.ndarray  # (M, 3)
+    goal_index: int = 0
+
+
+@dataclass
+class ScanRecord:
+    """LiDAR scans as published: ``ranges[k]`` taken at ``t[k]`` from ``mount_pose[k]``.
+
+    Beam ``j`` points at ``angle_min + j * angle_increment`` in the sensor frame; ``inf`` = no
+    return within ``range_max`` (ROS LaserScan convention).
+    """
+
+    t: np.ndarray  # (S,)
+    ranges: np.ndarray  # (S, B) float32 metres
+    mount_pose: np.ndarray  # (S, 3) sensor pose in the map frame (true pose)
+    angle_min: float
+    angle_increment: float
+    range_min: float
+    range_max: float
+
+
+@dataclass
+class EpisodeRecord:
+    """Per-step arrays of one episode (``T`` control steps incl. the final state)."""
+
+    name: str
+    seed: int
+    controller: str
+    dt: float  # control period [s]
+    goals: np.ndarray  # (G, 3) the goal sequence
+    start: np.ndarray  # (3,)
+    t: np.ndarray  # (T,) sim time [s]
+    pose_true: np.ndarray  # (T, 3) ground-truth base_link pose
+    pose_est: np.ndarray  # (T, 3) odometry estimate (what the controller sees)
+    command: np.ndarray  # (T, 2) v, w sent (cmd_vel)
+    velocity_true: np.ndarray  # (T, 2) actual v, w after lag/limits/disturbance
+    velocity_measured: np.ndarray  # (T, 2) v, w from odometry (noisy)
+    status: list[str]  # (T,) controller status per step
+    goal_index: np.ndarray  # (T,) int, index into ``goals`` being pursued
+    solve_ms: np.ndarray  # (T,) controller compute time [ms]
+    clearance: np.ndarray  # (T,) footprint-to-obstacle distance in the true map [m]
+    # Optional per-step controller outputs (None where the controller returned none).
+    prediction: list[np.ndarray | None] = field(default_factory=list)  # (N+1, 3)
+    via_points: list[np.ndarray | None] = field(default_factory=list)  # (n_via, 3)
+    reference: list[np.ndarray | None] = field(default_factory=list)  # (N+1, 3)
+    plans: list[PlanSnapshot] = field(default_factory=list)
+    scans: ScanRecord | None = None
+    # Geometry for figures.
+    footprint: np.ndarray | None = None  # (4, 2) rectangle corners in base_link [m], CCW
+    true_map: OccupancyGrid | None = None
+    known_map: OccupancyGrid | None = None  # the mapper's final map (== true map if map_known)
+    # Moving people (empty when none): positions (T, P, 2), radii (P,).
+    people_xy: np.ndarray | None = None
+    people_radius: np.ndarray | None = None
+    events: list[tuple[float, str]] = field(default_factory=list)  # (t, text) e.g. replans
+    summary: EpisodeSummary | None = None
+
+    @property
+    def steps(self) -> int:
+        return int(self.t.shape[0])
+
+    def latest_plan(self) -> np.ndarray | None:
+        return self.plans[-1].poses if self.plans else None
+
+
+def _clean(value: Any) -> Any:
+    """JSON-safe: numpy -> Python, non-finite floats -> None."""
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _clean(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+@dataclass
+class EpisodeSummary:
+    """The JSON-able result of one episode (``summary.json``)."""
+
+    name: str
+    seed: int
+    controller: str
+    outcome: str  # one of OUTCOMES
+    sim_time_s: float = 0.0
+    wall_time_s: float = 0.0
+    path_length_m: float = 0.0
+    min_clearance_m: float = float("nan")
+    final_pose: list[float] = field(default_factory=lambda: [float("nan")] * 3)
+    goal_position_error_m: float = float("nan")
+    goal_heading_error_rad: float = float("nan")
+    control_steps: int = 0
+    solve_ms: dict[str, float] = field(
+        default_factory=lambda: {"median": float("nan"), "p99": float("nan"), "max": float("nan")}
+    )
+    message: str = ""
+    map: str = ""
+    goals_reached: int = 0
+    goals_total: int = 1
+    realtime_factor: float = float("nan")  # sim_time / wall_time
+    replans: int = 0
+    rms_jerk: float = float("nan")  # comfort: RMS of d(accel)/dt of the true forward velocity
+
+    def to_dict(self) -> dict[str, Any]:
+        return _clean(asdict(self))
+
+    @property
+    def reached(self) -> bool:
+        return self.outcome == OUTCOME_REACHED
+
+
+def solve_stats(solve_ms: np.ndarray) -> dict[str, float]:
+    x = np.asarray(solve_ms, dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return {"median": float("nan"), "p99": float("nan"), "max": float("nan")}
+    return {
+        "median": float(np.median(x)),
+        "p99": float(np.percentile(x, 99)),
+        "max": float(np.max(x)),
+    }
+
+
+def error_summary(name: str, seed: int, controller: str, message: str, map_path: str = "") -> EpisodeSummary:
+    """The summary of an episode that could not run (bad input)."""
+    return EpisodeSummary(
+        name=name, seed=seed, controller=controller, outcome=OUTCOME_ERROR, message=message, map=map_path
+    )

@@ -1,0 +1,123 @@
+"""Processes for the bridge tests: the chair simulator (and the bridge) as real subprocesses.
+
+Every process started here is killed in teardown, whatever the test did.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+class Proc:
+    """A subprocess with its stdout lines collected on a thread (JSON lines parsed)."""
+
+    def __init__(self, args: list[str], env: dict | None = None, stdin=True) -> None:
+        self.args = args
+        self.p = subprocess.Popen(
+            args, cwd=REPO, stdin=subprocess.PIPE if stdin else subprocess.DEVNULL,
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=1,
+            env={**os.environ, **(env or {})}, start_new_session=True)
+        self.lines: queue.Queue[str] = queue.Queue()
+        self.stderr: list[str] = []
+        threading.Thread(target=self._pump, daemon=True).start()
+        threading.Thread(target=self._pump_err, daemon=True).start()
+
+    def _pump(self) -> None:
+        for line in self.p.stdout:
+            self.lines.put(line.rstrip("\n"))
+
+    def _pump_err(self) -> None:
+        for line in self.p.stderr:
+            self.stderr.append(line.rstrip("\n"))
+
+    def readline(self, timeout: float = 60.0) -> str:
+        try:
+            return self.lines.get(timeout=timeout)
+        except queue.Empty:
+            raise AssertionError(f"no output from {self.args[:3]} within {timeout} s; stderr:\n"
+                                 + "\n".join(self.stderr[-30:])) from None
+
+    def read_json(self, event: str | None = None, timeout: float = 30.0) -> dict:
+        deadline = time.monotonic() + timeout
+        while True:
+            line = self.readline(max(0.1, deadline - time.monotonic()))
+            try:
+                obj = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if event is None or obj.get("event") == event:
+                return obj
+
+    def send(self, line: str) -> None:
+        self.p.stdin.write(line + "\n")
+        self.p.stdin.flush()
+
+    def kill(self) -> None:
+        if self.p.poll() is None:
+            try:
+                os.killpg(self.p.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        self.p.wait(timeout=10)
+
+
+class ChairSim(Proc):
+    def __init__(self, overrides: list[str]) -> None:
+        super().__init__([sys.executable, "-m", "jaxwheel.bridge.chair_sim",
+                          "--config", str(REPO / "configs/bridge/chair_sim.yaml"), *overrides],
+                         env={"JAX_PLATFORMS": "cpu"})
+        self.pty = self.readline(timeout=90)
+        self.ready = self.read_json("ready", timeout=30)
+        self.scan_port = self.ready["scan_port"]
+
+    def status(self) -> dict:
+        self.send("status")
+        return self.read_json("status")
+
+
+@pytest.fixture
+def start_sim():
+    started: list[Proc] = []
+
+    def start(*overrides: str) -> ChairSim:
+        sim = ChairSim(list(overrides))
+        started.append(sim)
+        return sim
+
+    yield start
+    for p in started:
+        p.kill()
+
+
+@pytest.fixture
+def start_proc():
+    started: list[Proc] = []
+
+    def start(args: list[str], **kw) -> Proc:
+        p = Proc(args, **kw)
+        started.append(p)
+        return p
+
+    yield start
+    for p in started:
+        p.kill()
+
+
+@pytest.fixture(scope="module")
+def link_sim():
+    """One simulator for a test module (the link tests share it)."""
+    sim = ChairSim(["command_timeout_s=0.3", "lidar.n_beams=90"])
+    yield sim
+    sim.kill()

@@ -1,0 +1,48 @@
+"""Hydra plumbing: every schema registers, YAML defaults validate, bad values name their field."""
+
+import subprocess
+import sys
+
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from jaxwheel.config import CONFIG_DIR, register_configs, schemas, to_object
+from jaxwheel.errors import ConfigError
+
+
+def test_every_group_has_a_schema_and_registers():
+    register_configs()
+    groups = schemas()
+    assert {"robot", "map", "planner", "controller", "sim"} <= set(groups)
+
+
+@pytest.mark.parametrize("group", ["robot", "planner", "controller", "sim"])
+def test_composed_defaults_validate(group):
+    register_configs()
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        cfg = compose(config_name="config")
+    obj = to_object(cfg[group], group)
+    assert isinstance(obj, schemas()[group])
+
+
+def test_bad_robot_value_names_the_field():
+    node = OmegaConf.create({"v_min": 0.5, "v_max": 0.4})
+    with pytest.raises(ConfigError, match="v_min"):
+        to_object(node, "robot")
+
+
+def test_wrong_type_is_a_config_error():
+    node = OmegaConf.create({"v_max": "fast"})
+    with pytest.raises(ConfigError, match="v_max"):
+        to_object(node, "robot")
+
+
+def test_cli_bad_override_exits_nonzero_with_one_line(repo_dir):
+    proc = subprocess.run(
+        [sys.executable, str(repo_dir / "experiments" / "bench.py"), "sections=[nonexistent]"],
+        capture_output=True, text=True, timeout=120, cwd=repo_dir,
+    )
+    assert proc.returncode != 0
+    assert "nonexistent" in proc.stderr
+    assert "Traceback" not in proc.stderr
