@@ -22,9 +22,8 @@ from jaxwheel.config import register_configs, run_app  # noqa: E402
 register_configs()
 
 
-@hydra.main(version_base="1.3", config_path="../configs", config_name="evaluate")
-@run_app
-def main(cfg: DictConfig) -> dict:
+def run(cfg: DictConfig, out_dir: str | None = None) -> dict:
+    """The app without Hydra's decorator (tests call it with a composed config)."""
     from jaxwheel.sim.app import build_navigator, evaluate_suite, format_table, write_json
 
     nav = build_navigator(cfg)
@@ -33,12 +32,18 @@ def main(cfg: DictConfig) -> dict:
         progress=bool(cfg.progress), limit=cfg.limit,
     )
     summaries = results.pop("_summaries")
-    out_dir = HydraConfig.get().runtime.output_dir
+    out_dir = out_dir or HydraConfig.get().runtime.output_dir
     path = os.path.join(out_dir, "results.json")
     write_json(path, results)
     print(format_table(summaries))
     print(f"results: {path}", flush=True)
-    return results["aggregate"]
+    return results
+
+
+@hydra.main(version_base="1.3", config_path="../configs", config_name="evaluate")
+@run_app
+def main(cfg: DictConfig) -> dict:
+    return run(cfg)["aggregate"]
 
 
 if __name__ == "__main__":

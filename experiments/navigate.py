@@ -22,13 +22,13 @@ from jaxwheel.config import register_configs, run_app  # noqa: E402
 register_configs()
 
 
-@hydra.main(version_base="1.3", config_path="../configs", config_name="navigate")
-@run_app
-def main(cfg: DictConfig) -> dict:
+def run(cfg: DictConfig, out_dir: str | None = None) -> dict:
+    """The app without Hydra's decorator (tests call it with a composed config)."""
     from jaxwheel.sim.app import (
         build_navigator,
         episode_from_config,
         load_world,
+        resolve_config_path,
         result_line,
         tolerance_for,
         write_episode_outputs,
@@ -39,12 +39,18 @@ def main(cfg: DictConfig) -> dict:
     nav = build_navigator(cfg)
     record = nav.run(
         grid, spec.start, spec.goals, name=spec.name, seed=int(cfg.seed),
-        map_path=str(spec.map_path), goal_tolerance=tolerance_for(nav.sim, {}),
+        map_path=resolve_config_path(str(spec.map_path)), goal_tolerance=tolerance_for(nav.sim, {}),
     )
-    out_dir = HydraConfig.get().runtime.output_dir
+    out_dir = out_dir or HydraConfig.get().runtime.output_dir
     write_episode_outputs(record, out_dir, cfg)
     print(result_line(record.summary, out_dir), flush=True)
     return record.summary.to_dict()
+
+
+@hydra.main(version_base="1.3", config_path="../configs", config_name="navigate")
+@run_app
+def main(cfg: DictConfig) -> dict:
+    return run(cfg)
 
 
 if __name__ == "__main__":

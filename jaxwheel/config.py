@@ -2,7 +2,9 @@
 
 Each module owns the dataclass schema of its config group and exposes it in a module-level
 ``CONFIG_SCHEMAS = {group: DataclassType}``. :func:`register_configs` stores each as
-``<group>/base_<group>`` in Hydra's ConfigStore, so a YAML file in ``configs/<group>/`` starts with
+``<group>/base_<group>`` in Hydra's ConfigStore. A group whose options need different schemas
+(controllers: the MPC and each baseline) uses keys ``"<group>/<option>"``, stored as
+``<group>/base_<option>``. A YAML file in ``configs/<group>/`` starts with
 
     defaults:
       - base_<group>
@@ -35,6 +37,7 @@ SCHEMA_MODULES = (
     "jaxwheel.control.config",
     "jaxwheel.sim.config",
 )
+OPTIONAL_SCHEMA_MODULES = ("jaxwheel.control.baselines.config",)
 
 CONFIG_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "configs")
 
@@ -44,6 +47,14 @@ def schemas() -> dict[str, type]:
     out: dict[str, type] = {}
     for name in SCHEMA_MODULES:
         out.update(importlib.import_module(name).CONFIG_SCHEMAS)
+    for name in OPTIONAL_SCHEMA_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name is not None and name.startswith(exc.name):
+                continue  # the optional package is not installed
+            raise
+        out.update(module.CONFIG_SCHEMAS)
     return out
 
 
@@ -52,12 +63,18 @@ def register_configs() -> None:
     from hydra.core.config_store import ConfigStore
 
     cs = ConfigStore.instance()
-    for group, schema in schemas().items():
-        cs.store(group=group, name=f"base_{group}", node=schema)
+    for key, schema in schemas().items():
+        group, _, option = key.partition("/")
+        cs.store(group=group, name=f"base_{option or group}", node=schema)
 
 
 def to_object(node: Any, group: str) -> Any:
-    """Validate a config node against its group's schema and return the dataclass instance."""
+    """Validate a config node against a schema and return the dataclass instance.
+
+    ``group`` is a key of :func:`schemas`: a group name, or ``"<group>/<option>"``.
+    """
+    if group not in schemas():
+        raise ConfigError(f"{group}: no such config schema; known: {sorted(schemas())}")
     schema = schemas()[group]
     try:
         if isinstance(node, schema):

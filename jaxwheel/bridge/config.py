@@ -155,9 +155,7 @@ class BridgeConfig:
     goal: list[float] = field(default_factory=list)  # [x, y, theta] in the odom frame
     goal_host: str = "127.0.0.1"
     goal_port: int = 0  # UDP port for JSON goals; 0 = none
-    goal_position_tolerance: float = 0.10  # m: arrived -> zero velocity
-    goal_heading_tolerance: float = 0.15  # rad
-    path_points: int = 64  # the path handed to the controller is resampled to this many poses
+    planner_yaml: str = ""  # configs/planner/*.yaml for A* + inflation; "" = schema defaults
     watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
     map: BridgeMapConfig = field(default_factory=BridgeMapConfig)
     bag_path: str = ""  # rosbag2 (MCAP) directory; "" = no bag
@@ -167,15 +165,14 @@ class BridgeConfig:
     debug_controller_delay_s: float = 0.0  # artificial extra latency per step (overrun test)
     status_interval_s: float = 0.0  # > 0: print a JSON status line on stdout this often
     switch_interval_s: float = 0.0005  # sys.setswitchinterval: the control thread waits less
-    seed: int = 0
+    startup_timeout_s: float = 30.0  # give up if the chair has not answered by then
 
     def __post_init__(self) -> None:
         for name in ("control_rate_hz", "serial_timeout_s", "frame_stale_s", "plan_rate_hz",
-                     "goal_position_tolerance", "goal_heading_tolerance", "switch_interval_s"):
+                     "switch_interval_s", "startup_timeout_s"):
             _positive(name, getattr(self, name))
         require(10 <= self.stream_interval_ms <= 65535, "stream_interval_ms",
                 f"must be 10..65535 (protocol), got {self.stream_interval_ms}")
-        require(self.path_points >= 2, "path_points", f"must be >= 2, got {self.path_points}")
         _non_negative("max_run_s", self.max_run_s)
         _non_negative("debug_controller_delay_s", self.debug_controller_delay_s)
         _non_negative("status_interval_s", self.status_interval_s)
@@ -190,6 +187,12 @@ class BridgeConfig:
     def period_s(self) -> float:
         return 1.0 / self.control_rate_hz
 
+    @property
+    def map_shape(self) -> tuple[int, int]:
+        """(rows, cols) of the bridge's map = the exported controller's SDF shape."""
+        m = self.map
+        return (int(round(m.height_m / m.resolution)), int(round(m.width_m / m.resolution)))
+
 
 @dataclass
 class ExportConfig:
@@ -197,16 +200,16 @@ class ExportConfig:
 
     out_dir: str = "deploy_artifact"
     controller_yaml: str = ""  # configs/controller/*.yaml; "" = the schema defaults
+    controller_overrides: list[str] = field(default_factory=list)  # dotlist, e.g. ["n_samples=64"]
     robot_yaml: str = ""  # configs/robot/*.yaml; "" = the schema defaults
     control_rate_hz: float = 20.0  # the bridge's period enters the controller's braking law
     sdf_shape: list[int] = field(default_factory=lambda: [240, 240])  # = bridge map cells (rows, cols)
-    path_points: int = 64  # static length of the path input
     platforms: list[str] = field(default_factory=lambda: ["cpu"])
+    warm_cache: bool = True  # compile once into the artifact's XLA cache (fast bridge start-up)
 
     def __post_init__(self) -> None:
         require(len(self.sdf_shape) == 2 and all(int(s) >= 2 for s in self.sdf_shape), "sdf_shape",
                 f"must be [rows, cols] with each >= 2, got {list(self.sdf_shape)}")
-        require(self.path_points >= 2, "path_points", f"must be >= 2, got {self.path_points}")
         _positive("control_rate_hz", self.control_rate_hz)
         require(len(self.platforms) >= 1, "platforms", "must name at least one platform")
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from functools import partial
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -33,6 +34,7 @@ import numpy as np
 
 from jaxwheel.control.config import ControllerConfig
 from jaxwheel.control.cost import (
+    TERM_NAMES,
     CostSettings,
     CostWeights,
     MovingObstacles,
@@ -55,8 +57,8 @@ from jaxwheel.control.interface import (
 from jaxwheel.control.mpc import (
     STATUS_CODES,
     MPCSettings,
+    _solve,
     init_state,
-    solve_mpc,
 )
 from jaxwheel.control.reference import build_reference, wrap
 from jaxwheel.control.safety import brake_command
@@ -161,6 +163,46 @@ def _finite(*arrays) -> bool:
         if not np.all(np.isfinite(a)):
             return False
     return True
+
+
+class _StepResult(NamedTuple):
+    """Host copy of one controller step (few arrays: one device-to-host transfer each)."""
+
+    command: np.ndarray
+    states: np.ndarray
+    terms: np.ndarray  # in TERM_NAMES order
+    scalars: np.ndarray  # status, clearance, clearance now, cost
+    fallback_commands: np.ndarray  # (3, 2) first commands of brake, rotate left, rotate right
+    fallback_safe: np.ndarray  # (3,) bool
+    via: np.ndarray
+
+
+@partial(jax.jit, static_argnames=("settings", "taus", "method"))
+def _controller_step(
+    x0, u_prev, reference, field, lo, hi, moving, weights, mpc_state, key, cycle, *,
+    settings, taus, method,
+):
+    """Via points + :func:`solve_mpc`'s solve in one jit call (one dispatch per cycle)."""
+    via, via_mask = via_points(x0, reference[-1], taus, method)
+    problem = MPCProblem(
+        x0=x0, u_prev=u_prev, reference=reference, via_poses=via, via_mask=via_mask,
+        field=field, state_lo=lo, state_hi=hi, moving=moving, weights=weights,
+    )
+    result, new_state = _solve(problem, mpc_state, jax.random.fold_in(key, cycle), settings)
+    scalars = jnp.stack([
+        result.status.astype(result.cost.dtype), result.clearance, result.clearance_now,
+        result.cost,
+    ])
+    out = (
+        result.command,
+        result.states,
+        jnp.stack([result.terms[k] for k in TERM_NAMES]),
+        scalars,
+        result.fallback_controls[:, 0],
+        result.fallback_safe,
+        via,
+    )
+    return out, new_state
 
 
 class SlerpMPCController:
@@ -341,8 +383,19 @@ class SlerpMPCController:
 
         dist_goal = float(np.hypot(*(goal[:2] - pose[:2])))
         heading_err = abs(float(wrap(goal[2] - pose[2])))
-        if dist_goal <= cfg.goal_tolerance_xy and heading_err <= cfg.goal_tolerance_theta:
-            return self._stop(STATUS_ARRIVED, f"at the goal ({dist_goal:.3f} m, {heading_err:.3f} rad)")
+        last = self.last_command if self.last_command is not None else np.zeros(2)
+        # Arrived when within tolerance and slow enough to stop within the acceleration limits.
+        can_stop = abs(last[0]) <= self.robot.a_max * self.period + 1e-9 and abs(
+            last[1]
+        ) <= self.robot.alpha_max * self.period + 1e-9
+        if (
+            dist_goal <= cfg.goal_tolerance_xy
+            and heading_err <= cfg.goal_tolerance_theta
+            and can_stop
+        ):
+            return self._stop(
+                STATUS_ARRIVED, f"at the goal ({dist_goal:.3f} m, {heading_err:.3f} rad)"
+            )
 
         ref = build_reference(
             inp.path, pose, goal, cfg.horizon, cfg.dt, cfg.nominal_speed, cfg.goal_decel,
@@ -360,16 +413,33 @@ class SlerpMPCController:
         stuck = now - self._best_progress_time >= cfg.stuck_time_s
 
         recovering = self.recovery_left > 0
-        problem, via = self.build_problem(pose, inp.velocity, ref, field, inp, recovering)
-        key = jax.random.fold_in(self.key, self.cycle)
-        result, new_state = solve_mpc(problem, self.mpc_state, key, self.settings)
-        result = jax.device_get(result)
-        status = int(result.status)
+        u_prev = self.last_command if self.last_command is not None else inp.velocity
+        u_prev = np.clip(np.asarray(u_prev, dtype=float).reshape(2), self._lo, self._hi)
+        lo, hi = self._window(pose)
+        f32 = np.float32
+        step_out, new_state = _controller_step(
+            pose.astype(f32),
+            u_prev.astype(f32),
+            ref.poses.astype(f32),
+            field,
+            lo.astype(f32),
+            hi.astype(f32),
+            self._moving(inp, pose),
+            self.relaxed_weights if recovering else self.weights,
+            self.mpc_state,
+            self.key,
+            np.int32(self.cycle),
+            settings=self.settings,
+            taus=tuple(float(t) for t in cfg.via_taus),
+            method=cfg.via_method,
+        )
+        result = _StepResult(*jax.device_get(step_out))
+        status = int(result.scalars[0])
         common = dict(
-            prediction=np.asarray(result.states),
-            via_points=np.asarray(via),
+            prediction=np.asarray(result.states, dtype=float),
+            via_points=np.asarray(result.via, dtype=float),
             reference=ref.poses,
-            cost_terms={k: float(v) for k, v in result.terms.items()},
+            cost_terms=dict(zip(TERM_NAMES, (float(v) for v in result.terms), strict=True)),
         )
         if status == STATUS_CODES["nan"]:
             return self._stop(STATUS_NAN, "the solver returned non-finite numbers", **common)
@@ -393,7 +463,7 @@ class SlerpMPCController:
         reason = (
             f"no progress for {cfg.stuck_time_s:g} s"
             if status == STATUS_CODES["ok"]
-            else f"predicted clearance {float(result.clearance):.3f} m < "
+            else f"predicted clearance {float(result.scalars[1]):.3f} m < "
             f"{cfg.safety_margin:g} m within {cfg.safety_horizon_s:g} s"
         )
         if self._fail(reason):
@@ -409,7 +479,7 @@ class SlerpMPCController:
             towards = float(wrap(ref.poses[-1, 2] - pose[2]))
             order = (1, 2) if towards >= 0 else (2, 1)
             pick = next(i for i in order if result.fallback_safe[i])
-            command = np.asarray(result.fallback_controls[pick, 0], dtype=float)
+            command = np.asarray(result.fallback_commands[pick], dtype=float)
             out_status, message = STATUS_RECOVERING, f"recovering: rotating in place ({reason})"
             common["prediction"] = None
         else:

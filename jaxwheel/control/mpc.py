@@ -143,7 +143,8 @@ def decode(z: jax.Array, u_prev: jax.Array, settings: MPCSettings) -> jax.Array:
     """Unconstrained z (..., N, 2) -> controls that satisfy the bounds (and rate limits)."""
     lo, hi = _bounds(settings, z.dtype)
     if not settings.accel_limited:
-        return 0.5 * (lo + hi) + 0.5 * (hi - lo) * jnp.tanh(z)
+        # The clip only removes float rounding (mid + half * (+-1) can overshoot by 1 ulp).
+        return jnp.clip(0.5 * (lo + hi) + 0.5 * (hi - lo) * jnp.tanh(z), lo, hi)
     step = _step_max(settings, z.dtype)
     return jnp.clip(u_prev + jnp.cumsum(step * jnp.tanh(z), axis=-2), lo, hi)
 

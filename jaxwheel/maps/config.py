@@ -110,7 +110,7 @@ class LidarConfig:
     mount_x: float = 0.6  # m, ahead of the rear axle
     mount_y: float = 0.2  # m, to the left
     mount_yaw: float = 0.0  # rad
-    mount_height: float = 0.95  # m above the floor (for the 3-D point-cloud band)
+    mount_height: float = 0.8  # m above the floor (robot lidar_z; for the 3-D cloud band)
     floor_margin: float = 0.05  # m; points below this height are floor, ignored
     max_obstacle_height: float = 1.0  # m; points above the chair (0.945 m high) are ignored
 

@@ -16,6 +16,8 @@ is averaged in too), ``occ = shade`` if negate else ``1 - shade``, then
 - raw: ``round(255 shade)`` if it is in 0..100, else -1 (negate is ignored, as in Nav2).
 
 The image's top row is the map's largest y, so rows are flipped: row 0 of the grid = smallest y.
+ROS 1's map_server differs only in scale mode (``1 + 98 ratio``, unknown only when alpha is 0)
+and in raw mode (it applies negate); Nav2's rules are the ones implemented here.
 
 Saving writes what Nav2's map saver writes: trinary (default) as an 8-bit PGM P5 (or PNG) with
 254 free (value <= rint(100 free_thresh)), 0 occupied (value >= rint(100 occupied_thresh)) and 205

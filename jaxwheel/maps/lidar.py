@@ -144,7 +144,10 @@ def _lookup(table, rows, cols):
 def _window_hits(occ, p, direction, t_from, window: int):
     """Nearest hit among ``window`` crossings per family starting just before t_from, and the
     distance up to which every entered cell was examined."""
-    fx, fy = _lines_before(p, direction, t_from)
+    # Materialise the start indices: XLA may otherwise recompute them separately for the
+    # crossing distances and for the cells, with different rounding when t_from lies exactly
+    # on a grid line, and pair a distance with the neighbouring crossing's cell.
+    fx, fy = jax.lax.optimization_barrier(_lines_before(p, direction, t_from))
     tt, rows, cols = _beam_crossings(p, direction, fx, fy, window)
     hit = _lookup(occ, rows, cols)
     t_h = jnp.min(jnp.where(hit, tt, jnp.inf), axis=1)
@@ -170,11 +173,12 @@ def _first_hit(occ, p, direction, block: int, n_tiles: int, t_limit):
     """Distance (cells) to the first occupied cell entered by each ray; inf if none by t_limit.
 
     Level 1: the crossings of each ray with a coarse grid of block x block tiles ("does the
-    tile hold an obstacle?") give the entries of the first n_tiles obstacle tiles along it.
-    Level 2: each such tile is searched exactly (a ray crosses at most block + 1 lines per
-    family inside a tile). Every cell before the (n_tiles+1)-th obstacle tile was examined or
-    lies in an empty tile, so a hit found before that tile is the first one; the remaining
-    rays (a ray grazing several obstacle tiles) finish with an exact walk, usually never run.
+    tile hold an obstacle?"); each family's crossings come in increasing distance, so the m-th
+    obstacle tile entered through a vertical (horizontal) line is found by counting.
+    Level 2: obstacle tiles are searched exactly, n_tiles per family per ray per step (a ray
+    crosses at most block + 1 lines per family inside a tile). All obstacle tiles entered
+    before the nearer of the two next unsearched entries have been searched, so a ray is
+    resolved once its best hit precedes that; most rays resolve in the first step.
     """
     h, w = occ.shape
     limit = jnp.minimum(t_limit, _exit_distance(p, direction, (h, w)))
@@ -187,24 +191,42 @@ def _first_hit(occ, p, direction, block: int, n_tiles: int, t_limit):
     padded = jnp.zeros((hb * block, wb * block), dtype=jnp.uint8).at[:h, :w].set(occ)
     coarse = padded.reshape(hb, block, wb, block).max(axis=(1, 3))
     pc = p / block
-    tc, rows, cols = _beam_crossings(pc, direction, 0, 0, max(hb, wb) + 1)
+    n_coarse = max(hb, wb) + 1
+    tc, rows, cols = _beam_crossings(pc, direction, 0, 0, n_coarse)
     tc = tc * block
-    entries = jnp.where(_lookup(coarse, rows, cols) & (tc <= limit[:, None]), tc, jnp.inf)
-    start_tile = _lookup(coarse, jnp.floor(pc[1]), jnp.floor(pc[0]))
-    entries = jnp.concatenate(
-        [jnp.where(start_tile, 0.0, jnp.inf) * jnp.ones((n_beams, 1), p.dtype), entries], axis=1
-    )
-    first = -jax.lax.top_k(-entries, n_tiles + 1)[0]  # ascending tile entries (B, n+1)
+    occupied = _lookup(coarse, rows, cols) & (tc <= limit[:, None])
+    # Per family (columns [0, n) vertical lines, [n, 2n) horizontal): entries and their ranks.
+    t_fam = jnp.stack([tc[:, :n_coarse], tc[:, n_coarse:]], axis=1)  # (B, 2, n)
+    rank = jnp.cumsum(jnp.stack([occupied[:, :n_coarse], occupied[:, n_coarse:]], 1), axis=2)
 
-    t_from = first[:, :n_tiles].reshape(-1)
-    rep_dir = jnp.repeat(direction, n_tiles, axis=0)
-    t_h, _ = _window_hits(occ, p, rep_dir, jnp.where(jnp.isfinite(t_from), t_from, 0.0), block + 2)
-    t_h = jnp.where(jnp.isfinite(t_from), t_h, jnp.inf).reshape(n_beams, n_tiles)
-    t_best = jnp.min(t_h, axis=1)
-    t_next_tile = first[:, n_tiles]
-    resolved = (t_best <= t_next_tile) | ~jnp.isfinite(t_next_tile)
-    t_walk = _walk(occ, p, direction, t_next_tile, resolved, limit, 32)
-    return jnp.minimum(t_best, t_walk)
+    def entry_of_rank(m):
+        """Distance of the m-th (1-based, (K,) ranks) obstacle-tile entry per family: (B, 2, K)."""
+        idx = jnp.sum(rank[..., None] < m, axis=2)  # (B, 2, K)
+        t = jnp.take_along_axis(t_fam, jnp.minimum(idx, n_coarse - 1), axis=2)
+        return jnp.where(idx < n_coarse, t, jnp.inf)
+
+    start_tile = _lookup(coarse, jnp.floor(pc[1]), jnp.floor(pc[0]))
+    rep_dir = jnp.repeat(direction, 2 * n_tiles, axis=0)
+    ranks = jnp.arange(1, n_tiles + 1, dtype=jnp.int32)
+
+    def search(t_from, rep):
+        finite = jnp.isfinite(t_from)
+        t_h, _ = _window_hits(occ, p, rep, jnp.where(finite, t_from, 0.0), block + 2)
+        return jnp.where(finite, t_h, jnp.inf)
+
+    def body(state):
+        k, t_best = state
+        t_from = entry_of_rank(k + ranks).reshape(-1)
+        t_h = search(t_from, rep_dir).reshape(n_beams, 2 * n_tiles)
+        return k + n_tiles, jnp.minimum(t_best, jnp.min(t_h, axis=1))
+
+    def cond(state):
+        k, t_best = state
+        t_next = jnp.min(entry_of_rank(k + 1 + jnp.zeros((1,), jnp.int32)), axis=(1, 2))
+        return (k < n_coarse) & jnp.any(t_best > t_next)
+
+    t0 = search(jnp.where(start_tile, 0.0, jnp.inf) * jnp.ones((n_beams,), p.dtype), direction)
+    return jax.lax.while_loop(cond, body, (jnp.int32(0), t0))[1]
 
 
 @functools.partial(jax.jit, static_argnames=("block", "n_tiles"))
@@ -215,6 +237,8 @@ def _raycast(occ, origin, resolution, sensor_pose, angles, range_min, range_max,
     p, direction = _sensor_in_cells(
         jnp.asarray(origin, dtype), resolution, jnp.asarray(sensor_pose, dtype), angles
     )
+    # One rounding of the sensor position and directions for every consumer (see _window_hits).
+    p, direction = jax.lax.optimization_barrier((p, direction))
     t_hit = _first_hit(occ, p, direction, block, n_tiles, range_max / resolution)
     start_occupied = _lookup(occ, jnp.floor(p[1]), jnp.floor(p[0]))
     t_hit = jnp.where(start_occupied, 0.0, t_hit)

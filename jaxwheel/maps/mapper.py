@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxwheel.maps.config import MapperConfig
+from jaxwheel.maps.config import LidarConfig, MapperConfig
 from jaxwheel.maps.grid import FREE, OCCUPIED, UNKNOWN, GridGeometry, OccupancyGrid
 from jaxwheel.maps.lidar import _beam_crossings, _sensor_in_cells, max_crossings
 
@@ -71,7 +71,9 @@ def mapper_init(shape: tuple[int, int], cfg: MapperConfig | None = None) -> Mapp
 def _update(log_odds, origin, resolution, sensor_pose, angles, ranges, limits, model, n_lines):
     h, w = log_odds.shape
     range_min, range_max, max_range = limits[0], limits[1], limits[2]
-    p, direction = _sensor_in_cells(origin, resolution, sensor_pose, angles)
+    p, direction = jax.lax.optimization_barrier(
+        _sensor_in_cells(origin, resolution, sensor_pose, angles)
+    )
     valid = jnp.isfinite(ranges) & (ranges >= range_min)
     is_return = valid & (ranges < range_max) & (ranges <= max_range)
     clear_to = jnp.where(valid, jnp.minimum(ranges, max_range), 0.0) / resolution  # cells
@@ -154,30 +156,35 @@ def probabilities(state: MapperState) -> np.ndarray:
 
 
 class OccupancyMapper:
-    """Convenience wrapper holding the state, the grid geometry and the config."""
+    """Convenience wrapper holding the state, the grid geometry, the beam angles and configs.
+
+    ``OccupancyMapper(grid_or_geometry, cfg, angles, lidar)``: the cells of an OccupancyGrid
+    (its contents are ignored) or a GridGeometry; ``angles`` (B,) the scan's beam angles and
+    ``lidar`` a LidarConfig (for range_min / range_max), both optional.
+    """
 
     def __init__(
         self,
-        geometry: GridGeometry,
+        grid: OccupancyGrid | GridGeometry,
         cfg: MapperConfig | None = None,
-        range_min: float = 0.0,
-        range_max: float = math.inf,
+        angles=None,
+        lidar: LidarConfig | None = None,
     ) -> None:
-        self.geometry = geometry
+        self.geometry = grid.geometry if isinstance(grid, OccupancyGrid) else grid
         self.cfg = MapperConfig() if cfg is None else cfg
-        self.range_min = float(range_min)
-        self.range_max = float(range_max)
-        self.state = mapper_init(geometry.shape, self.cfg)
-
-    @classmethod
-    def like(cls, grid: OccupancyGrid, cfg: MapperConfig | None = None, **kwargs):
-        """A mapper over the same cells as ``grid`` (its contents are ignored)."""
-        return cls(grid.geometry, cfg, **kwargs)
+        self.angles = None if angles is None else np.asarray(angles, np.float32)
+        self.range_min = 0.0 if lidar is None else float(lidar.range_min)
+        self.range_max = math.inf if lidar is None else float(lidar.range_max)
+        self.state = mapper_init(self.geometry.shape, self.cfg)
 
     def reset(self) -> None:
         self.state = mapper_init(self.geometry.shape, self.cfg)
 
-    def update(self, sensor_pose, angles, ranges) -> None:
+    def update(self, ranges, sensor_pose, angles=None) -> None:
+        """Insert one scan (ranges (B,), sensor pose (x, y, theta); angles default to init's)."""
+        angles = self.angles if angles is None else angles
+        if angles is None:
+            raise ValueError("OccupancyMapper.update: no beam angles given (pass angles=...)")
         self.state = mapper_update(
             self.state,
             sensor_pose,
@@ -189,6 +196,6 @@ class OccupancyMapper:
             self.range_max,
         )
 
-    @property
     def grid(self) -> OccupancyGrid:
+        """The current map: 100 occupied, 0 free, -1 unknown."""
         return mapper_to_grid(self.state, self.geometry, self.cfg)

@@ -108,9 +108,11 @@ def plan(
     Returns:
         A :class:`~jaxwheel.planning.path.Path` from the start position (or the free cell it was
         moved to) to the goal position (likewise) at uniform spacing <= ``cfg.spacing_m``, headings
-        along the tangent and the goal heading at the end. Every segment avoids cells the planner
-        treats as impassable (checked at ``smoothing.check_step_cells`` samples); smoothing keeps
-        the shortcut polyline's cost no higher than the raw cells' (see PathSmoothingConfig).
+        along the tangent and the goal heading at the end. The first of (smoothed, shortcut only,
+        raw cells) whose resampled segments avoid impassable cells (sampled every
+        ``smoothing.check_step_cells``) is returned; the raw cells' resampling is the last resort
+        and can, in principle, cut the corner of an impassable cell next to a diagonal move.
+        Shortcuts never raise the polyline's traversal cost (see PathSmoothingConfig).
 
     Raises:
         NoPathError: no path, or a start/goal outside the map, or on an impassable cell under the
@@ -124,7 +126,11 @@ def plan(
     start_cell, start_point, start_moved = _resolve_endpoint(costmap, traversal, start, "start", cfg)
     goal_cell, goal_point, goal_moved = _resolve_endpoint(costmap, traversal, goal, "goal", cfg)
     try:
-        cells, cost = astar(traversal, start_cell, goal_cell, cfg.heuristic)
+        # Smallest traversal cost from the uint8 data (8x less memory to scan than the floats).
+        smallest = float(traversal_costs(np.min(costmap.data, keepdims=True), cfg)[0, 0])
+        if cfg.allow_unknown:
+            smallest = min(smallest, 1.0)
+        cells, cost = astar(traversal, start_cell, goal_cell, cfg.heuristic, min_cost=smallest)
     except NoPathError as exc:
         raise NoPathError(f"no path from start pose {_fmt_pose(start)} to goal pose "
                           f"{_fmt_pose(goal)}: {exc}") from None

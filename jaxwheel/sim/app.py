@@ -22,7 +22,13 @@ from jaxwheel.errors import ConfigError, JaxwheelError
 from jaxwheel.maps.grid import OccupancyGrid
 from jaxwheel.sim.config import GoalToleranceConfig, SimConfig
 from jaxwheel.sim.episode import Navigator
-from jaxwheel.sim.record import OUTCOME_ERROR, OUTCOMES, EpisodeRecord, EpisodeSummary
+from jaxwheel.sim.record import (
+    OUTCOME_ERROR,
+    OUTCOMES,
+    EpisodeRecord,
+    EpisodeSummary,
+    error_summary,
+)
 from jaxwheel.sim.suite import EpisodeSpec, load_suite, parse_goals, parse_pose
 
 
@@ -111,15 +117,8 @@ def run_spec(nav: Navigator, spec: EpisodeSpec, seed: int, grid_cache: dict | No
         )
         return record, record.summary
     except JaxwheelError as exc:
-        summary = EpisodeSummary(
-            name=spec.name,
-            seed=int(seed),
-            controller=nav.controller_name,
-            outcome=OUTCOME_ERROR,
-            message=str(exc),
-            map=str(spec.map_path or ""),
-        )
-        return None, summary
+        return None, error_summary(spec.name, int(seed), nav.controller_name, str(exc),
+                                   str(spec.map_path or ""))
 
 
 def write_json(path: str | os.PathLike, payload: Any) -> None:

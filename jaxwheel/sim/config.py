@@ -153,8 +153,10 @@ class SimConfig:
     # updated per scan and handed to the MPC, so per-step work is independent of the map size.
     # Must cover the MPC's horizon reach (0.4 m/s x ~3 s) plus the footprint.
     local_window_m: float = 8.0
-    # The MPC gets the SDF of the known map in a local window recomputed every sdf_every steps.
-    sdf_every: int = 1
+    # The MPC gets the SDF of the known map in that window; it is recomputed when the window's
+    # obstacles change or the chair is farther than sdf_recentre_m from the window's centre (so
+    # >= local_window_m / 2 - sdf_recentre_m of map around the chair in every direction).
+    sdf_recentre_m: float = 1.0
     # Safe-stop rules. The controller's own STATUS_STOPPED ends the episode at once; the loop also
     # stops safely when no global path exists for no_path_timeout_s, or when the chair made less
     # than stall_distance_m progress in stall_timeout_s (stuck without a controller verdict).
@@ -166,7 +168,7 @@ class SimConfig:
     recovery_attempts: int = 1
     # Clearance is computed exactly within this distance of the footprint; farther obstacles
     # report this value (so min_clearance_m is capped at it).
-    clearance_window_m: float = 1.0
+    clearance_window_m: float = 0.6
     # A person touching the chair counts as a collision only if the chair moves faster than this.
     person_contact_speed: float = 0.02  # m/s
     # Pad maps to multiples of this many cells so maps of similar size share compiled functions.
@@ -187,7 +189,11 @@ class SimConfig:
         )
         require(self.replan_period_s > 0, "replan_period_s", f"must be > 0 s, got {self.replan_period_s}")
         require(self.scan_every >= 1, "scan_every", f"must be >= 1, got {self.scan_every}")
-        require(self.sdf_every >= 1, "sdf_every", f"must be >= 1, got {self.sdf_every}")
+        require(
+            0 <= self.sdf_recentre_m < 0.5 * self.local_window_m,
+            "sdf_recentre_m",
+            f"must be in [0, local_window_m / 2), got {self.sdf_recentre_m}",
+        )
         require(self.local_window_m > 1.0, "local_window_m", f"must be > 1 m, got {self.local_window_m}")
         require(self.blocked_check_distance_m >= 0, "blocked_check_distance_m", "must be >= 0 m")
         require(self.no_path_timeout_s >= 0, "no_path_timeout_s", "must be >= 0 s")

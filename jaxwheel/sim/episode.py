@@ -35,17 +35,21 @@ from jaxwheel.control.interface import (
     ControlOutput,
     LocalController,
 )
-from jaxwheel.errors import ConfigError, JaxwheelError
+from jaxwheel.errors import ConfigError
 from jaxwheel.maps.grid import OccupancyGrid
 from jaxwheel.robot import WheelchairParams, footprint_corners, inscribed_radius
-from jaxwheel.sim.chair import chair_params, initial_state, make_chair_step
-from jaxwheel.sim.collision import CollisionChecker, chassis_rectangle, disc_clearance
+from jaxwheel.sim.chair import chair_params, chair_step, initial_state
+from jaxwheel.sim.collision import (
+    CollisionChecker,
+    chassis_rectangle,
+    disc_clearance,
+    footprint_clearance,
+)
 from jaxwheel.sim.config import GoalToleranceConfig, SimConfig
-from jaxwheel.sim.local_map import local_sdf, sdf_lookup, window_size_cells
+from jaxwheel.sim.local_map import crop_window, local_sdf, sdf_lookup, window_size_cells
 from jaxwheel.sim.outcomes import at_goal, goal_errors, path_length, rms_jerk
 from jaxwheel.sim.record import (
     OUTCOME_COLLISION,
-    OUTCOME_ERROR,
     OUTCOME_REACHED,
     OUTCOME_SAFE_STOP,
     OUTCOME_TIMEOUT,
@@ -111,66 +115,115 @@ def pad_grid(grid: OccupancyGrid, bucket: int) -> OccupancyGrid:
 
 
 class _Scanner:
-    """Simulated LiDAR on the true map (jitted through jaxwheel.maps.lidar)."""
+    """Simulated LiDAR on the true map: ray casting + range noise in one jitted call."""
 
     def __init__(self, sim: SimConfig, robot: WheelchairParams):
         from jaxwheel.maps import lidar
 
         self._lidar = lidar
         self.cfg = sim.lidar
-        self.mount = sim.lidar.mount
+        self.mount = tuple(float(v) for v in sim.lidar.mount)
         self.angles = np.asarray(lidar.beam_angles(self.cfg))
+        self._fns: dict[float, Any] = {}
 
     def bind(self, grid: OccupancyGrid) -> None:
         import jax.numpy as jnp
 
         self.occ = jnp.asarray(grid.occupied_mask())
         self.origin = jnp.asarray(grid.origin, jnp.float32)
-        self.resolution = float(grid.resolution)
+        res = float(grid.resolution)
+        if res not in self._fns:
+            lidar, cfg = self._lidar, self.cfg
+            angles = jnp.asarray(self.angles)
+
+            def scan(base_key, step, occ, origin, sensor_pose):
+                key = jax.random.fold_in(base_key, step)
+                r = lidar.raycast(occ, origin, res, sensor_pose, angles, cfg.range_min, cfg.range_max)
+                if cfg.noise_std > 0:
+                    r = lidar.add_range_noise(key, r, cfg.noise_std, cfg.range_min, cfg.range_max)
+                return r
+
+            self._fns[res] = jax.jit(scan)
+        self._scan = self._fns[res]
 
     def sensor_pose(self, pose) -> np.ndarray:
-        return np.asarray(self._lidar.lidar_pose(np.asarray(pose, np.float32), self.mount))
+        """World pose of the sensor (numpy; same composition as jaxwheel.maps.lidar.lidar_pose)."""
+        x, y, th = (float(v) for v in pose)
+        mx, my, myaw = self.mount
+        c, s = math.cos(th), math.sin(th)
+        yaw = math.atan2(math.sin(th + myaw), math.cos(th + myaw))
+        return np.array([x + c * mx - s * my, y + s * mx + c * my, yaw])
 
-    def scan(self, key, sensor_pose) -> np.ndarray:
-        _, ranges = self._lidar.simulate_scan(
-            key, self.occ, self.origin, self.resolution, sensor_pose, self.cfg
+    def scan(self, base_key, step: int, sensor_pose) -> np.ndarray:
+        return np.asarray(
+            self._scan(base_key, step, self.occ, self.origin, np.asarray(sensor_pose, np.float32))
         )
-        return np.asarray(ranges)
 
 
 class _KnownMap:
-    """The planner's and MPC's map: the true map (map_known) or the mapper's estimate."""
+    """The planner's and MPC's map: the true map (map_known) or the mapper's estimate.
+
+    Mapping runs on a fixed-size window around the sensor (the mapper's reach) so a scan costs
+    the same on any map and compiles once per resolution; on maps smaller than that window
+    the whole map is updated instead.
+    """
 
     def __init__(self, sim: SimConfig):
         self.sim = sim
-        self.mapper = None
 
     def reset(self, true_grid: OccupancyGrid, angles: np.ndarray) -> None:
-        self.true_grid = true_grid
-        self.changed = True
-        if self.sim.map_known:
-            self._grid = true_grid
-            return
-        from jaxwheel.maps.mapper import OccupancyMapper
+        from jaxwheel.maps.mapper import mapper_init
 
-        unknown = OccupancyGrid(
-            np.full(true_grid.shape, -1, np.int8), true_grid.resolution, true_grid.origin
-        )
-        self.mapper = OccupancyMapper(unknown, self.sim.mapper, angles, self.sim.lidar)
-        self._grid = None
+        self.true_grid = true_grid
+        self.angles = np.asarray(angles, np.float32)
+        if self.sim.map_known:
+            self.data = true_grid.data
+            return
+        h, w = true_grid.shape
+        res = float(true_grid.resolution)
+        reach = min(self.sim.mapper.max_range, self.sim.lidar.range_max)
+        half = int(math.ceil(reach / res)) + 2
+        self.full = (2 * half) ** 2 >= h * w
+        self.window = (h, w) if self.full else (2 * half, 2 * half)
+        self.prior = float(np.asarray(mapper_init((1, 1), self.sim.mapper).log_odds)[0, 0])
+        self.log_odds = np.full((h, w), self.prior, np.float32)
+        self.data = np.full((h, w), -1, np.int8)
 
     def update(self, ranges: np.ndarray, sensor_pose: np.ndarray) -> None:
         if self.sim.map_known:
             return
-        self.mapper.update(ranges, sensor_pose)
-        self._grid = None
-        self.changed = True
+        from jaxwheel.maps.grid import GridGeometry
+        from jaxwheel.maps.mapper import MapperState, mapper_to_grid, mapper_update
+
+        grid = self.true_grid
+        h, w = grid.shape
+        wh, ww = self.window
+        if self.full:
+            r0 = c0 = 0
+        else:
+            rc = grid.geometry.world_to_cell(np.asarray(sensor_pose[:2], float))
+            r0, c0 = int(rc[0]) - wh // 2, int(rc[1]) - ww // 2
+        rs, re, cs, ce = max(r0, 0), min(r0 + wh, h), max(c0, 0), min(c0 + ww, w)
+        if rs >= re or cs >= ce:
+            return
+        crop = np.full((wh, ww), self.prior, np.float32)
+        crop[rs - r0 : re - r0, cs - c0 : ce - c0] = self.log_odds[rs:re, cs:ce]
+        res = float(grid.resolution)
+        ox, oy, yaw = grid.origin
+        c, s = math.cos(yaw), math.sin(yaw)
+        geom = GridGeometry(res, (ox + c * c0 * res - s * r0 * res, oy + s * c0 * res + c * r0 * res, yaw),
+                            (wh, ww))
+        state = mapper_update(MapperState(crop), sensor_pose, self.angles, ranges, geom, self.sim.mapper,
+                              self.sim.lidar.range_min, self.sim.lidar.range_max)
+        window_grid = mapper_to_grid(state, geom, self.sim.mapper)
+        lo = np.asarray(state.log_odds)
+        self.log_odds[rs:re, cs:ce] = lo[rs - r0 : re - r0, cs - c0 : ce - c0]
+        self.data[rs:re, cs:ce] = window_grid.data[rs - r0 : re - r0, cs - c0 : ce - c0]
 
     @property
     def grid(self) -> OccupancyGrid:
-        if self._grid is None:
-            self._grid = self.mapper.grid()
-        return self._grid
+        g = self.true_grid
+        return OccupancyGrid(self.data, g.resolution, g.origin)
 
 
 class Navigator:
@@ -193,11 +246,28 @@ class Navigator:
             controller = make_controller(controller_cfg, robot, dt=sim.dt)
         self.controller = controller
         self.controller_name = str(getattr(controller, "name", getattr(controller_cfg, "name", "?")))
-        self.chair_step = make_chair_step(sim.dt, sim.chair.substeps, sim.chair.localization)
+        self._physics_fns: dict[tuple, Any] = {}
         self.scanner = _Scanner(sim, robot)
         self.known = _KnownMap(sim)
         self.rect = chassis_rectangle(robot)
         self.inscribed = float(inscribed_radius(robot))
+
+    def _physics(self, checker: CollisionChecker):
+        """One jitted call per control step: chair dynamics, then collision of the new pose."""
+        sim = self.sim
+        key = (checker.half, checker.window_m, tuple(checker.rect))
+        if key not in self._physics_fns:
+            rect, half, window = checker.rect, checker.half, checker.window_m
+            dt, sub, loc = sim.dt, sim.chair.substeps, sim.chair.localization
+
+            def physics(params, state, command, base_key, step, cgrid):
+                k = jax.random.fold_in(base_key, step)
+                state, info = chair_step(params, state, command, k, dt, sub, loc)
+                collides, clearance = footprint_clearance(cgrid, state.pose, rect, half, window)
+                return state, info, collides, clearance
+
+            self._physics_fns[key] = jax.jit(physics)
+        return self._physics_fns[key]
 
     # ------------------------------------------------------------------ planning
     def _plan(self, grid: OccupancyGrid, pose: np.ndarray, goal: np.ndarray):
@@ -250,9 +320,12 @@ class Navigator:
 
             crowd = Crowd(people_cfg, seed=seed)
         self.controller.reset()
+        self._sdf_cache = None
         params = chair_params(robot, sim.chair, disturbances)
         state = initial_state(start)
-        key = jax.random.PRNGKey(seed)
+        physics = self._physics(checker)
+        chair_key, scan_key = jax.random.split(jax.random.PRNGKey(seed))
+        collides, clearance = checker.check(start)
         win = window_size_cells(sim.local_window_m, float(world.resolution))
 
         # Per-step logs.
@@ -286,11 +359,11 @@ class Navigator:
         command = np.zeros(2)
         status = "ok"
         out = None
+        first_step_wall = 0.0
 
         while True:
             t = step * dt
             pose_true = np.asarray(state.pose, dtype=float)
-            collides, clearance = checker.check(pose_true)
             min_clear = min(min_clear, clearance)
             people_xy = crowd.positions(t) if crowd is not None else None
             if collides:
@@ -332,21 +405,25 @@ class Navigator:
                 break
 
             # 1-2. scan and map.
-            key, k_scan, k_chair = jax.random.split(key, 3)
             if step % sim.scan_every == 0:
                 sensor_true = self.scanner.sensor_pose(pose_true)
-                ranges = self.scanner.scan(k_scan, sensor_true)
+                ranges = self.scanner.scan(scan_key, step, sensor_true)
                 if crowd is not None and len(people_xy):
                     ranges = crowd.occlude_scan(ranges, self.scanner.angles, sensor_true, people_xy,
-                                                sim.lidar.range_max)
+                                                sim.lidar.range_max, sim.lidar.range_min)
                 if keep_scans:
                     scans_t.append(t)
                     scans_r.append(ranges.astype(np.float32))
                     scans_p.append(sensor_true)
-                self.known.update(ranges, self.scanner.sensor_pose(pose_est))
+                sensor_est = self.scanner.sensor_pose(pose_est)
+                self.known.update(ranges, sensor_est)
+                if crowd is not None:
+                    # The tracker sees what the chair sees: its pose estimate and its own map.
+                    crowd.observe(t, ranges, self.scanner.angles, sensor_est, self.known.grid,
+                                  sim.lidar.range_min, sim.lidar.range_max)
 
             known = self.known.grid
-            sdf, sdf_values, sdf_window = local_sdf(known, pose_est[:2], win)
+            sdf, sdf_values, sdf_window = self._local_sdf(known, pose_est, win)
 
             # 3. replan when due, blocked, requested or after a new goal.
             due = t - last_plan_t >= sim.replan_period_s - 1e-9
@@ -389,8 +466,9 @@ class Navigator:
             else:
                 obstacle_centres = obstacle_radii = None
                 if crowd is not None:
+                    horizon, model_dt = self.controller_horizon()
                     obstacle_centres, obstacle_radii = crowd.tracked_predictions(
-                        t, self.controller_horizon())
+                        t, horizon, model_dt)
                 inp = ControlInput(
                     pose=pose_est.copy(),
                     velocity=vel_meas.copy(),
@@ -439,13 +517,19 @@ class Navigator:
                 break
 
             # 5. the chair moves.
-            state, info = self.chair_step(params, state, command.astype(np.float32), k_chair)
+            state, info, collides, clearance = physics(
+                params, state, command.astype(np.float32), chair_key, step, checker.cgrid
+            )
+            collides, clearance = bool(collides), float(clearance)
             vel_true = np.asarray(info.velocity_true, dtype=float)
             vel_meas = np.asarray(info.velocity_measured, dtype=float)
             pose_est = np.asarray(info.pose_estimate, dtype=float)
+            if step == 0:
+                first_step_wall = time.perf_counter() - wall0
             step += 1
 
         wall = time.perf_counter() - wall0
+        steady = wall - first_step_wall
         record = self._make_record(
             name, seed, start, goals, log, scans_t, scans_r, scans_p, plans, events, grid,
             crowd)
@@ -468,15 +552,34 @@ class Navigator:
             map=map_path,
             goals_reached=int(goal_index),
             goals_total=int(len(goals)),
-            realtime_factor=float(t / wall) if wall > 0 else float("nan"),
+            realtime_factor=float((t - dt) / steady) if step > 1 and steady > 0 else float("nan"),
+            first_step_wall_s=float(first_step_wall),
             replans=int(replans),
             rms_jerk=rms_jerk(record.velocity_true[:, 0], dt),
         )
         return record
 
-    def controller_horizon(self) -> int:
+    def _local_sdf(self, known: OccupancyGrid, pose: np.ndarray, win: int):
+        """The window SDF, recomputed only when the chair nears the window's edge or the window's
+        obstacles changed (unknown <-> free changes do not move the SDF)."""
+        cache = self._sdf_cache
+        if cache is not None:
+            sdf, values, window, centre = cache
+            near_edge = np.hypot(*(pose[:2] - centre)) > self.sim.sdf_recentre_m
+            if not near_edge:
+                current = crop_window(known, centre, win)
+                if np.array_equal(current.occupied_mask(), window.occupied_mask()):
+                    return sdf, values, window
+        centre = np.asarray(pose[:2], dtype=float).copy()
+        sdf, values, window = local_sdf(known, centre, win)
+        self._sdf_cache = (sdf, values, window, centre)
+        return sdf, values, window
+
+    def controller_horizon(self) -> tuple[int, float]:
+        """(N, model dt) of the controller's prediction (for moving-obstacle predictions)."""
         cfg = getattr(self.controller, "cfg", None)
-        return int(getattr(cfg, "horizon", getattr(self.controller, "horizon", 30)))
+        horizon = int(getattr(cfg, "horizon", getattr(self.controller, "horizon", 30)))
+        return horizon, float(getattr(cfg, "dt", self.sim.dt))
 
     def _blocked(self, path_poses, pose, sdf_values, sdf_window) -> bool:
         """A newly seen obstacle within the inscribed radius of the path ahead of the chair."""
@@ -553,6 +656,7 @@ class Navigator:
             plans=plans,
             scans=scans,
             footprint=np.asarray(footprint_corners(replace(self.robot, footprint_padding=0.0))),
+            lidar_mount=tuple(float(v) for v in self.sim.lidar.mount),
             true_map=grid,
             known_map=known,
             people_xy=people_xy,
@@ -576,13 +680,3 @@ def run_episode(
     """One episode from scratch (build a :class:`Navigator` and run); see ``Navigator.run``."""
     nav = Navigator(robot, sim, planner_cfg, controller_cfg, controller)
     return nav.run(grid, start, goals, **kwargs).summary
-
-
-def safe_run(nav: Navigator, load_grid, name: str, seed: int, map_path: str, **kwargs) -> EpisodeRecord | EpisodeSummary:
-    """Run an episode; a user mistake (JaxwheelError) becomes an ``error`` summary."""
-    try:
-        grid = load_grid()
-        return nav.run(grid, name=name, seed=seed, map_path=map_path, **kwargs)
-    except JaxwheelError as exc:
-        return EpisodeSummary(name=name, seed=int(seed), controller=nav.controller_name,
-                              outcome=OUTCOME_ERROR, message=str(exc), map=map_path)

@@ -40,7 +40,7 @@ def path_length(poses) -> float:
 
 
 def rms_jerk(v: np.ndarray, dt: float) -> float:
-    """RMS of the third difference of forward speed: a comfort measure (m/s^3)."""
+    """RMS jerk (m/s^3) = RMS of the second difference of forward speed / dt^2 (comfort)."""
     v = np.asarray(v, dtype=float)
     if v.shape[0] < 3:
         return float("nan")

@@ -410,8 +410,11 @@ class PeopleTracker:
 class Crowd:
     """The people of one episode: true motion, their effect on scans, and the chair's tracker.
 
-    ``tracking`` = "lidar" (predictions from :class:`PeopleTracker` fed by :meth:`observe`) or
-    "oracle" (the true positions and velocities, for ablations). By default each seed scales the
+    ``tracking`` = "lidar" (predictions from :class:`PeopleTracker`) or "oracle" (the true
+    positions and velocities, for ablations). The tracker is fed either explicitly with
+    :meth:`observe` (the scan, the chair's estimated sensor pose and its map) or, when the loop
+    only calls :meth:`occlude_scan` then :meth:`tracked_predictions`, with the returns the people
+    caused in the last occluded scan (background subtraction against the true map, true pose). By default each seed scales the
     configured speeds by U(0.9, 1.1) and adds U(0, 1) s to the start delays, so seeds vary the
     encounters; pass ``speed_jitter=0, delay_jitter_s=0`` for the exact configured motion.
     """
@@ -427,6 +430,7 @@ class Crowd:
         self.tracker = PeopleTracker(tracker or TrackerConfig())
         self.prediction_dt = float(prediction_dt)
         self._t_last = -math.inf
+        self._pending: tuple[np.ndarray, tuple[float, float]] | None = None
 
     def __len__(self) -> int:
         return int(self.radii.shape[0])
@@ -441,15 +445,29 @@ class Crowd:
 
     def occlude_scan(self, ranges, angles, sensor_pose, people_xy=None, range_max: float = 20.0,
                      range_min: float = 0.0, t: float | None = None) -> np.ndarray:
-        """Grid ranges with the people (at ``people_xy``, or at time ``t``) in front."""
+        """Grid ranges with the people (at ``people_xy``, or at time ``t``) in front.
+
+        Also keeps the scan's returns from people (beams the discs shortened: the points the
+        *true* static map does not explain) for the tracker, used by the next
+        :meth:`tracked_predictions` unless :meth:`observe` is called for this scan.
+        """
         if people_xy is None:
             people_xy = self.positions(0.0 if t is None else t)
-        return occlude_ranges(ranges, sensor_pose, angles, people_xy, self.radii, range_min,
-                              range_max)
+        grid_ranges = np.asarray(ranges)
+        out = occlude_ranges(grid_ranges, sensor_pose, angles, people_xy, self.radii, range_min,
+                             range_max)
+        x, y, th = (float(v) for v in sensor_pose)
+        hit = (out < grid_ranges) & (out < range_max) & (out > range_min)
+        a = th + np.asarray(angles, float)[hit]
+        r = out[hit].astype(float)
+        self._pending = (np.stack([x + r * np.cos(a), y + r * np.sin(a)], -1), (x, y))
+        return out
 
     def observe(self, t: float, ranges, angles, sensor_pose, static_map: OccupancyGrid,
                 range_min: float = 0.1, range_max: float = 20.0) -> None:
-        """Feed one scan (as the chair sees it: estimated sensor pose) to the tracker."""
+        """Feed one scan as the chair sees it (estimated sensor pose, its own static map: points
+        near occupied cells of ``static_map`` are background) to the tracker."""
+        self._pending = None
         self._t_last = float(t)
         if self.tracking == "lidar":
             self.tracker.update_from_scan(t, ranges, angles, sensor_pose, static_map, range_min,
@@ -459,6 +477,11 @@ class Crowd:
                             ) -> tuple[np.ndarray, np.ndarray]:
         """Predicted centres (K, N+1, 2) and radii (K,) for ControlInput (see the class doc)."""
         dt = self.prediction_dt if dt is None else float(dt)
+        if self._pending is not None and self.tracking == "lidar" and t > self._t_last:
+            points, sensor_xy = self._pending
+            self.tracker.update(t, points, sensor_xy)
+            self._t_last = float(t)
+        self._pending = None
         if self.tracking == "oracle":
             xy, vel = self.state(t)
             steps = np.arange(n_steps + 1) * dt

@@ -81,6 +81,7 @@ class EpisodeRecord:
     scans: ScanRecord | None = None
     # Geometry for figures.
     footprint: np.ndarray | None = None  # (4, 2) rectangle corners in base_link [m], CCW
+    lidar_mount: tuple[float, float, float] | None = None  # (x, y, yaw) of the LiDAR in base_link
     true_map: OccupancyGrid | None = None
     known_map: OccupancyGrid | None = None  # the mapper's final map (== true map if map_known)
     # Moving people (empty when none): positions (T, P, 2), radii (P,).
@@ -135,7 +136,10 @@ class EpisodeSummary:
     map: str = ""
     goals_reached: int = 0
     goals_total: int = 1
-    realtime_factor: float = float("nan")  # sim_time / wall_time
+    # Simulated / wall-clock time after the first control step (which includes JIT compilation
+    # on a fresh process: first_step_wall_s).
+    realtime_factor: float = float("nan")
+    first_step_wall_s: float = 0.0
     replans: int = 0
     rms_jerk: float = float("nan")  # comfort: RMS of d(accel)/dt of the true forward velocity
 
@@ -159,8 +163,11 @@ def solve_stats(solve_ms: np.ndarray) -> dict[str, float]:
     }
 
 
-def error_summary(name: str, seed: int, controller: str, message: str, map_path: str = "") -> EpisodeSummary:
+def error_summary(
+    name: str, seed: int, controller: str, message: str, map_path: str = ""
+) -> EpisodeSummary:
     """The summary of an episode that could not run (bad input)."""
     return EpisodeSummary(
-        name=name, seed=seed, controller=controller, outcome=OUTCOME_ERROR, message=message, map=map_path
+        name=name, seed=seed, controller=controller, outcome=OUTCOME_ERROR, message=message,
+        map=map_path,
     )

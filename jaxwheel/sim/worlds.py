@@ -470,3 +470,14 @@ def generated_worlds() -> dict[str, OccupancyGrid]:
     for seed in OFFICE_SEEDS:
         worlds[f"office_{seed}"] = cluttered_office(seed, OFFICE_SIZE, keep_clear=keep)
     return worlds
+
+
+# Start/goal poses of the generated suite worlds (experiments/make_suite.py; all checked feasible).
+SUITE_POSES: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
+    "corridor_straight": ((-1.0, 0.0, 0.0), (9.0, 0.0, 0.0)),
+    "corridor_bend": ((-1.0, 0.0, 0.0), (8.0, 5.75, float(np.pi / 2))),
+    "doorway_085": ((-2.5, -0.8, 0.3), (2.5, 0.6, 0.0)),
+    "doorway_090": ((-2.5, 0.8, -0.3), (2.5, -0.6, 0.0)),
+    "doorway_100": ((-2.5, 0.0, 0.0), (2.8, 1.0, float(np.pi / 2))),
+    **{f"office_{s}": (OFFICE_START, OFFICE_GOAL) for s in OFFICE_SEEDS},
+}

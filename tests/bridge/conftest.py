@@ -121,3 +121,38 @@ def link_sim():
     sim = ChairSim(["command_timeout_s=0.3", "lidar.n_beams=90"])
     yield sim
     sim.kill()
+
+
+# A deliberately small controller so that export + compile stay short in tests.
+TEST_CONTROLLER = ["horizon=15", "n_samples=16", "n_iters=5", "n_refine=2"]
+ROOM_CELLS = 120  # 6 m x 6 m at 0.05 m
+
+
+@pytest.fixture(scope="session")
+def room_map(tmp_path_factory) -> Path:
+    """A 6 m x 6 m walled room with a box in it (the true world of the end-to-end tests)."""
+    import numpy as np
+
+    from jaxwheel.maps.grid import OccupancyGrid
+    from jaxwheel.maps.io import save_map
+
+    d = np.zeros((ROOM_CELLS, ROOM_CELLS), np.int8)
+    d[:2, :] = d[-2:, :] = d[:, :2] = d[:, -2:] = 100
+    d[36:48, 60:72] = 100  # a 0.6 m box at x 0..0.6, y -1.2..-0.6
+    path = tmp_path_factory.mktemp("room") / "room.yaml"
+    save_map(OccupancyGrid(d, 0.05, (-3.0, -3.0, 0.0)), path)
+    return path
+
+
+@pytest.fixture(scope="session")
+def artifact_dir(tmp_path_factory) -> Path:
+    """Exported once per session through the console script (jaxwheel-export)."""
+    out = tmp_path_factory.mktemp("artifact") / "art"
+    exe = Path(sys.executable).with_name("jaxwheel-export")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "jaxwheel.bridge.export"]
+    overrides = "controller_overrides=[" + ",".join(TEST_CONTROLLER) + "]"
+    res = subprocess.run(cmd + [f"out_dir={out}", f"sdf_shape=[{ROOM_CELLS},{ROOM_CELLS}]",
+                                overrides], cwd=REPO, capture_output=True, text=True, timeout=600,
+                         env={**os.environ, "JAX_PLATFORMS": "cpu"})
+    assert res.returncode == 0, res.stderr[-3000:]
+    return out

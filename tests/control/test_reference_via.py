@@ -27,13 +27,16 @@ def test_reference_moves_at_nominal_speed_from_the_projection():
 def test_reference_slows_down_and_stops_at_the_goal_with_its_heading():
     path = straight_path(0.0, 1.0, 0.0)
     goal = np.array([1.0, 0.0, np.pi / 2])
-    ref = build_reference(path, np.array([0.5, 0.0, 0.0]), goal, 30, 0.1, 0.3, 0.15, 1.0)
+    # 0.2 m left < the braking distance 0.3^2 / (2 * 0.15) = 0.3 m: slows down from the start.
+    ref = build_reference(path, np.array([0.8, 0.0, 0.0]), goal, 30, 0.1, 0.3, 0.15, 1.0)
     speeds = np.hypot(*np.diff(ref.poses[:, :2], axis=0).T) / 0.1
-    assert np.all(np.diff(speeds) <= 1e-9)  # monotone slowdown, 0.5 m < cruise distance 0.3 m
+    assert np.all(np.diff(speeds) <= 1e-9)
     np.testing.assert_allclose(ref.poses[-1], goal, atol=1e-6)
-    # Speed follows sqrt(2 a d) with the distance d left.
-    d_left = 1.0 - ref.poses[:-1, 0]
-    np.testing.assert_allclose(speeds[:5], np.sqrt(2 * 0.15 * d_left[:5]), rtol=0.05)
+    # Mean speed over a step = sqrt(2 a d_mid), d_mid = ((sqrt(d_k) + sqrt(d_k+1)) / 2)^2.
+    d_left = 1.0 - ref.poses[:, 0]
+    moving = d_left[1:] > 0
+    d_mid = (0.5 * (np.sqrt(d_left[:-1]) + np.sqrt(d_left[1:]))) ** 2
+    np.testing.assert_allclose(speeds[moving], np.sqrt(2 * 0.15 * d_mid[moving]), rtol=1e-6)
     # Headings blend monotonically from the path heading (0) to the goal heading.
     assert np.all(np.diff(ref.poses[:, 2]) >= -1e-12)
 

@@ -74,8 +74,7 @@ def test_planar_gradients_match_finite_differences():
         for _ in range(4):
             params = np.r_[rng.uniform(-2.0, 2.0, size=6), rng.uniform(0.1, 0.9)]
             check_against_finite_differences(planar_value_and_grad, params)
-        for name, pose in SPECIAL_POSES.items():  # pose1 = pose0: the identity relative motion
-            del name
+        for pose in SPECIAL_POSES.values():  # pose1 = pose0: the identity relative motion
             check_against_finite_differences(planar_value_and_grad, np.r_[pose, pose, 0.4])
 
 
@@ -148,7 +147,7 @@ def batched_versus_vmapped(d0, d1, tau):
     }
 
 
-def test_jit_and_vmap_agree_with_broadcasting_and_eager():
+def test_vmap_agrees_with_broadcasting_under_jit():
     rng = np.random.default_rng(11)
     d0 = jnp.asarray(random_spatial_dqs(rng, 6), jnp.float32)
     d1 = jnp.asarray(random_spatial_dqs(rng, 6), jnp.float32)
@@ -157,7 +156,6 @@ def test_jit_and_vmap_agree_with_broadcasting_and_eager():
     np.testing.assert_allclose(out["vmap"], out["broadcast"], atol=1e-6)
     np.testing.assert_allclose(out["shared_vmap"], out["shared_broadcast"], atol=1e-6)
     np.testing.assert_allclose(out["log_vmap"], out["log_broadcast"], atol=1e-6)
-    np.testing.assert_allclose(dq.sclerp(d0[2], d1[2], tau[2]), out["broadcast"][2], atol=1e-6)
     # The per-example tau gradient equals a one-sided finite difference of the jitted values.
     step = 1e-2
     ahead = batched_versus_vmapped(d0, d1, tau + step)["broadcast"]

@@ -161,7 +161,7 @@ def test_sclerp_broadcasts_tau_against_leading_axes():
         np.testing.assert_allclose(
             sclerp(d0, d1, taus[:, None])[:, i], sclerp(d0[i], d1[i], taus), atol=1e-6
         )
-    assert power(d0, taus[:, None]).shape == (3, 5, 8)
+    assert jax.eval_shape(dq.power, d0, taus[:, None]).shape == (3, 5, 8)
 
 
 # Reference: pytransform3d's screw-parameter implementation (no sign flip in its sclerp, so the

@@ -196,3 +196,23 @@ def test_bad_heuristic_and_cell():
         astar(np.ones((3, 3)), (0, 0), (2, 2), heuristic="manhattan")
     with pytest.raises(PlannerInputError, match="start"):
         astar(np.ones((3, 3)), (0.5, 0), (2, 2))
+
+
+def test_matches_mcp_geometric_on_a_real_map(shared_maps):
+    from jaxwheel.maps.io import load_map
+
+    grid = load_map(shared_maps / "turtlebot3_world.yaml")
+    cost = np.where(grid.data == 0, 1.0, np.inf)
+    cost[grid.data == 0] += np.random.default_rng(5).uniform(0, 1, int((grid.data == 0).sum()))
+    rng = np.random.default_rng(2)
+    checked = 0
+    while checked < 3:
+        start, goal = random_free_cell(rng, cost), random_free_cell(rng, cost)
+        cumulative, _ = MCP_Geometric(cost, fully_connected=True).find_costs(
+            [start], [goal], find_all_ends=True)
+        if not np.isfinite(cumulative[goal]) or start == goal:
+            continue
+        path, total = astar(cost, start, goal)
+        assert total == pytest.approx(cumulative[goal], rel=1e-9)
+        assert path_cost(cost, path) == pytest.approx(total, rel=1e-12)
+        checked += 1

@@ -179,3 +179,15 @@ def test_yaml_config_validates_and_bad_values_name_the_field():
                          ({"start_goal_policy": "ignore"}, "start_goal_policy")]:
         with pytest.raises(ConfigError, match=name):
             PlannerConfig(**kwargs)
+
+
+def test_rotated_costmap_frame(costmap, default_cfg):
+    rotated = Costmap(costmap.data, costmap.resolution, (3.0, -1.0, 0.7))
+    start = np.r_[world(rotated, 10, 10), 0.2]
+    goal = np.r_[world(rotated, 50, 70), -2.0]
+    path = plan(rotated, start, goal, default_cfg)
+    check_path(rotated, path, start, goal, default_cfg)
+    # Same cells as the unrotated map: the rotation only changes the frame.
+    same = plan(costmap, np.r_[world(costmap, 10, 10), 0.2], np.r_[world(costmap, 50, 70), -2.0],
+                default_cfg)
+    assert np.array_equal(path.cells, same.cells)

@@ -89,7 +89,7 @@ def test_all_fields_round_trip_through_omegaconf():
 
 @pytest.fixture(scope="module")
 def hydra_robot_dir(tmp_path_factory):
-    """A primary config that pulls only the robot group from configs/ (other groups may be absent)."""
+    """A primary config pulling only the robot group from configs/ (others may be absent)."""
     from hydra.core.config_store import ConfigStore
 
     ConfigStore.instance().store(group="robot", name="base_robot", node=WheelchairParams)

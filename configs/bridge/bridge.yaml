@@ -1,0 +1,38 @@
+# jaxwheel-bridge: the exported controller on a WHILL Model CR/CR2 (fields: jaxwheel/bridge/config.py).
+defaults:
+  - base_bridge
+  - _self_
+
+port: ""                   # /dev/ttyUSB0 on the chair, or the simulator's pty / link_path
+artifact: deploy_artifact  # written by jaxwheel-export
+control_rate_hz: 20.0      # must equal the artifact's
+stream_interval_ms: 20     # data set 1 from the chair every 20 ms
+serial_timeout_s: 0.02
+frame_stale_s: 0.1
+plan_rate_hz: 2.0          # mapping + A* off the control thread
+scan_host: 127.0.0.1       # loopback only
+scan_port: 0               # the LiDAR publisher's port (0 = none; then watchdog.scan_stale_s: 0)
+goal: []                   # [x, y, theta] in the odom frame, or send {"goal": [...]} to goal_port
+goal_host: 127.0.0.1
+goal_port: 0
+planner_yaml: ""           # "" = PlannerConfig defaults
+watchdog:
+  odom_stale_periods: 3.0  # stop when no data set 1 for > 3 control periods
+  scan_stale_s: 0.0        # set > 0 (e.g. 1.0) when scans are required
+  overrun_periods: 1.0     # stop when one controller step takes longer than a period
+  resume_after_s: 0.5
+  reconnect_interval_s: 0.5
+map:
+  prior_map_yaml: ""
+  width_m: 12.0            # 240 x 240 cells: must equal the artifact's sdf_shape
+  height_m: 12.0
+  resolution: 0.05
+  origin: [-6.0, -6.0, 0.0]
+bag_path: ""
+stats_path: ""
+max_run_s: 0.0
+exit_on_arrival: false
+debug_controller_delay_s: 0.0
+status_interval_s: 0.0
+switch_interval_s: 0.0005
+startup_timeout_s: 30.0

@@ -1,0 +1,426 @@
+"""``jaxwheel-export``: the controller's compiled step as a deploy artifact (``jax.export``).
+
+An artifact directory holds::
+
+    solve.jaxexport   solve_mpc(problem, mpc_state, key) -> (result, state), StableHLO, settings baked in
+    via.jaxexport     via_points(pose, last_reference_pose) -> (via poses, mask)
+    pack.jaxexport    pack_sdf(sdf) -> ObstacleField (once per map update)
+    manifest.json     format, jaxwheel / jax versions, platforms, controller + robot config, the
+                      static shapes (map cells, horizon), and the sha256 of each file above
+    CHECKSUM          sha256 of manifest.json
+
+:func:`load_artifact` verifies the checksums and versions and checks the bridge's expectations
+(control rate, map shape) before deserialising; anything wrong raises :class:`ArtifactError`
+naming the file and the problem. The loaded controller is the same
+:class:`~jaxwheel.control.SlerpMPCController` (reference, recovery and safety logic on the host)
+whose three jitted pure functions are replaced by the deserialised programs, so no Python
+controller code is traced at load or run time.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import hashlib
+import json
+import os
+import shutil
+import sys
+import threading
+import time
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxwheel
+from jaxwheel.bridge.config import ExportConfig, default_config_path, load_config
+from jaxwheel.errors import ConfigError, JaxwheelError
+
+ARTIFACT_FORMAT = 1
+PROGRAMS = ("solve", "via", "pack")
+MANIFEST = "manifest.json"
+CHECKSUM = "CHECKSUM"
+
+
+class ArtifactError(JaxwheelError):
+    """A deploy artifact is missing, corrupt, or does not match what the bridge expects."""
+
+
+_registered = False
+_register_lock = threading.Lock()
+
+
+def register_serialization() -> None:
+    """Make the controller's NamedTuple pytrees serialisable with the exported programs."""
+    global _registered
+    with _register_lock:
+        if _registered:
+            return
+        from jaxwheel.control.cost import CostWeights, MovingObstacles, MPCProblem, ObstacleField
+        from jaxwheel.control.mpc import MPCResult, MPCState
+        from jaxwheel.maps.sdf import SignedDistanceField
+
+        for cls in (MPCProblem, ObstacleField, MovingObstacles, CostWeights, MPCState, MPCResult,
+                    SignedDistanceField):
+            jax.export.register_namedtuple_serialization(
+                cls, serialized_name=f"jaxwheel.{cls.__module__.split('.')[-1]}.{cls.__name__}")
+        _registered = True
+
+
+def _sha256(path: str) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _spec(tree):
+    return jax.tree.map(lambda a: jax.ShapeDtypeStruct(np.shape(a), jnp.asarray(a).dtype), tree)
+
+
+def _load_group(path: str, group: str, overrides: list[str] | None = None):
+    from omegaconf import OmegaConf
+
+    from jaxwheel.config import to_object
+
+    node = OmegaConf.create({})
+    if path:
+        if not os.path.isfile(path):
+            raise ConfigError(f"{path}: {group} config file not found")
+        node = OmegaConf.load(path)
+        if "defaults" in node:
+            node.pop("defaults")
+    if overrides:
+        node = OmegaConf.merge(node, OmegaConf.from_dotlist(list(overrides)))
+    return to_object(node, group)
+
+
+def example_problem(controller, sdf_shape: tuple[int, int], resolution: float = 0.05):
+    """A problem of the exported shapes (values do not matter: only shapes and dtypes)."""
+    from jaxwheel.control.reference import build_reference
+    from jaxwheel.maps.grid import OccupancyGrid
+    from jaxwheel.maps.sdf import signed_distance_field
+
+    cfg = controller.cfg
+    grid = OccupancyGrid(np.zeros(sdf_shape, np.int8), resolution, (0.0, 0.0, 0.0))
+    sdf = signed_distance_field(grid)
+    field = controller.obstacle_field(sdf)
+    pose = np.array([1.0, 1.0, 0.0])
+    path = np.array([[1.0, 1.0, 0.0], [3.0, 1.0, 0.0]])
+    ref = build_reference(path, pose, path[-1], cfg.horizon, cfg.dt, cfg.nominal_speed,
+                          cfg.goal_decel, cfg.heading_blend_distance)
+    problem, _ = controller.build_problem(pose, np.zeros(2), ref, field)
+    return problem, sdf
+
+
+def export_controller(export_cfg: ExportConfig, controller_cfg=None, robot=None) -> str:
+    """Build the controller, export its three programs and write the artifact; returns its path."""
+    from jaxwheel.control import make_controller
+    from jaxwheel.control.cost import pack_sdf
+    from jaxwheel.control.mpc import solve_mpc
+    from jaxwheel.control.via_points import via_points
+
+    register_serialization()
+    controller_cfg = controller_cfg or _load_group(export_cfg.controller_yaml, "controller",
+                                                   export_cfg.controller_overrides)
+    robot = robot or _load_group(export_cfg.robot_yaml, "robot")
+    period = 1.0 / export_cfg.control_rate_hz
+    controller = make_controller(controller_cfg, robot, dt=period)
+    settings = controller.settings
+    shape = tuple(int(s) for s in export_cfg.sdf_shape)
+    problem, sdf = example_problem(controller, shape)
+    key = jax.random.PRNGKey(0)
+    pose = jnp.zeros(3, jnp.float32)
+    platforms = tuple(export_cfg.platforms)
+
+    programs = {
+        "solve": jax.export.export(jax.jit(partial(solve_mpc, settings=settings)),
+                                   platforms=platforms)(
+            _spec(problem), _spec(controller.mpc_state), _spec(key)),
+        "via": jax.export.export(
+            jax.jit(partial(via_points, taus=tuple(controller_cfg.via_taus),
+                            method=controller_cfg.via_method)), platforms=platforms)(
+            _spec(pose), _spec(pose)),
+        "pack": jax.export.export(pack_sdf, platforms=platforms)(_spec(sdf)),
+    }
+    out = os.path.abspath(export_cfg.out_dir)
+    os.makedirs(out, exist_ok=True)
+    for stale in (CACHE_DIR, MANIFEST, CHECKSUM):
+        target = os.path.join(out, stale)
+        if os.path.isdir(target):
+            shutil.rmtree(target)
+        elif os.path.exists(target):
+            os.unlink(target)
+    files = {}
+    for name, exp in programs.items():
+        fname = f"{name}.jaxexport"
+        with open(os.path.join(out, fname), "wb") as f:
+            f.write(exp.serialize())
+        files[fname] = _sha256(os.path.join(out, fname))
+    manifest = {
+        "format": ARTIFACT_FORMAT,
+        "jaxwheel_version": jaxwheel.__version__,
+        "jax_version": jax.__version__,
+        "created_unix": time.time(),
+        "platforms": list(platforms),
+        "control_rate_hz": export_cfg.control_rate_hz,
+        "sdf_shape": list(shape),
+        "horizon": int(controller_cfg.horizon),
+        "controller": dataclasses.asdict(controller_cfg),
+        "robot": dataclasses.asdict(robot),
+        "settings": repr(settings),
+        "files": files,
+    }
+    data = json.dumps(manifest, indent=2, sort_keys=True).encode()
+    _write_manifest(out, data)
+    if export_cfg.warm_cache:
+        # Compile the deserialised programs once into the artifact's persistent XLA cache.
+        cache = os.path.join(out, CACHE_DIR)
+        use_compilation_cache(cache)
+        load_artifact(out, use_cache=True, warm_up=True)
+        for root, _, names in os.walk(cache):
+            for n in names:
+                rel = os.path.relpath(os.path.join(root, n), out)
+                files[rel] = _sha256(os.path.join(out, rel))
+        manifest["files"] = files
+        data = json.dumps(manifest, indent=2, sort_keys=True).encode()
+        _write_manifest(out, data)
+    return out
+
+
+def _write_manifest(out: str, data: bytes) -> None:
+    with open(os.path.join(out, MANIFEST), "wb") as f:
+        f.write(data)
+    with open(os.path.join(out, CHECKSUM), "w") as f:
+        f.write(hashlib.sha256(data).hexdigest() + "\n")
+
+
+# ---------------------------------------------------------------------------------- loading
+
+CACHE_DIR = "xla_cache"
+
+
+def use_compilation_cache(path: str) -> None:
+    """Point XLA's persistent compilation cache at ``path`` (the artifact's ``xla_cache``), so a
+    bridge on the same machine type starts without compiling the programs again."""
+    os.makedirs(path, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    try:  # the cache initialises once per process; re-initialise if it already did elsewhere
+        from jax._src import compilation_cache
+
+        compilation_cache.reset_cache()
+    except (ImportError, AttributeError):
+        pass
+
+
+class Program:
+    """A deserialised program, called with its exported dtypes (no weak types) and shapes.
+
+    Converting every input leaf to the exported dtype keeps one compiled executable (a weakly
+    typed Python scalar would otherwise compile a second one); a wrong shape is refused here with
+    a message instead of failing inside XLA.
+    """
+
+    def __init__(self, name: str, exported) -> None:
+        self.name = name
+        self.exported = exported
+        self.avals = list(exported.in_avals)
+        self._call = jax.jit(exported.call)
+        self.device = jax.devices()[0]
+
+    def __call__(self, *args):
+        leaves, tree = jax.tree.flatten(args)
+        if len(leaves) != len(self.avals):
+            raise ArtifactError(f"{self.name}: called with {len(leaves)} arrays, the exported "
+                                f"program takes {len(self.avals)}")
+        fixed = []
+        for i, (leaf, aval) in enumerate(zip(leaves, self.avals, strict=True)):
+            arr = jnp.asarray(leaf, dtype=aval.dtype)
+            if arr.shape != aval.shape:
+                raise ArtifactError(f"{self.name}: input {i} has shape {arr.shape}, the exported "
+                                    f"program expects {aval.shape}")
+            fixed.append(arr)
+        # Committed to one device: mixing committed and uncommitted inputs compiles twice.
+        fixed = jax.device_put(fixed, self.device)
+        return self._call(*jax.tree.unflatten(tree, fixed))
+
+
+def read_manifest(path: str) -> dict:
+    """Verified manifest of an artifact directory (checksums of the manifest and every file)."""
+    mpath, cpath = os.path.join(path, MANIFEST), os.path.join(path, CHECKSUM)
+    if not os.path.isdir(path):
+        raise ArtifactError(f"{path}: artifact directory not found (run jaxwheel-export)")
+    for p in (mpath, cpath):
+        if not os.path.isfile(p):
+            raise ArtifactError(f"{p}: missing from the artifact")
+    with open(mpath, "rb") as f:
+        data = f.read()
+    with open(cpath) as f:
+        expected = f.read().strip()
+    if hashlib.sha256(data).hexdigest() != expected:
+        raise ArtifactError(f"{mpath}: checksum mismatch with {CHECKSUM} (corrupt or edited)")
+    try:
+        manifest = json.loads(data)
+    except json.JSONDecodeError as exc:
+        raise ArtifactError(f"{mpath}: not valid JSON ({exc})") from None
+    if manifest.get("format") != ARTIFACT_FORMAT:
+        raise ArtifactError(f"{mpath}: format {manifest.get('format')!r}, this jaxwheel reads "
+                            f"format {ARTIFACT_FORMAT}")
+    if manifest.get("jaxwheel_version") != jaxwheel.__version__:
+        raise ArtifactError(
+            f"{mpath}: exported by jaxwheel {manifest.get('jaxwheel_version')}, this is "
+            f"{jaxwheel.__version__}; re-export with this version")
+    for fname, digest in manifest.get("files", {}).items():
+        fpath = os.path.join(path, fname)
+        if not os.path.isfile(fpath):
+            raise ArtifactError(f"{fpath}: missing from the artifact")
+        if _sha256(fpath) != digest:
+            raise ArtifactError(f"{fpath}: checksum mismatch (corrupt or modified file)")
+    missing = [p for p in PROGRAMS if f"{p}.jaxexport" not in manifest.get("files", {})]
+    # (Cache entries the bridge adds later are not listed and not checked: XLA keys them.)
+    if missing:
+        raise ArtifactError(f"{mpath}: programs {missing} not listed")
+    return manifest
+
+
+def _make_deployed_controller(manifest: dict, programs: dict, period: float):
+    from jaxwheel.config import to_object
+    from jaxwheel.control import controller as controller_module
+    from jaxwheel.control.controller import SlerpMPCController
+
+    ctrl_cfg = to_object(manifest["controller"], "controller")
+    robot = to_object(manifest["robot"], "robot")
+    solve, via, pack = programs["solve"], programs["via"], programs["pack"]
+
+    class DeployedSlerpMPC(SlerpMPCController):
+        name = "slerp_mpc_deployed"
+
+        def __init__(self) -> None:
+            super().__init__(ctrl_cfg, robot, period)
+            self._via = via
+            self._lock = threading.Lock()
+
+        @contextlib.contextmanager
+        def _programs(self):
+            # SlerpMPCController calls the module-level solve_mpc / pack_sdf; route those calls
+            # to the deserialised programs for the duration of one cycle (one caller at a time).
+            with self._lock:
+                saved = controller_module.solve_mpc, controller_module.pack_sdf
+                controller_module.solve_mpc = lambda p, s, k, settings: solve(p, s, k)
+                controller_module.pack_sdf = pack
+                try:
+                    yield
+                finally:
+                    controller_module.solve_mpc, controller_module.pack_sdf = saved
+
+        def compute(self, inp):
+            with self._programs():
+                return super().compute(inp)
+
+        def obstacle_field(self, sdf):
+            if self._lock.locked():
+                return super().obstacle_field(sdf)
+            with self._programs():
+                return super().obstacle_field(sdf)
+
+    return DeployedSlerpMPC(), ctrl_cfg, robot
+
+
+@dataclasses.dataclass
+class DeployedArtifact:
+    path: str
+    manifest: dict
+    controller: object  # a LocalController
+    controller_cfg: object
+    robot: object
+    load_s: float
+
+
+def load_artifact(path: str, control_rate_hz: float | None = None,
+                  sdf_shape: tuple[int, int] | None = None, use_cache: bool = True,
+                  warm_up: bool = False) -> DeployedArtifact:
+    """Verify and load an artifact; ``control_rate_hz`` / ``sdf_shape`` are what the caller
+    will use (refused when they differ from what the artifact was exported for)."""
+    t0 = time.perf_counter()
+    manifest = read_manifest(path)
+    mpath = os.path.join(path, MANIFEST)
+    if control_rate_hz is not None and abs(manifest["control_rate_hz"] - control_rate_hz) > 1e-9:
+        raise ArtifactError(f"{mpath}: exported for control_rate_hz={manifest['control_rate_hz']}, "
+                            f"the bridge runs at {control_rate_hz}; re-export with "
+                            f"control_rate_hz={control_rate_hz}")
+    if sdf_shape is not None and list(sdf_shape) != list(manifest["sdf_shape"]):
+        raise ArtifactError(f"{mpath}: exported for a map of {manifest['sdf_shape']} cells, the "
+                            f"bridge's map has {list(sdf_shape)}; re-export with "
+                            f"sdf_shape={list(sdf_shape)}")
+    if manifest.get("jax_version") != jax.__version__:
+        print(f"warning: {mpath}: exported with jax {manifest.get('jax_version')}, running jax "
+              f"{jax.__version__} (StableHLO is compatible across nearby versions)", file=sys.stderr)
+    register_serialization()
+    if use_cache and os.path.isdir(os.path.join(path, CACHE_DIR)):
+        use_compilation_cache(os.path.join(path, CACHE_DIR))
+    programs = {}
+    for name in PROGRAMS:
+        fpath = os.path.join(path, f"{name}.jaxexport")
+        with open(fpath, "rb") as f:
+            raw = f.read()
+        try:
+            programs[name] = Program(name, jax.export.deserialize(bytearray(raw)))
+        except Exception as exc:  # noqa: BLE001 - any decoding failure is a bad artifact
+            raise ArtifactError(f"{fpath}: cannot deserialise ({type(exc).__name__}: {exc})") from None
+        platform = jax.default_backend()
+        if platform not in programs[name].exported.platforms:
+            raise ArtifactError(f"{fpath}: exported for {list(programs[name].exported.platforms)}, this "
+                                f"machine runs {platform}")
+    controller, ctrl_cfg, robot = _make_deployed_controller(
+        manifest, programs, 1.0 / manifest["control_rate_hz"])
+    if warm_up:
+        warm_up_controller(controller, tuple(manifest["sdf_shape"]))
+    return DeployedArtifact(path, manifest, controller, ctrl_cfg, robot, time.perf_counter() - t0)
+
+
+def warm_up_controller(controller, sdf_shape: tuple[int, int]) -> None:
+    """Run each program once (compiles, or loads from the persistent cache), then reset."""
+    from jaxwheel.control.interface import ControlInput
+
+    _, sdf = example_problem_inputs(sdf_shape)
+    path = np.array([[1.0, 1.0, 0.0], [3.0, 1.0, 0.0]])
+    for _ in range(2):  # the second cycle runs with a valid warm start (same executable)
+        controller.compute(ControlInput(pose=np.array([1.0, 1.0, 0.0]), velocity=np.zeros(2),
+                                        path=path, goal=path[-1], sdf=sdf))
+    controller.reset()
+
+
+def example_problem_inputs(sdf_shape: tuple[int, int], resolution: float = 0.05):
+    from jaxwheel.maps.grid import OccupancyGrid
+    from jaxwheel.maps.sdf import signed_distance_field
+
+    grid = OccupancyGrid(np.zeros(sdf_shape, np.int8), resolution, (0.0, 0.0, 0.0))
+    return grid, signed_distance_field(grid)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="jaxwheel-export",
+                                 description="Export the controller step as a deploy artifact.")
+    ap.add_argument("--config", default=default_config_path("export"))
+    ap.add_argument("overrides", nargs="*", help="key=value config overrides")
+    args = ap.parse_args(argv)
+    try:
+        cfg = load_config(ExportConfig, args.config, args.overrides)
+        t0 = time.perf_counter()
+        out = export_controller(cfg)
+    except JaxwheelError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {out} in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,147 @@
+"""The deploy artifact: same commands as the in-process controller, no retracing, refusals."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from jaxwheel.bridge import export as E
+from jaxwheel.control.interface import ControlInput
+from jaxwheel.maps.grid import OccupancyGrid
+from jaxwheel.maps.sdf import signed_distance_field
+
+
+@pytest.fixture(scope="module")
+def deployed(artifact_dir):
+    return E.load_artifact(str(artifact_dir), control_rate_hz=20.0, sdf_shape=(120, 120))
+
+
+def _inputs():
+    d = np.zeros((120, 120), np.int8)
+    d[50:70, 70:76] = 100
+    sdf = signed_distance_field(OccupancyGrid(d, 0.05, (-3.0, -3.0, 0.0)))
+    path = np.array([[-2.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.8, 0.5], [1.5, 0.8, 0.0]])
+    return sdf, path
+
+
+def _drive(controller, n=6):
+    """A few closed-loop cycles on a unicycle so warm starts and u_prev are exercised."""
+    sdf, path = _inputs()
+    pose, vel, cmds, statuses = np.array([-2.0, 0.1, 0.0]), np.zeros(2), [], []
+    controller.reset()
+    for k in range(n):
+        out = controller.compute(ControlInput(pose=pose, velocity=vel, path=path, goal=path[-1],
+                                              sdf=sdf, time=0.05 * k))
+        cmds.append(np.asarray(out.command, float))
+        statuses.append(out.status)
+        vel = cmds[-1]
+        pose = pose + 0.05 * np.array([vel[0] * np.cos(pose[2]), vel[0] * np.sin(pose[2]), vel[1]])
+    return np.array(cmds), statuses
+
+
+def test_artifact_gives_the_in_process_controllers_commands(deployed):
+    from jaxwheel.control import make_controller
+
+    reference = make_controller(deployed.controller_cfg, deployed.robot, dt=0.05)
+    got, st_got = _drive(deployed.controller)
+    want, st_want = _drive(reference)
+    assert st_got == st_want
+    assert np.abs(want).max() > 0.01  # the chair is actually commanded to move
+    np.testing.assert_allclose(got, want, atol=1e-5)
+
+
+def test_deployed_controller_never_traces_python_controller_code(deployed, monkeypatch):
+    import jaxwheel.control.cost as cost
+    import jaxwheel.control.mpc as mpc
+    import jaxwheel.control.via_points as vp
+
+    def boom(*a, **k):
+        raise AssertionError("Python controller code was traced")
+
+    # Any retrace would call these Python functions; the deserialised programs must not.
+    monkeypatch.setattr(mpc, "_solve", boom)
+    monkeypatch.setattr(cost, "total_cost", boom)
+    monkeypatch.setattr(vp, "via_points", boom)
+    cmds, statuses = _drive(deployed.controller, n=3)
+    assert np.all(np.isfinite(cmds)) and statuses[0] == "ok"
+
+
+def test_manifest_records_versions_and_config(artifact_dir, deployed):
+    import jax
+
+    import jaxwheel
+
+    m = deployed.manifest
+    assert m["jaxwheel_version"] == jaxwheel.__version__ and m["jax_version"] == jax.__version__
+    assert m["controller"]["n_samples"] == 16 and m["robot"]["tread"] == 0.496
+    assert m["sdf_shape"] == [120, 120]
+    for fname, digest in m["files"].items():
+        assert hashlib.sha256((artifact_dir / fname).read_bytes()).hexdigest() == digest
+
+
+@pytest.fixture
+def copy(artifact_dir, tmp_path):
+    dst = tmp_path / "art"
+    shutil.copytree(artifact_dir, dst)
+    return dst
+
+
+def _rewrite_manifest(path, **changes):
+    m = json.loads((path / E.MANIFEST).read_text())
+    m.update(changes)
+    data = json.dumps(m).encode()
+    (path / E.MANIFEST).write_bytes(data)
+    (path / E.CHECKSUM).write_text(hashlib.sha256(data).hexdigest())
+
+
+def test_corrupt_program_refused(copy):
+    blob = bytearray((copy / "solve.jaxexport").read_bytes())
+    blob[len(blob) // 2] ^= 0xFF
+    (copy / "solve.jaxexport").write_bytes(bytes(blob))
+    with pytest.raises(E.ArtifactError, match=r"solve\.jaxexport: checksum mismatch"):
+        E.load_artifact(str(copy))
+
+
+def test_edited_manifest_refused(copy):
+    text = (copy / E.MANIFEST).read_text().replace('"n_samples": 16', '"n_samples": 17')
+    (copy / E.MANIFEST).write_text(text)
+    with pytest.raises(E.ArtifactError, match="manifest.json: checksum mismatch with CHECKSUM"):
+        E.load_artifact(str(copy))
+
+
+def test_mismatches_refused(copy):
+    with pytest.raises(E.ArtifactError, match="control_rate_hz=50"):
+        E.load_artifact(str(copy), control_rate_hz=50.0)
+    with pytest.raises(E.ArtifactError, match=r"\[120, 120\] cells.*\[240, 240\]"):
+        E.load_artifact(str(copy), sdf_shape=(240, 240))
+    _rewrite_manifest(copy, jaxwheel_version="0.0.1")
+    with pytest.raises(E.ArtifactError, match="exported by jaxwheel 0.0.1"):
+        E.load_artifact(str(copy))
+
+
+def test_missing_and_unreadable_refused(copy, tmp_path):
+    with pytest.raises(E.ArtifactError, match="artifact directory not found"):
+        E.load_artifact(str(tmp_path / "nope"))
+    (copy / "via.jaxexport").write_bytes(b"not a flatbuffer")
+    m = json.loads((copy / E.MANIFEST).read_text())
+    m["files"]["via.jaxexport"] = hashlib.sha256(b"not a flatbuffer").hexdigest()
+    _rewrite_manifest(copy, files=m["files"])
+    with pytest.raises(E.ArtifactError, match="via.jaxexport: cannot deserialise"):
+        E.load_artifact(str(copy))
+
+
+def test_wrong_input_shape_refused_not_recompiled(deployed):
+    sdf = signed_distance_field(OccupancyGrid(np.zeros((50, 50), np.int8), 0.05))
+    _, path = _inputs()
+    with pytest.raises(E.ArtifactError, match="expects"):
+        deployed.controller.compute(ControlInput(pose=np.zeros(3), velocity=np.zeros(2),
+                                                 path=path, goal=path[-1], sdf=sdf))
+
+
+def test_export_cli_reports_bad_config(capsys):
+    assert E.main(["sdf_shape=[1]"]) == 2
+    assert "sdf_shape" in capsys.readouterr().err

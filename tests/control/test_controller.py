@@ -1,0 +1,173 @@
+"""The SLERP-MPC controller in closed loop: arrival, heading, avoidance, NaN, blocked, registry."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from omegaconf import OmegaConf
+
+from jaxwheel.config import to_object
+from jaxwheel.control import ControlInput, ControllerConfig, make_controller
+from jaxwheel.control.controller import available_controllers
+from jaxwheel.control.interface import (
+    STATUS_ARRIVED,
+    STATUS_INFEASIBLE,
+    STATUS_NAN,
+    STATUS_OK,
+    STATUS_RECOVERING,
+    STATUS_STOPPED,
+)
+from jaxwheel.errors import ConfigError
+from jaxwheel.maps.sdf import SignedDistanceField
+from jaxwheel.robot import unicycle_step
+from tests.control.conftest import make_sdf, straight_path
+from tests.control.test_mpc import footprint_points, inside_box
+
+REPO = Path(__file__).resolve().parents[2]
+FAST = dict(horizon=20, n_samples=64, n_iters=15, safety_horizon_s=1.5)
+
+
+@pytest.fixture(scope="module")
+def ctl(robot):
+    return make_controller(ControllerConfig(**FAST), robot, 0.1)
+
+
+def run(ctl, sdf, pose, goal, path, cycles, check=None):
+    ctl.reset()
+    pose, vel = np.asarray(pose, float), np.zeros(2)
+    outs, poses = [], [pose]
+    for _ in range(cycles):
+        out = ctl.compute(ControlInput(pose=pose, velocity=vel, path=path, goal=goal, sdf=sdf))
+        outs.append(out)
+        if check is not None:
+            check(out, pose)
+        if out.status in (STATUS_ARRIVED, STATUS_STOPPED):
+            break
+        pose = np.asarray(unicycle_step(jnp.asarray(pose), jnp.asarray(out.command), 0.1))
+        vel = out.command
+        poses.append(pose)
+    return outs, np.array(poses)
+
+
+def test_drives_along_a_path_and_arrives(ctl, free_sdf, robot):
+    path = straight_path(1.0, 3.0, 1.0)
+    goal = np.array([3.0, 1.0, 0.0])
+    outs, poses = run(ctl, free_sdf, [1.0, 1.0, 0.0], goal, path, 200)
+    assert outs[-1].status == STATUS_ARRIVED
+    np.testing.assert_array_equal(outs[-1].command, 0.0)
+    assert np.hypot(*(poses[-1, :2] - goal[:2])) <= 0.10
+    assert np.max(np.abs(poses[:, 1] - 1.0)) < 0.05
+    for out in outs[:-1]:
+        assert out.status == STATUS_OK
+        assert robot.v_min <= out.command[0] <= robot.v_max
+        assert robot.w_min <= out.command[1] <= robot.w_max
+    # Acceleration limits between successive commands (0.5 m/s^2, 1 rad/s^2 at 0.1 s).
+    cmds = np.array([o.command for o in outs])
+    assert np.all(np.abs(np.diff(cmds[:, 0])) <= 0.05 + 1e-6)
+    assert np.all(np.abs(np.diff(cmds[:, 1])) <= 0.1 + 1e-6)
+
+
+def test_turns_in_place_to_the_goal_heading(ctl, free_sdf):
+    goal = np.array([2.0, 1.0, 1.2])
+    outs, poses = run(ctl, free_sdf, [2.0, 1.0, 0.0], goal, np.zeros((0, 3)), 150)
+    assert outs[-1].status == STATUS_ARRIVED
+    assert abs(poses[-1, 2] - 1.2) <= 0.10
+    assert np.hypot(*(poses[-1, :2] - goal[:2])) <= 0.10
+
+
+def test_avoids_an_obstacle_on_the_reference_and_never_collides(ctl, robot):
+    box = (3.0, 3.2, 1.05, 1.6)  # overlaps the path's corridor (the chair is 0.55 m wide)
+    sdf = make_sdf(boxes=[box])
+    path = straight_path(1.0, 5.5, 1.0)
+    goal = np.array([5.5, 1.0, 0.0])
+    n_safe = ctl.cfg.safety_steps
+
+    def check(out, pose):
+        assert not inside_box(footprint_points(pose[None], robot), box).any()
+        if out.status == STATUS_OK:  # every used prediction is collision-free
+            assert not inside_box(footprint_points(out.prediction[: n_safe + 1], robot), box).any()
+
+    outs, poses = run(ctl, sdf, [1.0, 1.0, 0.0], goal, path, 320, check)
+    assert not inside_box(footprint_points(poses, robot), box).any()
+    assert poses[-1, 0] > 4.5  # got past the obstacle
+    assert np.min(poses[:, 1]) < 0.95  # by going round it
+
+
+def test_nan_input_gives_a_stop_and_status_nan(ctl, free_sdf):
+    path = straight_path(1.0, 3.0, 1.0)
+    goal = np.array([3.0, 1.0, 0.0])
+    bad_inputs = [
+        dict(pose=np.array([np.nan, 1.0, 0.0])),
+        dict(velocity=np.array([np.inf, 0.0])),
+        dict(path=np.vstack([path, [[np.nan, 0, 0]]])),
+        dict(goal=np.array([3.0, np.inf, 0.0])),
+        dict(sdf=SignedDistanceField(free_sdf.values.at[3, 3].set(np.nan), free_sdf.origin,
+                                     free_sdf.resolution)),
+    ]
+    for bad in bad_inputs:
+        ctl.reset()
+        args = dict(pose=np.array([1.0, 1.0, 0.0]), velocity=np.zeros(2), path=path, goal=goal,
+                    sdf=free_sdf)
+        args.update(bad)
+        out = ctl.compute(ControlInput(**args))
+        assert out.status == STATUS_NAN, bad
+        np.testing.assert_array_equal(out.command, 0.0)
+    # And it recovers on the next good input.
+    out = ctl.compute(ControlInput(np.array([1.0, 1.0, 0.0]), np.zeros(2), path, goal, free_sdf))
+    assert out.status == STATUS_OK
+
+
+def test_walled_off_ends_in_a_safe_stop_and_a_new_goal_restarts(robot):
+    cfg = ControllerConfig(**FAST, stuck_time_s=1.0, max_recovery_cycles=5)
+    ctl = make_controller(cfg, robot, 0.1)
+    # A wall across the path 0.5 m ahead of the chair's nose.
+    sdf = make_sdf(boxes=[(2.2, 2.5, 0.0, 6.0)])
+    path = straight_path(1.0, 5.0, 1.0)
+    goal = np.array([5.0, 1.0, 0.0])
+    outs, poses = run(ctl, sdf, [1.0, 1.0, 0.0], goal, path, 120)
+    statuses = [o.status for o in outs]
+    assert statuses[-1] == STATUS_STOPPED
+    assert STATUS_RECOVERING in statuses or STATUS_INFEASIBLE in statuses
+    assert any(o.request_replan for o in outs)
+    assert outs[-1].message
+    np.testing.assert_array_equal(outs[-1].command, 0.0)
+    assert not inside_box(footprint_points(poses, robot), (2.2, 2.5, 0.0, 6.0)).any()
+    # Latched until reset (a new goal).
+    again = ctl.compute(ControlInput(poses[-1], np.zeros(2), path, goal, sdf))
+    assert again.status == STATUS_STOPPED
+    ctl.reset()
+    back = np.array([1.5, 1.0, np.pi])
+    out = ctl.compute(ControlInput(poses[-1], np.zeros(2), np.zeros((0, 3)), back, sdf))
+    assert out.status in (STATUS_OK, STATUS_RECOVERING)
+
+
+def test_registry_and_config_validation(robot):
+    assert "slerp_mpc" in available_controllers()
+    with pytest.raises(ConfigError, match="controller.name"):
+        make_controller(dataclasses.replace(ControllerConfig(), name="nope"), robot)
+    with pytest.raises(ConfigError, match="horizon"):
+        ControllerConfig(horizon=1)
+    with pytest.raises(ConfigError, match="via_method"):
+        ControllerConfig(via_method="linear")
+    with pytest.raises(ConfigError, match="weights.gamma"):
+        ControllerConfig(weights={"gamma": -1.0})
+    with pytest.raises(ConfigError, match="safety_horizon_s"):
+        ControllerConfig(horizon=10, dt=0.1, safety_horizon_s=2.0)
+
+
+@pytest.mark.parametrize(
+    "name", ["slerp_mpc", "mpc_no_via", "mpc_decoupled", "mpc_paper_appendix"]
+)
+def test_yaml_configs_validate(name):
+    node = OmegaConf.load(REPO / "configs" / "controller" / f"{name}.yaml")
+    node.pop("defaults")
+    cfg = to_object(node, "controller")
+    assert isinstance(cfg, ControllerConfig)
+    if name == "mpc_no_via":
+        assert cfg.weights.gamma == 0.0 and cfg.via_method == "none"
+    if name == "slerp_mpc":
+        assert cfg == ControllerConfig()

@@ -1,0 +1,147 @@
+"""The MPC cost: breakdown, rollouts vs the robot model, SDF lookups vs sdf_query, terms."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from jaxwheel.control.config import ControllerConfig
+from jaxwheel.control.controller import SlerpMPCController
+from jaxwheel.control.cost import (
+    TERM_NAMES,
+    CostWeights,
+    MovingObstacles,
+    cost_terms,
+    field_distance,
+    footprint_clearance,
+    mpc_cost,
+    pack_sdf,
+    predict_states,
+)
+from jaxwheel.control.reference import build_reference
+from jaxwheel.maps.sdf import sdf_query
+from jaxwheel.robot import rollout, wrap_angle
+from tests.control.conftest import make_sdf, straight_path
+
+N = 12
+
+
+@pytest.fixture(scope="module")
+def setup(robot):
+    cfg = ControllerConfig(horizon=N, n_samples=0, n_iters=0, safety_horizon_s=1.0)
+    ctl = SlerpMPCController(cfg, robot)
+    sdf = make_sdf(boxes=[(2.0, 2.3, 0.8, 1.2)])
+    path = straight_path(0.0, 10.0, 1.0)
+    pose = np.array([1.2, 1.05, 0.05])
+    ref = build_reference(path, pose, path[-1], N, cfg.dt, 0.3, 0.15, 1.0)
+    problem, _ = ctl.build_problem(pose, np.array([0.1, 0.0]), ref, ctl.obstacle_field(sdf))
+    cost = jax.jit(lambda u, p: mpc_cost(u, p, p.weights, ctl.settings.cost))
+    return ctl, sdf, problem, cost
+
+
+def random_controls(seed, shape=(N, 2)):
+    rng = np.random.default_rng(seed)
+    return jnp.asarray(rng.uniform([-0.2, -0.2], [0.4, 0.2], size=shape), jnp.float32)
+
+
+def test_breakdown_sums_to_total_and_has_every_term(setup):
+    _, _, problem, cost = setup
+    for seed in range(3):
+        total, terms = cost(random_controls(seed), problem)
+        assert set(terms) == set(TERM_NAMES)
+        assert float(total) == pytest.approx(sum(float(v) for v in terms.values()), rel=1e-6)
+        assert all(float(v) >= 0 for v in terms.values())
+
+
+def test_batched_cost_equals_per_sequence_cost(setup):
+    ctl, _, problem, cost = setup
+    u = random_controls(7, (5, N, 2))
+    batched = cost_terms(u, problem, problem.weights, ctl.settings.cost)
+    for i in range(5):
+        _, single = cost(u[i], problem)
+        for k in TERM_NAMES:
+            assert float(batched[k][i]) == pytest.approx(float(single[k]), rel=1e-5, abs=1e-7)
+
+
+@given(st.integers(0, 10_000))
+def test_predict_states_equals_robot_rollout(seed):
+    rng = np.random.default_rng(seed)
+    x0 = rng.uniform([-5, -5, -np.pi], [5, 5, np.pi])
+    u = rng.uniform([-0.2, -0.5], [0.4, 0.5], size=(20, 2))
+    with jax.enable_x64(True):
+        x0, u = jnp.asarray(x0), jnp.asarray(u)
+        fast = predict_states(x0, u, 0.1)
+        ref = rollout(x0, u, 0.1)
+        np.testing.assert_allclose(fast[:, :2], ref[:, :2], atol=1e-10)
+        np.testing.assert_allclose(wrap_angle(fast[:, 2] - ref[:, 2]), 0.0, atol=1e-10)
+
+
+def test_field_distance_equals_sdf_query():
+    sdf = make_sdf(boxes=[(1.0, 1.5, 1.0, 2.0), (4.0, 4.2, 0.0, 3.0)], shape=(70, 110),
+                   origin=(-0.3, 0.2, 0.0))
+    field = pack_sdf(sdf)
+    rng = np.random.default_rng(0)
+    pts = jnp.asarray(rng.uniform([-1.0, -0.5], [6.5, 4.5], size=(2000, 2)), jnp.float32)
+    np.testing.assert_allclose(field_distance(field, pts), sdf_query(sdf, pts), atol=1e-5)
+    # Rotated grid origin too.
+    rotated = make_sdf(boxes=[(1.0, 1.5, 1.0, 2.0)], shape=(40, 60), origin=(0.5, -0.5, 0.3))
+    np.testing.assert_allclose(
+        field_distance(pack_sdf(rotated), pts), sdf_query(rotated, pts), atol=1e-5
+    )
+
+
+def test_obstacle_term_is_zero_far_from_obstacles_and_grows_into_them(setup):
+    ctl, sdf, problem, cost = setup
+    settings = ctl.settings.cost
+    stand = jnp.zeros((N, 2))
+    far = problem._replace(x0=jnp.asarray([6.0, 1.0, 0.0]))
+    assert float(cost(stand, far)[1]["obstacle"]) == 0.0
+    values = []
+    for x in (0.96, 1.0, 1.04):  # front circle (reach x + 0.915) nears the box at x = 2.0
+        p = problem._replace(x0=jnp.asarray([x, 1.0, 0.0]))
+        values.append(float(cost(stand, p)[1]["obstacle"]))
+        clear = footprint_clearance(p.field, predict_states(p.x0, stand, 0.1), settings)
+        expected = float(p.weights.obstacle) * float(
+            jnp.sum(jnp.maximum(settings.obstacle_margin - clear[1:], 0.0) ** 2)
+        )
+        assert values[-1] == pytest.approx(expected, rel=1e-5, abs=1e-9)
+    assert values[0] < values[1] < values[2]
+
+
+def test_zero_weights_switch_terms_off(setup):
+    _, _, problem, cost = setup
+    zero = CostWeights(*(jnp.asarray(0.0) for _ in CostWeights._fields))
+    total, terms = cost(random_controls(3), problem._replace(weights=zero))
+    assert float(total) == 0.0
+    one = zero._replace(beta=jnp.asarray(1.0))
+    u = random_controls(4)
+    assert float(cost(u, problem._replace(weights=one))[0]) == pytest.approx(
+        float(jnp.sum(u[:, 0] ** 2)), rel=1e-6
+    )
+
+
+def test_moving_obstacle_hook(setup):
+    ctl, _, problem, cost = setup
+    stand = jnp.zeros((N, 2))
+    k = problem.moving.mask.shape[0]
+    centres = jnp.zeros((k, N + 1, 2)).at[0].set(jnp.asarray([1.9, 1.05]))  # 0.2 m ahead of nose
+    moving = MovingObstacles(centres=centres, radii=jnp.full((k,), 0.2), mask=jnp.zeros((k,)))
+    assert float(cost(stand, problem._replace(moving=moving))[1]["moving_obstacle"]) == 0.0
+    moving = moving._replace(mask=moving.mask.at[0].set(1.0))
+    assert float(cost(stand, problem._replace(moving=moving))[1]["moving_obstacle"]) > 0.0
+
+
+def test_cost_gradients_are_finite(setup):
+    _, _, problem, _ = setup
+    ctl = setup[0]
+
+    def f(u, w):
+        return mpc_cost(u, problem, w, ctl.settings.cost)[0]
+
+    gu, gw = jax.grad(f, argnums=(0, 1))(jnp.zeros((N, 2)), problem.weights)
+    assert np.all(np.isfinite(gu))
+    assert all(np.isfinite(float(g)) for g in gw)

@@ -1,0 +1,195 @@
+"""The solver: exact bounds, tracking, obstacle safety, determinism, gradients vs finite differences."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from jaxwheel.control.config import ControllerConfig
+from jaxwheel.control.controller import SlerpMPCController
+from jaxwheel.control.mpc import (
+    STATUS_CODES,
+    decode,
+    encode,
+    init_state,
+    project,
+    solve_mpc,
+)
+from jaxwheel.control.reference import build_reference
+from jaxwheel.robot import footprint_polygon_world
+from tests.control.conftest import make_sdf, straight_path
+
+N = 16
+BOX = (3.0, 3.3, 0.9, 1.2)  # an obstacle next to / on the reference path y = 1
+
+
+@pytest.fixture(scope="module")
+def ctl(robot):
+    cfg = ControllerConfig(horizon=N, n_samples=32, n_iters=15, safety_horizon_s=1.2)
+    return SlerpMPCController(cfg, robot)
+
+
+@pytest.fixture(scope="module")
+def sdf():
+    return make_sdf(boxes=[BOX])
+
+
+def problem_at(ctl, sdf, pose, path, u_prev=(0.0, 0.0), goal=None):
+    goal = path[-1] if goal is None else goal
+    cfg = ctl.cfg
+    ref = build_reference(path, pose, goal, cfg.horizon, cfg.dt, cfg.nominal_speed,
+                          cfg.goal_decel, cfg.heading_blend_distance)
+    problem, _ = ctl.build_problem(np.asarray(pose, float), np.asarray(u_prev, float), ref,
+                                   ctl.obstacle_field(sdf))
+    return problem
+
+
+def inside_box(points, box, tol=0.0):
+    x0, x1, y0, y1 = box
+    x, y = points[..., 0], points[..., 1]
+    return (x > x0 - tol) & (x < x1 + tol) & (y > y0 - tol) & (y < y1 + tol)
+
+
+def footprint_points(poses, robot, n=9):
+    """Points densely covering the footprint rectangle at poses (T, 3) -> (T, n*n, 2)."""
+    corners = np.asarray(footprint_polygon_world(jnp.asarray(poses), robot))  # (T, 4, 2)
+    a, b = np.meshgrid(np.linspace(0, 1, n), np.linspace(0, 1, n))
+    a, b = a.ravel()[:, None], b.ravel()[:, None]
+    p0, p1, p3 = corners[:, None, 0], corners[:, None, 1], corners[:, None, 3]
+    return p0 + a * (p1 - p0) + b * (p3 - p0)
+
+
+_decode = jax.jit(decode, static_argnums=2)
+_project = jax.jit(project, static_argnums=2)
+
+
+@pytest.mark.parametrize("accel", [True, False])
+@given(z=st.lists(st.floats(-50, 50), min_size=2 * N, max_size=2 * N),
+       u_prev=st.tuples(st.floats(-0.2, 0.4), st.floats(-0.2, 0.2)))
+def test_bounds_and_rate_limits_hold_exactly(ctl, robot, accel, z, u_prev):
+    settings = ctl.settings if accel else dataclasses.replace(ctl.settings, dv_max=None,
+                                                              dw_max=None)
+    u_prev = jnp.asarray(u_prev, jnp.float32)
+    z = jnp.asarray(z, jnp.float32).reshape(N, 2)
+    lo = np.float32([robot.v_min, robot.w_min])  # the bounds as float32 numbers
+    hi = np.float32([robot.v_max, robot.w_max])
+    for u in (_decode(z, u_prev, settings), _project(z, u_prev, settings)):
+        u = np.asarray(u)
+        assert np.all(u >= lo) and np.all(u <= hi)
+        if accel:
+            rate = np.abs(np.diff(np.vstack([np.asarray(u_prev), u]), axis=0))
+            assert np.all(rate[:, 0] <= settings.dv_max * (1 + 1e-5))
+            assert np.all(rate[:, 1] <= settings.dw_max * (1 + 1e-5))
+
+
+def test_encode_inverts_decode_for_feasible_controls(ctl):
+    u_prev = jnp.asarray([0.1, 0.0])
+    target = jnp.asarray(np.random.default_rng(0).uniform(-0.3, 0.5, (N, 2)), jnp.float32)
+    u = project(target, u_prev, ctl.settings)
+    back = decode(encode(u, u_prev, ctl.settings), u_prev, ctl.settings)
+    np.testing.assert_allclose(back, u, atol=2e-3)  # tanh is clipped at 0.999
+
+
+def test_tracks_a_straight_path(ctl, free_sdf):
+    path = straight_path(0.0, 10.0, 1.0)
+    problem = problem_at(ctl, free_sdf, [1.0, 1.0, 0.0], path, u_prev=(0.3, 0.0))
+    result, _ = solve_mpc(problem, init_state(N), jax.random.PRNGKey(0), ctl.settings)
+    assert int(result.status) == STATUS_CODES["ok"]
+    assert float(result.command[0]) > 0.25
+    assert abs(float(result.command[1])) < 0.02
+    pred = np.asarray(result.states)
+    np.testing.assert_allclose(pred[:, 1], 1.0, atol=0.02)
+    np.testing.assert_allclose(pred[:, 0], np.asarray(problem.reference)[:, 0], atol=0.1)
+
+
+def test_follows_a_turn(ctl, free_sdf):
+    # Reference: a left arc of radius 1.5 m (v = 0.3, w = 0.2) from the robot's pose.
+    t = np.linspace(0.0, 10.0, 201)
+    path = np.stack([1.0 + 1.5 * np.sin(0.2 * t), 1.5 * (1 - np.cos(0.2 * t)) + 0.5, 0.2 * t], -1)
+    problem = problem_at(ctl, free_sdf, [1.0, 0.5, 0.0], path, u_prev=(0.3, 0.1))
+    result, _ = solve_mpc(problem, init_state(N), jax.random.PRNGKey(0), ctl.settings)
+    pred, ref = np.asarray(result.states), np.asarray(problem.reference)
+    assert float(result.command[1]) > 0.1
+    assert np.max(np.hypot(*(pred[:, :2] - ref[:, :2]).T)) < 0.05
+
+
+def test_solution_never_predicts_a_collision(ctl, sdf, robot):
+    """Random start poses around the box: every 'ok' prediction keeps the rectangle outside it."""
+    rng = np.random.default_rng(1)
+    path = straight_path(0.0, 10.0, 1.0)
+    n_ok = 0
+    for i in range(12):
+        pose = np.array([rng.uniform(1.6, 2.2), rng.uniform(0.6, 1.5), rng.uniform(-0.4, 0.4)])
+        if inside_box(footprint_points(pose[None], robot), BOX).any():
+            continue
+        problem = problem_at(ctl, sdf, pose, path, u_prev=(rng.uniform(0, 0.4), 0.0))
+        result, _ = solve_mpc(problem, init_state(N), jax.random.PRNGKey(i), ctl.settings)
+        if int(result.status) != STATUS_CODES["ok"]:
+            continue
+        n_ok += 1
+        window = np.asarray(result.states)[: ctl.cfg.safety_steps + 1]
+        assert not inside_box(footprint_points(window, robot), BOX).any()
+        assert float(result.clearance) >= 0.0
+    assert n_ok >= 6
+
+
+def test_same_key_same_result(ctl, sdf):
+    problem = problem_at(ctl, sdf, [2.0, 1.0, 0.0], straight_path(0.0, 10.0, 1.0), (0.2, 0.0))
+    a, _ = solve_mpc(problem, init_state(N), jax.random.PRNGKey(3), ctl.settings)
+    b, _ = solve_mpc(problem, init_state(N), jax.random.PRNGKey(3), ctl.settings)
+    np.testing.assert_array_equal(np.asarray(a.controls), np.asarray(b.controls))
+    assert float(a.cost) == float(b.cost)
+
+
+def test_nan_problem_gives_status_nan_and_zero_command(ctl, sdf):
+    problem = problem_at(ctl, sdf, [2.0, 1.0, 0.0], straight_path(0.0, 10.0, 1.0))
+    problem = problem._replace(x0=jnp.asarray([jnp.nan, 1.0, 0.0]))
+    result, state = solve_mpc(problem, init_state(N), jax.random.PRNGKey(0), ctl.settings)
+    assert int(result.status) == STATUS_CODES["nan"]
+    np.testing.assert_array_equal(np.asarray(result.command), 0.0)
+    assert not bool(state.valid)
+
+
+def test_warm_start_is_used(ctl, free_sdf):
+    path = straight_path(0.0, 10.0, 1.0)
+    problem = problem_at(ctl, free_sdf, [1.0, 1.0, 0.0], path, u_prev=(0.3, 0.0))
+    settings = dataclasses.replace(ctl.settings, n_samples=0, n_iters=0)
+    cold, state = solve_mpc(problem, init_state(N), jax.random.PRNGKey(0), settings)
+    warm, _ = solve_mpc(problem, state, jax.random.PRNGKey(0), settings)
+    # With no sampling and no iterations the warm start (shifted solution) is a candidate.
+    assert float(warm.cost) <= float(cold.cost) + 1e-4 or bool(state.valid)
+
+
+def _to64(tree):
+    return jax.tree.map(
+        lambda a: jnp.asarray(a, jnp.float64) if jnp.issubdtype(jnp.asarray(a).dtype, jnp.floating)
+        else a, tree)
+
+
+@pytest.mark.parametrize("output", ["cost", "command"])
+def test_gradient_wrt_weights_matches_finite_differences(ctl, sdf, output):
+    settings = dataclasses.replace(ctl.settings, n_samples=8, n_iters=10)
+    problem = problem_at(ctl, sdf, [1.5, 1.1, 0.1], straight_path(0.0, 10.0, 1.0), (0.2, 0.05))
+    with jax.enable_x64(True):
+        problem = _to64(problem)
+        state = _to64(init_state(N))
+        key = jax.random.PRNGKey(0)
+
+        def f(weights):
+            result, _ = solve_mpc(problem._replace(weights=weights), state, key, settings)
+            return result.cost if output == "cost" else result.command[0] + result.command[1]
+
+        grad = jax.grad(f)(problem.weights)
+        for name in ("lambda_", "beta", "gamma", "terminal", "obstacle"):
+            w = getattr(problem.weights, name)
+            eps = 1e-4 * float(w)
+            hi = f(problem.weights._replace(**{name: w + eps}))
+            lo = f(problem.weights._replace(**{name: w - eps}))
+            fd = (float(hi) - float(lo)) / (2 * eps)
+            assert float(getattr(grad, name)) == pytest.approx(fd, rel=2e-3, abs=1e-7), name
