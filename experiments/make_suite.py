@@ -35,9 +35,10 @@ SHARED_MAPS = REPO.parent / "shared" / "maps"
 SHARED = {
     "nav2_depot": {"dist": (3.0, 12.0), "headings": 72, "detour": 1.5, "align": math.pi},
     "nav2_warehouse": {"dist": (3.0, 12.0), "headings": 36, "detour": 1.5, "align": math.pi},
-    # Too narrow to turn around: start and goal face roughly along the way (+-30 deg).
+    # Too narrow to turn around: start and goal face roughly along the way (+-30 deg); its open
+    # bands are ~0.9 m wide, so aligned poses have at most ~0.17 m clearance.
     "turtlebot3_world": {"dist": (1.5, 2.5), "headings": 72, "detour": 1.2,
-                         "align": math.radians(30.0)},
+                         "align": math.radians(30.0), "min_clearance": 0.1},
 }
 
 
@@ -87,13 +88,23 @@ def sample_pairs(grid, n: int, rng: np.random.Generator, dist: tuple[float, floa
             continue
         geo = None
         for _ in range(60):
-            goal = pose_of(voxels[rng.integers(len(voxels))])
-            d = math.dist(start[:2], goal[:2])
-            bearing = math.atan2(goal[1] - start[1], goal[0] - start[0])
-            if max(abs(math.remainder(start[2] - bearing, 2 * math.pi)),
-                   abs(math.remainder(goal[2] - bearing, 2 * math.pi))) > align:
+            k, r, c = (int(u) for u in voxels[rng.integers(len(voxels))])
+            goal_xy = cs.grid.cell_to_world(np.array([r, c]))
+            d = math.dist(start[:2], goal_xy)
+            if not dist[0] <= d <= dist[1]:
                 continue
-            if not dist[0] <= d <= dist[1] or footprint_clearance(grid, goal) < min_clearance:
+            bearing = math.atan2(goal_xy[1] - start[1], goal_xy[0] - start[0])
+            if abs(math.remainder(start[2] - bearing, 2 * math.pi)) > align:
+                continue
+            if align < math.pi:  # the goal's free heading nearest the bearing
+                ks = np.flatnonzero(cs.labels[:, r, c] == component)
+                dev = np.abs(np.remainder(cs.headings[ks] - bearing + math.pi, 2 * math.pi)
+                             - math.pi)
+                if dev.min() > align:
+                    continue
+                k = int(ks[np.argmin(dev)])
+            goal = pose_of((k, r, c))
+            if footprint_clearance(grid, goal) < min_clearance:
                 continue
             if not cs.connected(start, goal):
                 continue
@@ -128,7 +139,8 @@ def main(argv: list[str] | None = None) -> None:
         yaml_path = SHARED_MAPS / f"{name}.yaml"
         grid = load_map(yaml_path)
         pairs = sample_pairs(grid, args.per_map, rng, opts["dist"], opts["headings"],
-                             args.min_clearance, min(opts["detour"], args.max_detour),
+                             min(opts.get("min_clearance", 1.0), args.min_clearance),
+                             min(opts["detour"], args.max_detour),
                              opts["align"])
         for i, p in enumerate(pairs):
             episodes.append({"name": f"{name}_{i}", "map": os.path.relpath(yaml_path, suite_dir),

@@ -12,6 +12,7 @@ frame_stale_s: 0.1
 plan_rate_hz: 2.0          # mapping + A* off the control thread
 scan_host: 127.0.0.1       # loopback only
 scan_port: 0               # the LiDAR publisher's port (0 = none; then watchdog.scan_stale_s: 0)
+initial_pose: [0.0, 0.0, 0.0] # where odometry starts (the odom frame = the map frame here)
 goal: []                   # [x, y, theta] in the odom frame, or send {"goal": [...]} to goal_port
 goal_host: 127.0.0.1
 goal_port: 0

@@ -152,6 +152,7 @@ class BridgeConfig:
     plan_rate_hz: float = 2.0  # mapping + A* replanning, off the control thread
     scan_host: str = "127.0.0.1"
     scan_port: int = 0  # 0 = no scans (then watchdog.scan_stale_s must be 0)
+    initial_pose: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # odometry start
     goal: list[float] = field(default_factory=list)  # [x, y, theta] in the odom frame
     goal_host: str = "127.0.0.1"
     goal_port: int = 0  # UDP port for JSON goals; 0 = none
@@ -178,6 +179,7 @@ class BridgeConfig:
         _non_negative("status_interval_s", self.status_interval_s)
         _loopback("scan_host", self.scan_host)
         _loopback("goal_host", self.goal_host)
+        _pose("initial_pose", self.initial_pose)
         if self.goal:
             _pose("goal", self.goal)
         require(not (self.scan_port == 0 and self.watchdog.scan_stale_s > 0), "watchdog.scan_stale_s",

@@ -2,8 +2,7 @@
 
 An artifact directory holds::
 
-    solve.jaxexport   solve_mpc(problem, mpc_state, key) -> (result, state), StableHLO, settings baked in
-    via.jaxexport     via_points(pose, last_reference_pose) -> (via poses, mask)
+    step.jaxexport    the controller cycle (via points + solve_mpc), StableHLO, static settings baked in
     pack.jaxexport    pack_sdf(sdf) -> ObstacleField (once per map update)
     manifest.json     format, jaxwheel / jax versions, platforms, controller + robot config, the
                       static shapes (map cells, horizon), and the sha256 of each file above
@@ -13,7 +12,8 @@ An artifact directory holds::
 (control rate, map shape) before deserialising; anything wrong raises :class:`ArtifactError`
 naming the file and the problem. The loaded controller is the same
 :class:`~jaxwheel.control.SlerpMPCController` (reference, recovery and safety logic on the host)
-whose three jitted pure functions are replaced by the deserialised programs, so no Python
+whose per-cycle jitted pure functions (``HOOKS``: ``_controller_step``, ``pack_sdf`` of
+:mod:`jaxwheel.control.controller`) are routed to the deserialised programs, so no Python
 controller code is traced at load or run time.
 """
 
@@ -39,7 +39,7 @@ from jaxwheel.bridge.config import ExportConfig, default_config_path, load_confi
 from jaxwheel.errors import ConfigError, JaxwheelError
 
 ARTIFACT_FORMAT = 1
-PROGRAMS = ("solve", "via", "pack")
+PROGRAMS = ("step", "pack")
 MANIFEST = "manifest.json"
 CHECKSUM = "CHECKSUM"
 
@@ -98,30 +98,75 @@ def _load_group(path: str, group: str, overrides: list[str] | None = None):
     return to_object(node, group)
 
 
-def example_problem(controller, sdf_shape: tuple[int, int], resolution: float = 0.05):
-    """A problem of the exported shapes (values do not matter: only shapes and dtypes)."""
-    from jaxwheel.control.reference import build_reference
+# The controller module's jitted pure functions that one cycle calls (name in the module ->
+# program name in the artifact). The host-side logic of SlerpMPCController stays Python.
+HOOKS = {"step": "_controller_step", "pack": "pack_sdf"}
+
+
+def _controller_module():
+    from jaxwheel.control import controller as controller_module
+
+    missing = [name for name in HOOKS.values() if not callable(getattr(controller_module, name,
+                                                                       None))]
+    if missing:
+        raise ArtifactError(f"jaxwheel.control.controller: no {missing}; the export hooks "
+                            f"{sorted(HOOKS.values())} must exist (see jaxwheel/bridge/export.py)")
+    return controller_module
+
+
+@contextlib.contextmanager
+def _routed(replacements: dict):
+    """Temporarily replace controller-module functions (one cycle at a time, under a lock)."""
+    module = _controller_module()
+    with _route_lock:
+        saved = {name: getattr(module, name) for name in replacements}
+        for name, fn in replacements.items():
+            setattr(module, name, fn)
+        try:
+            yield
+        finally:
+            for name, fn in saved.items():
+                setattr(module, name, fn)
+
+
+_route_lock = threading.RLock()
+
+
+def example_inputs(sdf_shape: tuple[int, int], resolution: float = 0.05):
+    """A map of the exported shape and a short straight path (values do not matter)."""
+    from jaxwheel.control.interface import ControlInput
     from jaxwheel.maps.grid import OccupancyGrid
     from jaxwheel.maps.sdf import signed_distance_field
 
-    cfg = controller.cfg
-    grid = OccupancyGrid(np.zeros(sdf_shape, np.int8), resolution, (0.0, 0.0, 0.0))
-    sdf = signed_distance_field(grid)
-    field = controller.obstacle_field(sdf)
-    pose = np.array([1.0, 1.0, 0.0])
+    sdf = signed_distance_field(OccupancyGrid(np.zeros(sdf_shape, np.int8), resolution))
     path = np.array([[1.0, 1.0, 0.0], [3.0, 1.0, 0.0]])
-    ref = build_reference(path, pose, path[-1], cfg.horizon, cfg.dt, cfg.nominal_speed,
-                          cfg.goal_decel, cfg.heading_blend_distance)
-    problem, _ = controller.build_problem(pose, np.zeros(2), ref, field)
-    return problem, sdf
+    return ControlInput(pose=np.array([1.0, 1.0, 0.0]), velocity=np.zeros(2), path=path,
+                        goal=path[-1], sdf=sdf)
+
+
+def capture_calls(controller, inp) -> dict:
+    """Run one cycle and record the (args, static kwargs) each hook was called with."""
+    module = _controller_module()
+    calls: dict = {}
+
+    def recorder(prog, original):
+        def fn(*args, **kwargs):
+            calls.setdefault(prog, (args, kwargs, original))
+            return original(*args, **kwargs)
+        return fn
+
+    with _routed({name: recorder(prog, getattr(module, name)) for prog, name in HOOKS.items()}):
+        controller.compute(inp)
+    missing = sorted(set(HOOKS) - set(calls))
+    if missing:
+        raise ArtifactError(f"controller cycle did not call {missing}: cannot export it")
+    return calls
 
 
 def export_controller(export_cfg: ExportConfig, controller_cfg=None, robot=None) -> str:
-    """Build the controller, export its three programs and write the artifact; returns its path."""
+    """Build the controller, export its per-cycle programs and write the artifact; returns its
+    path."""
     from jaxwheel.control import make_controller
-    from jaxwheel.control.cost import pack_sdf
-    from jaxwheel.control.mpc import solve_mpc
-    from jaxwheel.control.via_points import via_points
 
     register_serialization()
     controller_cfg = controller_cfg or _load_group(export_cfg.controller_yaml, "controller",
@@ -129,23 +174,14 @@ def export_controller(export_cfg: ExportConfig, controller_cfg=None, robot=None)
     robot = robot or _load_group(export_cfg.robot_yaml, "robot")
     period = 1.0 / export_cfg.control_rate_hz
     controller = make_controller(controller_cfg, robot, dt=period)
-    settings = controller.settings
     shape = tuple(int(s) for s in export_cfg.sdf_shape)
-    problem, sdf = example_problem(controller, shape)
-    key = jax.random.PRNGKey(0)
-    pose = jnp.zeros(3, jnp.float32)
+    calls = capture_calls(controller, example_inputs(shape))
     platforms = tuple(export_cfg.platforms)
-
-    programs = {
-        "solve": jax.export.export(jax.jit(partial(solve_mpc, settings=settings)),
-                                   platforms=platforms)(
-            _spec(problem), _spec(controller.mpc_state), _spec(key)),
-        "via": jax.export.export(
-            jax.jit(partial(via_points, taus=tuple(controller_cfg.via_taus),
-                            method=controller_cfg.via_method)), platforms=platforms)(
-            _spec(pose), _spec(pose)),
-        "pack": jax.export.export(pack_sdf, platforms=platforms)(_spec(sdf)),
-    }
+    programs = {}
+    for prog, (args, kwargs, original) in calls.items():
+        fn = getattr(original, "__wrapped__", original)  # the pure Python function under jit
+        programs[prog] = jax.export.export(jax.jit(partial(fn, **kwargs)), platforms=platforms)(
+            *_spec(args))
     out = os.path.abspath(export_cfg.out_dir)
     os.makedirs(out, exist_ok=True)
     for stale in (CACHE_DIR, MANIFEST, CHECKSUM):
@@ -169,9 +205,10 @@ def export_controller(export_cfg: ExportConfig, controller_cfg=None, robot=None)
         "control_rate_hz": export_cfg.control_rate_hz,
         "sdf_shape": list(shape),
         "horizon": int(controller_cfg.horizon),
+        "hooks": HOOKS,
         "controller": dataclasses.asdict(controller_cfg),
         "robot": dataclasses.asdict(robot),
-        "settings": repr(settings),
+        "settings": repr(controller.settings),
         "files": files,
     }
     data = json.dumps(manifest, indent=2, sort_keys=True).encode()
@@ -290,45 +327,29 @@ def read_manifest(path: str) -> dict:
 
 def _make_deployed_controller(manifest: dict, programs: dict, period: float):
     from jaxwheel.config import to_object
-    from jaxwheel.control import controller as controller_module
     from jaxwheel.control.controller import SlerpMPCController
 
     ctrl_cfg = to_object(manifest["controller"], "controller")
     robot = to_object(manifest["robot"], "robot")
-    solve, via, pack = programs["solve"], programs["via"], programs["pack"]
+    step, pack = programs["step"], programs["pack"]
+    # Static keyword arguments (settings, via taus, method) are baked into the programs.
+    routes = {HOOKS["step"]: lambda *args, **static: step(*args),
+              HOOKS["pack"]: lambda *args, **static: pack(*args)}
 
     class DeployedSlerpMPC(SlerpMPCController):
+        """SlerpMPCController whose per-cycle jitted functions are the artifact's programs."""
+
         name = "slerp_mpc_deployed"
 
-        def __init__(self) -> None:
-            super().__init__(ctrl_cfg, robot, period)
-            self._via = via
-            self._lock = threading.Lock()
-
-        @contextlib.contextmanager
-        def _programs(self):
-            # SlerpMPCController calls the module-level solve_mpc / pack_sdf; route those calls
-            # to the deserialised programs for the duration of one cycle (one caller at a time).
-            with self._lock:
-                saved = controller_module.solve_mpc, controller_module.pack_sdf
-                controller_module.solve_mpc = lambda p, s, k, settings: solve(p, s, k)
-                controller_module.pack_sdf = pack
-                try:
-                    yield
-                finally:
-                    controller_module.solve_mpc, controller_module.pack_sdf = saved
-
         def compute(self, inp):
-            with self._programs():
+            with _routed(routes):
                 return super().compute(inp)
 
         def obstacle_field(self, sdf):
-            if self._lock.locked():
-                return super().obstacle_field(sdf)
-            with self._programs():
+            with _routed(routes):
                 return super().obstacle_field(sdf)
 
-    return DeployedSlerpMPC(), ctrl_cfg, robot
+    return DeployedSlerpMPC(ctrl_cfg, robot, period), ctrl_cfg, robot
 
 
 @dataclasses.dataclass
@@ -384,23 +405,11 @@ def load_artifact(path: str, control_rate_hz: float | None = None,
 
 
 def warm_up_controller(controller, sdf_shape: tuple[int, int]) -> None:
-    """Run each program once (compiles, or loads from the persistent cache), then reset."""
-    from jaxwheel.control.interface import ControlInput
-
-    _, sdf = example_problem_inputs(sdf_shape)
-    path = np.array([[1.0, 1.0, 0.0], [3.0, 1.0, 0.0]])
+    """Run two cycles (compiles, or loads from the persistent cache), then reset."""
+    inp = example_inputs(sdf_shape)
     for _ in range(2):  # the second cycle runs with a valid warm start (same executable)
-        controller.compute(ControlInput(pose=np.array([1.0, 1.0, 0.0]), velocity=np.zeros(2),
-                                        path=path, goal=path[-1], sdf=sdf))
+        controller.compute(inp)
     controller.reset()
-
-
-def example_problem_inputs(sdf_shape: tuple[int, int], resolution: float = 0.05):
-    from jaxwheel.maps.grid import OccupancyGrid
-    from jaxwheel.maps.sdf import signed_distance_field
-
-    grid = OccupancyGrid(np.zeros(sdf_shape, np.int8), resolution, (0.0, 0.0, 0.0))
-    return grid, signed_distance_field(grid)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -125,8 +125,8 @@ class Bridge:
 
             self.planner_cfg = PlannerConfig()
         # Shared state (replaced whole, never mutated in place).
-        self.odo = WheelOdometry(self.robot.wheel_radius, self.robot.tread)
-        self.odom = (np.zeros(3), np.zeros(2))
+        self.odo = WheelOdometry(self.robot.wheel_radius, self.robot.tread, cfg.initial_pose)
+        self.odom = (self.odo.pose.copy(), np.zeros(2))
         self.odom_time = -math.inf
         self.scan_time = -math.inf
         self.scans: deque = deque(maxlen=8)

@@ -59,3 +59,5 @@ __all__ = [
     "via_points",
     "via_steps",
 ]
+
+from jaxwheel.control import baselines  # noqa: E402, F401 (registers the baselines)

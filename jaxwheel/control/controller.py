@@ -95,9 +95,12 @@ def make_controller(
 ) -> LocalController:
     """The local controller named ``cfg.name``; ``dt`` = control period (default ``cfg.dt``)."""
     if not isinstance(cfg, ControllerConfig):
-        from jaxwheel.config import to_object
+        from jaxwheel.config import schemas, to_object
 
-        cfg = to_object(cfg, "controller")
+        # Baselines have their own schemas, registered as "controller/<name>".
+        name = cfg.get("name") if hasattr(cfg, "get") else getattr(cfg, "name", None)
+        group = f"controller/{name}"
+        cfg = to_object(cfg, group if group in schemas() else "controller")
     if cfg.name not in _REGISTRY:
         raise ConfigError(
             f"controller.name: unknown controller {cfg.name!r}, expected one of "

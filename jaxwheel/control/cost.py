@@ -38,7 +38,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxwheel.maps.sdf import SignedDistanceField
-from jaxwheel.robot.kinematics import unicycle_step
 
 TERM_NAMES = (
     "tracking",
@@ -162,32 +161,58 @@ def field_distance(field: ObstacleField, points: jax.Array) -> jax.Array:
     return top + tr * (bottom - top)
 
 
+def cumsum(x: jax.Array, axis: int) -> jax.Array:
+    """Cumulative sum by a log-depth associative scan (XLA:CPU's cumsum is several times slower)."""
+    return jax.lax.associative_scan(jnp.add, x, axis=axis % x.ndim)
+
+
+_SINC_SERIES_BELOW = 1e-3  # |a| below which sin(a)/a = 1 - a^2/6 (error < a^4/120 < 1e-14)
+
+
+def _predict(x0: jax.Array, controls: jax.Array, dt: float):
+    """Poses (..., N+1, 3) and the cos/sin of their headings (..., N+1) under controls."""
+    v, w = controls[..., 0], controls[..., 1]
+    turned = dt * cumsum(w, axis=-1)  # (..., N) heading change after each step
+    heading = x0[2] + jnp.concatenate([jnp.zeros_like(turned[..., :1]), turned], axis=-1)
+    c, s = jnp.cos(heading), jnp.sin(heading)  # (..., N+1)
+    # Exact arc of unicycle_step: the chord is v dt sinc(a/2) long along the mid heading
+    # theta_k + a/2 (a = w dt); cos/sin of the mid heading by the angle-addition formulas.
+    half = 0.5 * dt * w
+    small = jnp.abs(half) < _SINC_SERIES_BELOW
+    safe = jnp.where(small, 1.0, half)  # double-where: finite gradient at w = 0
+    sh, ch = jnp.sin(half), jnp.cos(half)
+    sinc = jnp.where(small, 1.0 - half * half / 6.0, sh / safe)
+    chord = v * dt * sinc
+    ck, sk = c[..., :-1], s[..., :-1]
+    step = jnp.stack([chord * (ck * ch - sk * sh), chord * (sk * ch + ck * sh)], axis=-1)
+    xy = x0[:2] + cumsum(step, axis=-2)
+    first = jnp.broadcast_to(x0[:2], (*xy.shape[:-2], 1, 2)).astype(xy.dtype)
+    states = jnp.concatenate([jnp.concatenate([first, xy], axis=-2), heading[..., None]], -1)
+    return states, c, s
+
+
 def predict_states(x0: jax.Array, controls: jax.Array, dt: float) -> jax.Array:
     """Poses (..., N+1, 3) under controls (..., N, 2) from x0 (3,), without a sequential scan.
 
-    The heading after k steps is theta_0 + dt sum(w) (a cumsum); each step's displacement is the
-    exact arc of :func:`jaxwheel.robot.kinematics.unicycle_step` from its start heading, so the
-    positions are a cumsum too. Equals ``robot.rollout`` (headings here are not wrapped).
+    The exact constant-(v, w) arcs of :func:`jaxwheel.robot.kinematics.unicycle_step` (tested
+    equal to ``robot.rollout``); headings are cumulative sums (not wrapped), positions too.
     """
-    w = controls[..., 1]
-    turned = dt * jnp.cumsum(w, axis=-1)  # (..., N)
-    start_heading = x0[2] + jnp.concatenate([jnp.zeros_like(turned[..., :1]), turned[..., :-1]], -1)
-    zeros = jnp.zeros_like(start_heading)
-    moved = unicycle_step(jnp.stack([zeros, zeros, start_heading], -1), controls, dt)[..., :2]
-    xy = x0[:2] + jnp.cumsum(moved, axis=-2)
-    states = jnp.concatenate([xy, (x0[2] + turned)[..., None]], axis=-1)
-    first = jnp.broadcast_to(x0, (*states.shape[:-2], 1, 3)).astype(states.dtype)
-    return jnp.concatenate([first, states], axis=-2)
+    return _predict(x0, controls, dt)[0]
+
+
+def _centres(states, c, s, settings: CostSettings):
+    offsets = np.asarray(settings.circle_offsets, dtype=float)
+    ox = jnp.asarray(offsets[:, 0], states.dtype)
+    oy = jnp.asarray(offsets[:, 1], states.dtype)
+    c, s = c[..., None], s[..., None]
+    return jnp.stack(
+        [states[..., 0:1] + c * ox - s * oy, states[..., 1:2] + s * ox + c * oy], axis=-1
+    )
 
 
 def circle_centres(states: jax.Array, settings: CostSettings) -> jax.Array:
     """World centres (..., K, 2) of the footprint circles at poses (..., 3)."""
-    offsets = jnp.asarray(np.asarray(settings.circle_offsets, dtype=float), states.dtype)
-    c, s = jnp.cos(states[..., 2:3]), jnp.sin(states[..., 2:3])
-    ox, oy = offsets[:, 0], offsets[:, 1]
-    return jnp.stack(
-        [states[..., 0:1] + c * ox - s * oy, states[..., 1:2] + s * ox + c * oy], axis=-1
-    )
+    return _centres(states, jnp.cos(states[..., 2]), jnp.sin(states[..., 2]), settings)
 
 
 def footprint_clearance(field: ObstacleField, states: jax.Array, settings: CostSettings):
@@ -208,28 +233,28 @@ def _hinge2(x):
     return jnp.square(jnp.maximum(x, 0.0))
 
 
-def _heading_error(a, b):
-    return 2.0 * (1.0 - jnp.cos(a - b))
-
-
 def cost_terms(
     controls: jax.Array, problem: MPCProblem, weights: CostWeights, settings: CostSettings
 ) -> dict[str, jax.Array]:
     """Weighted cost terms, each of shape ``controls.shape[:-2]`` (leading axes broadcast)."""
-    states = predict_states(problem.x0, controls, settings.dt)
+    states, cos_h, sin_h = _predict(problem.x0, controls, settings.dt)
     pred = states[..., 1:, :]
     ref = problem.reference[1:]
     v, w = controls[..., 0], controls[..., 1]
     pos_err = jnp.sum(jnp.square(pred[..., :2] - ref[:, :2]), axis=-1)
     prev = jnp.broadcast_to(problem.u_prev, (*controls.shape[:-2], 1, 2))
     rate = jnp.diff(jnp.concatenate([prev, controls], axis=-2), axis=-2)
+    # 2 (1 - cos(theta - theta_ref)) from the cosines/sines already computed.
+    head_err = 2.0 * (1.0 - (cos_h[..., 1:] * jnp.cos(ref[:, 2]) + sin_h[..., 1:] * jnp.sin(ref[:, 2])))
 
     steps = np.asarray(settings.via_steps, dtype=int)
     at_via = states[..., steps, :]  # (..., V, 3)
     via_pos = jnp.sum(jnp.square(at_via[..., :2] - problem.via_poses[:, :2]), -1)
-    via_head = _heading_error(at_via[..., 2], problem.via_poses[:, 2])
+    via_head = 2.0 * (1.0 - (cos_h[..., steps] * jnp.cos(problem.via_poses[:, 2])
+                             + sin_h[..., steps] * jnp.sin(problem.via_poses[:, 2])))
 
-    clearance = footprint_clearance(problem.field, pred, settings)
+    centres = _centres(pred, cos_h[..., 1:], sin_h[..., 1:], settings)
+    clearance = field_distance(problem.field, centres) - settings.circle_radius
     margin_lo = problem.state_lo + settings.bounds_margin
     margin_hi = problem.state_hi - settings.bounds_margin
     bounds = _hinge2(margin_lo - pred[..., :2]) + _hinge2(pred[..., :2] - margin_hi)
@@ -252,12 +277,12 @@ def cost_terms(
         "effort_v": jnp.sum(v * v, -1),
         "via": jnp.sum(problem.via_mask * via_pos, -1),
         "via_heading": jnp.sum(problem.via_mask * via_head, -1),
-        "heading": jnp.sum(_heading_error(pred[..., 2], ref[:, 2]), -1),
+        "heading": jnp.sum(head_err, -1),
         "effort_w": jnp.sum(w * w, -1),
         "rate_v": jnp.sum(jnp.square(rate[..., 0]), -1),
         "rate_w": jnp.sum(jnp.square(rate[..., 1]), -1),
         "terminal": pos_err[..., -1],
-        "terminal_heading": _heading_error(pred[..., -1, 2], ref[-1, 2]),
+        "terminal_heading": head_err[..., -1],
         "obstacle": jnp.sum(_hinge2(settings.obstacle_margin - clearance), (-2, -1)),
         "state_bounds": jnp.sum(bounds, (-2, -1)),
         "moving_obstacle": moving,

@@ -46,7 +46,13 @@ class IpoptSettings:
 
     hessian: str = "exact"  # exact (jax.hessian) | limited-memory (L-BFGS from JAX gradients)
     tol: float = 1e-8  # Ipopt's tol (scaled NLP error)
-    acceptable_tol: float = 1e-6  # Ipopt's acceptable_tol (after acceptable_iter such iterates)
+    # Bilinear SDF lookups have gradient jumps at cell edges: an optimum on such a kink keeps a
+    # dual infeasibility of ~1e-2 that no step reduces. Accept an iterate ("Solved To Acceptable
+    # Level") once the objective has stopped changing (relative change < acceptable_obj_change_tol)
+    # for acceptable_iter iterations with the overall error below acceptable_tol.
+    acceptable_tol: float = 1e-1
+    acceptable_obj_change_tol: float = 1e-9
+    acceptable_iter: int = 5
     max_iter: int = 300
     float64: bool = True  # evaluate the JAX cost in float64 inside the callbacks
     print_level: int = 0  # Ipopt's print_level (0 = silent, 5 = per-iteration log)
@@ -57,10 +63,13 @@ class IpoptSettings:
     def __post_init__(self) -> None:
         require(self.hessian in HESSIANS, "hessian",
                 f"must be one of {list(HESSIANS)}, got {self.hessian!r}")
-        for name in ("tol", "acceptable_tol", "warm_mu_init", "warm_bound_push"):
+        for name in ("tol", "acceptable_tol", "acceptable_obj_change_tol", "warm_mu_init",
+                     "warm_bound_push"):
             value = getattr(self, name)
             require(isinstance(value, int | float) and math.isfinite(value) and value > 0, name,
                     f"must be > 0, got {value!r}")
+        require(self.acceptable_iter >= 1, "acceptable_iter",
+                f"must be >= 1, got {self.acceptable_iter}")
         require(self.max_iter >= 1, "max_iter", f"must be >= 1, got {self.max_iter}")
         require(0 <= self.print_level <= 12, "print_level",
                 f"must be in [0, 12], got {self.print_level}")
@@ -85,6 +94,7 @@ def _flat_cost(u_flat, problem: MPCProblem, weights: CostWeights, settings: Cost
     return total_cost(u_flat.reshape(-1, 2), problem, weights, settings)
 
 
+_value = jax.jit(_flat_cost, static_argnums=3)
 _value_and_grad = jax.jit(jax.value_and_grad(_flat_cost), static_argnums=3)
 _hessian = jax.jit(jax.hessian(_flat_cost), static_argnums=3)
 
@@ -116,7 +126,13 @@ class _Oracle:
         return self._fg
 
     def value(self, x):
-        return self._value_grad(x)[0]
+        if self._x is not None and np.array_equal(x, self._x):
+            return self._fg[0]
+        # Line-search trial points need no gradient: the cheaper forward pass only.
+        start = time.perf_counter()
+        f = float(_value(jnp.asarray(x, self.dtype), *self.args, self.cost_settings))
+        self.seconds += time.perf_counter() - start
+        return f
 
     def gradient(self, x):
         return self._value_grad(x)[1]
@@ -243,6 +259,8 @@ class _Solver:
         ipopt_opts = {
             "tol": options.tol,
             "acceptable_tol": options.acceptable_tol,
+            "acceptable_obj_change_tol": options.acceptable_obj_change_tol,
+            "acceptable_iter": options.acceptable_iter,
             "max_iter": options.max_iter,
             "print_level": options.print_level,
             "linear_solver": options.linear_solver,
@@ -365,3 +383,94 @@ def max_violation(controls, u_prev, settings: MPCSettings) -> float:
         du = np.abs(np.diff(np.concatenate([prev, u]), axis=0))
         worst = max(worst, float(np.max(du - np.array([settings.dv_max, settings.dw_max]))))
     return worst
+
+
+# --- the cross-check: the gradient MPC vs Ipopt on the same problems -----------------------
+
+
+def _median_ms(fn, repeats: int) -> tuple[float, object]:
+    times, out = [], None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - start)
+    return 1e3 * float(np.median(times)), out
+
+
+def crosscheck_problem(problem: MPCProblem, settings: MPCSettings, key: jax.Array,
+                       options: IpoptSettings | None = None, repeats: int = 3,
+                       mpc_state=None) -> dict:
+    """Solve one problem with ``solve_mpc`` and with Ipopt; one row of the cross-check table.
+
+    Ipopt runs twice: from the initial guess the gradient solver's warm start uses (the first
+    candidate of :func:`jaxwheel.control.mpc.candidates`: the shifted previous solution, or the
+    reference follower when there is none) and from zeros (cold). Both solutions are evaluated with
+    the same ``total_cost`` in float64. JAX times are the median of ``repeats`` calls after one
+    untimed call (compilation); Ipopt times the median of ``repeats`` solves. ``rel_gap`` =
+    (jax_cost - ipopt_cost) / |ipopt_cost|; ``rel_gap_best`` is against the better Ipopt run.
+    """
+    from jaxwheel.control.mpc import candidates, init_state, solve_mpc, status_name
+
+    options = IpoptSettings() if options is None else options
+    state = init_state(settings.horizon, problem.x0.dtype) if mpc_state is None else mpc_state
+
+    def jax_solve():
+        return jax.block_until_ready(solve_mpc(problem, state, key, settings)[0])
+
+    jax_solve()
+    jax_ms, result = _median_ms(jax_solve, repeats)
+    guess = np.asarray(candidates(problem, state, key, settings)[0], dtype=float)
+    ipopt_ms, warm = _median_ms(lambda: solve_ipopt(problem, None, settings, u0=guess,
+                                                    options=options), repeats)
+    cold_ms, cold = _median_ms(lambda: solve_ipopt(problem, None, settings, options=options),
+                               repeats)
+    jax_controls = np.asarray(result.controls, dtype=float)
+    jax_cost = evaluate_cost(jax_controls, problem, None, settings)
+    ipopt_cost = evaluate_cost(warm.controls, problem, None, settings)
+    cold_cost = evaluate_cost(cold.controls, problem, None, settings)
+    best = min(ipopt_cost, cold_cost)
+    return {
+        "jax_cost": jax_cost,
+        "ipopt_cost": ipopt_cost,
+        "ipopt_cold_cost": cold_cost,
+        "jax_ms": jax_ms,
+        "ipopt_ms": ipopt_ms,
+        "ipopt_cold_ms": cold_ms,
+        "ipopt_callback_ms": warm.callback_ms,
+        "jax_max_violation": max_violation(jax_controls, problem.u_prev, settings),
+        "ipopt_max_violation": max_violation(warm.controls, problem.u_prev, settings),
+        "ipopt_status": warm.status,
+        "ipopt_cold_status": cold.status,
+        "ipopt_iterations": warm.iterations,
+        "ipopt_cold_iterations": cold.iterations,
+        "jax_status": status_name(result.status),
+        "jax_solver_cost": float(result.cost),
+        "rel_gap": (jax_cost - ipopt_cost) / abs(ipopt_cost),
+        "rel_gap_cold": (jax_cost - cold_cost) / abs(cold_cost),
+        "rel_gap_best": (jax_cost - best) / abs(best),
+        "speedup": ipopt_ms / jax_ms,
+    }
+
+
+def summarize(rows: list[dict], pass_ratio: float = 1.01) -> dict:
+    """Summary of cross-check rows: gap percentiles, pass rates (jax <= ratio x ipopt), speedup."""
+    gap = np.array([r["rel_gap"] for r in rows])
+    jax_cost = np.array([r["jax_cost"] for r in rows])
+    ipopt_cost = np.array([r["ipopt_cost"] for r in rows])
+    best = np.minimum(ipopt_cost, np.array([r["ipopt_cold_cost"] for r in rows]))
+    success = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    return {
+        "n_problems": len(rows),
+        "median_rel_gap": float(np.median(gap)),
+        "p95_rel_gap": float(np.percentile(gap, 95)),
+        "max_rel_gap": float(np.max(gap)),
+        "median_speedup": float(np.median([r["speedup"] for r in rows])),
+        "pass_rate": float(np.mean(jax_cost <= pass_ratio * ipopt_cost + 1e-9)),
+        "pass_rate_vs_best_ipopt": float(np.mean(jax_cost <= pass_ratio * best + 1e-9)),
+        "pass_ratio": pass_ratio,
+        "median_jax_ms": float(np.median([r["jax_ms"] for r in rows])),
+        "median_ipopt_ms": float(np.median([r["ipopt_ms"] for r in rows])),
+        "median_ipopt_cold_ms": float(np.median([r["ipopt_cold_ms"] for r in rows])),
+        "ipopt_success_rate": float(np.mean([r["ipopt_status"] in success for r in rows])),
+        "max_jax_violation": float(np.max([r["jax_max_violation"] for r in rows])),
+    }

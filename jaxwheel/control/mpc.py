@@ -39,7 +39,14 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jaxwheel.control.cost import CostSettings, MPCProblem, cost_terms, predict_states, total_cost
+from jaxwheel.control.cost import (
+    CostSettings,
+    MPCProblem,
+    cost_terms,
+    cumsum,
+    predict_states,
+    total_cost,
+)
 from jaxwheel.control.safety import check_predictions
 
 STATUS_CODES = {"ok": 0, "infeasible": 1, "nan": 2}
@@ -146,7 +153,7 @@ def decode(z: jax.Array, u_prev: jax.Array, settings: MPCSettings) -> jax.Array:
         # The clip only removes float rounding (mid + half * (+-1) can overshoot by 1 ulp).
         return jnp.clip(0.5 * (lo + hi) + 0.5 * (hi - lo) * jnp.tanh(z), lo, hi)
     step = _step_max(settings, z.dtype)
-    return jnp.clip(u_prev + jnp.cumsum(step * jnp.tanh(z), axis=-2), lo, hi)
+    return jnp.clip(u_prev + cumsum(step * jnp.tanh(z), axis=-2), lo, hi)
 
 
 def encode(controls: jax.Array, u_prev: jax.Array, settings: MPCSettings) -> jax.Array:

@@ -25,6 +25,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import jax
 import numpy as np
 
 from jaxwheel.control.reference import build_reference, wrap
@@ -32,6 +33,8 @@ from jaxwheel.errors import require
 from jaxwheel.maps.grid import OCCUPIED, OccupancyGrid
 from jaxwheel.maps.sdf import SignedDistanceField, sdf_query, signed_distance_field
 from jaxwheel.robot import footprint_circles, unicycle_step
+
+_sdf_query = jax.jit(sdf_query)
 
 
 @dataclass
@@ -172,7 +175,7 @@ def random_scenario(rng: np.random.Generator, cfg: ProblemConfig, robot) -> Scen
         occ = _obstacle_mask(rng, cfg, path, cells_xy)
         data = np.where(occ, OCCUPIED, 0).astype(np.int8)
         sdf = signed_distance_field(OccupancyGrid(data, cfg.resolution, origin))
-        clearance = np.asarray(sdf_query(sdf, start_circles)) - radius
+        clearance = np.asarray(_sdf_query(sdf, start_circles)) - radius
         if float(np.min(clearance)) >= cfg.min_start_clearance:
             return Scenario(sdf=sdf, path=path, goal=goal, pose=pose, velocity=velocity)
     raise RuntimeError(
@@ -206,3 +209,22 @@ def advance(scenario: Scenario, command, dt: float) -> Scenario:
     pose = np.asarray(unicycle_step(np.asarray(scenario.pose, float), command, dt), dtype=float)
     pose[2] = wrap(pose[2])
     return scenario._replace(pose=pose, velocity=command)
+
+
+def config_section(node, schema: type, section: str):
+    """A dataclass ``schema`` instance from a config node (dict / DictConfig / instance), checked
+    like a config group (types by OmegaConf, ranges by ``__post_init__``); errors name
+    ``section.field``. For config sections that are not Hydra groups (``problems``, ``ipopt``)."""
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    from jaxwheel.errors import ConfigError
+
+    if isinstance(node, schema):
+        return node
+    try:
+        return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(schema), node or {}))
+    except OmegaConfBaseException as exc:
+        raise ConfigError(f"{section}: {exc.msg if hasattr(exc, 'msg') else exc}") from None
+    except ConfigError as exc:
+        raise ConfigError(f"{section}.{exc}") from None

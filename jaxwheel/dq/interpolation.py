@@ -55,9 +55,11 @@ def paper_appendix_interp(d0, d1, tau):
       the result is still a unit dual quaternion since s_t = 0).
 
     Why it is wrong: the implied translation is 2 (0.5 q_d,con r_tau) r_tau* = q_d,con, i.e.
-    t0 + R0 vec(q_d,con) for *every* tau, where vec(q_d,con) = 0.5 t_con q_r,con is neither 0
-    nor the relative translation t_con: the position does not move with tau and neither tau = 0
-    nor tau = 1 reproduces D0 or D1 (only the heading interpolates). The correct dual part of
+    t0 + R0 vec(q_d,con) for *every* tau, where q_d,con = 0.5 t_con q_r,con, so the offset is
+    neither 0 nor the relative translation t_con (it is t_con halved and rotated by the relative
+    heading, for planar pairs): the position does not move with tau and neither tau = 0 nor
+    tau = 1 reproduces D0 or D1 (only the heading interpolates). E.g. (0, 0, 0) -> (1, -1, pi/2)
+    gives the position (0, -0.707) for all tau. The correct dual part of
     D_con^tau scales the screw displacement with tau as well (see ``jaxwheel.dq.power``); the
     two other readings of the appendix (q_d -> t, or 0.5 -> tau) jump to the end translation
     at once or reduce to ``decoupled_interp``.

@@ -2,11 +2,12 @@
 
 Ray casting is exact for the cell model (a beam stops where it first enters an occupied cell):
 every cell a ray visits after its start cell is entered through a vertical grid line
-(x = integer) or a horizontal one (y = integer). We enumerate the first K crossings with each
-family in closed form, gather the occupancy of the cell entered at each crossing and take the
-nearest occupied one: no loop, so XLA vectorises over beams x crossings. K is static (the
-number of lines a ray can cross within range or inside the grid), so each grid shape compiles
-once.
+(x = integer) or a horizontal one (y = integer), and the n-th crossing of each family has a
+closed form. A coarse level (block x block tiles) is crossed first in one vectorised pass; only
+tiles holding obstacles are then searched crossing by crossing, one tile per family per ray per
+step of a ``lax.while_loop`` that ends when every ray is resolved. Everything is vectorised over
+beams and compiled once per (grid shape, number of beams). Tested against an independent
+per-beam Amanatides-Woo traversal in float64.
 
 Range conventions (ROS LaserScan-like, but always finite so jit code needs no masking):
 a beam that hits nothing within ``range_max`` reports exactly ``range_max``; a hit closer than
@@ -59,39 +60,36 @@ def _beam_crossings(p, direction, first_x, first_y, n_lines: int):
 
     p: (2,) in cell units (x = col, y = row); direction: (B, 2) unit vectors; first_x, first_y:
     () or (B, 1) int32, the first crossing index per family (vertical, horizontal lines).
-    Returns t (B, 2n)
-    distances in cells to each crossing (inf where the ray is parallel to that family) and the
-    (row, col) of the cell entered there.
+    Returns t (B, 2n) distances in cells to each crossing (>= 1e20 where the ray is parallel to
+    that family) and the (row, col) of the cell entered there.
     """
-    px, py = p[0], p[1]
-    dx, dy = direction[:, 0:1], direction[:, 1:2]
     ar = jnp.arange(n_lines, dtype=jnp.int32)[None, :]
-    i = (first_x + ar).astype(p.dtype)
-
-    # Vertical lines x = k: going right the first is floor(px) + 1, going left floor(px)
-    # (a ray starting exactly on a line going left enters the cell to the left at t = 0).
-    right = dx > 0
-    kx = jnp.where(right, jnp.floor(px) + 1 + i, jnp.floor(px) - i)
-    safe_dx = jnp.where(dx == 0, 1.0, dx)
-    tx = jnp.where(dx == 0, jnp.inf, (kx - px) / safe_dx)
-    col_x = jnp.where(right, kx, kx - 1)
-    # The cell just after the crossing: through an exact grid corner that is the diagonal one.
-    y_at = py + jnp.where(dx == 0, 0.0, tx) * dy
-    row_x = jnp.where(dy >= 0, jnp.floor(y_at), jnp.ceil(y_at) - 1)
-
-    up = dy > 0
-    i = (first_y + ar).astype(p.dtype)
-    ky = jnp.where(up, jnp.floor(py) + 1 + i, jnp.floor(py) - i)
-    safe_dy = jnp.where(dy == 0, 1.0, dy)
-    ty = jnp.where(dy == 0, jnp.inf, (ky - py) / safe_dy)
-    row_y = jnp.where(up, ky, ky - 1)
-    x_at = px + jnp.where(dy == 0, 0.0, ty) * dx
-    col_y = jnp.where(dx >= 0, jnp.floor(x_at), jnp.ceil(x_at) - 1)
-
-    t = jnp.concatenate([tx, ty], axis=1)
+    t_x, row_x, col_x = _family(p[0], p[1], direction[:, 0:1], direction[:, 1:2], first_x + ar)
+    t_y, col_y, row_y = _family(p[1], p[0], direction[:, 1:2], direction[:, 0:1], first_y + ar)
+    t = jnp.concatenate([t_x, t_y], axis=1)
     rows = jnp.concatenate([row_x, row_y], axis=1)
     cols = jnp.concatenate([col_x, col_y], axis=1)
     return t, rows, cols
+
+
+def _family(pa, pb, da, db, i):
+    """Crossings i (int) of rays with the lines a = k; returns t, the b-index and the a-index.
+
+    Going +a the first line is floor(pa) + 1, going -a floor(pa) (a ray starting exactly on a
+    line going -a enters the neighbouring cell at t = 0). A ray parallel to the family gets
+    step +1 and a huge inverse, so its crossings lie beyond any range.
+    """
+    forward = da >= 0
+    step = jnp.where(forward, 1.0, -1.0)
+    base = jnp.floor(pa) + jnp.where(forward, 1.0, 0.0)
+    inv = jnp.where(da == 0, 1e30, 1.0 / jnp.where(da == 0, 1.0, da))
+    k = base + step * i.astype(pa.dtype)
+    t = (k - pa) * inv
+    b_at = pb + t * db
+    # The cell just after the crossing: through an exact grid corner that is the diagonal one.
+    b_idx = jnp.where(db >= 0, jnp.floor(b_at), jnp.ceil(b_at) - 1)
+    a_idx = jnp.where(forward, k, k - 1)
+    return t, b_idx, a_idx
 
 
 def _lines_before(p, direction, t):
@@ -169,13 +167,13 @@ def _walk(occ, p, direction, t0, done, limit, window: int):
     return jax.lax.while_loop(lambda st: ~jnp.all(st[2]), body, init)[1]
 
 
-def _first_hit(occ, p, direction, block: int, n_tiles: int, t_limit):
+def _first_hit(occ, p, direction, block: int, t_limit):
     """Distance (cells) to the first occupied cell entered by each ray; inf if none by t_limit.
 
     Level 1: the crossings of each ray with a coarse grid of block x block tiles ("does the
     tile hold an obstacle?"); each family's crossings come in increasing distance, so the m-th
     obstacle tile entered through a vertical (horizontal) line is found by counting.
-    Level 2: obstacle tiles are searched exactly, n_tiles per family per ray per step (a ray
+    Level 2: obstacle tiles are searched exactly, one per family per ray per step (a ray
     crosses at most block + 1 lines per family inside a tile). All obstacle tiles entered
     before the nearer of the two next unsearched entries have been searched, so a ray is
     resolved once its best hit precedes that; most rays resolve in the first step.
@@ -195,19 +193,21 @@ def _first_hit(occ, p, direction, block: int, n_tiles: int, t_limit):
     tc, rows, cols = _beam_crossings(pc, direction, 0, 0, n_coarse)
     tc = tc * block
     occupied = _lookup(coarse, rows, cols) & (tc <= limit[:, None])
-    # Per family (columns [0, n) vertical lines, [n, 2n) horizontal): entries and their ranks.
+    # Per family (vertical lines, then horizontal) the entries come in increasing distance.
     t_fam = jnp.stack([tc[:, :n_coarse], tc[:, n_coarse:]], axis=1)  # (B, 2, n)
-    rank = jnp.cumsum(jnp.stack([occupied[:, :n_coarse], occupied[:, n_coarse:]], 1), axis=2)
+    occ_fam = jnp.stack([occupied[:, :n_coarse], occupied[:, n_coarse:]], axis=1)
+    idx = jnp.arange(n_coarse, dtype=jnp.int32)
 
-    def entry_of_rank(m):
-        """Distance of the m-th (1-based, (K,) ranks) obstacle-tile entry per family: (B, 2, K)."""
-        idx = jnp.sum(rank[..., None] < m, axis=2)  # (B, 2, K)
-        t = jnp.take_along_axis(t_fam, jnp.minimum(idx, n_coarse - 1), axis=2)
-        return jnp.where(idx < n_coarse, t, jnp.inf)
+    def next_entry(after):
+        """Index and distance of each family's next obstacle-tile entry after index ``after``."""
+        cand = occ_fam & (idx > after[..., None])
+        j = jnp.argmax(cand, axis=2).astype(jnp.int32)
+        found = jnp.take_along_axis(cand, j[..., None], axis=2)[..., 0]
+        t = jnp.take_along_axis(t_fam, j[..., None], axis=2)[..., 0]
+        return jnp.where(found, j, n_coarse), jnp.where(found, t, jnp.inf)
 
     start_tile = _lookup(coarse, jnp.floor(pc[1]), jnp.floor(pc[0]))
-    rep_dir = jnp.repeat(direction, 2 * n_tiles, axis=0)
-    ranks = jnp.arange(1, n_tiles + 1, dtype=jnp.int32)
+    rep_dir = jnp.repeat(direction, 2, axis=0)
 
     def search(t_from, rep):
         finite = jnp.isfinite(t_from)
@@ -215,22 +215,23 @@ def _first_hit(occ, p, direction, block: int, n_tiles: int, t_limit):
         return jnp.where(finite, t_h, jnp.inf)
 
     def body(state):
-        k, t_best = state
-        t_from = entry_of_rank(k + ranks).reshape(-1)
-        t_h = search(t_from, rep_dir).reshape(n_beams, 2 * n_tiles)
-        return k + n_tiles, jnp.minimum(t_best, jnp.min(t_h, axis=1))
+        j, t_from, t_best = state  # (B, 2): the next unsearched obstacle tile of each family
+        t_h = search(t_from.reshape(-1), rep_dir).reshape(n_beams, 2)
+        j_next, t_next = next_entry(j)
+        return j_next, t_next, jnp.minimum(t_best, jnp.min(t_h, axis=1))
 
     def cond(state):
-        k, t_best = state
-        t_next = jnp.min(entry_of_rank(k + 1 + jnp.zeros((1,), jnp.int32)), axis=(1, 2))
-        return (k < n_coarse) & jnp.any(t_best > t_next)
+        _, t_from, t_best = state
+        return jnp.any(t_best > jnp.min(t_from, axis=1))
 
     t0 = search(jnp.where(start_tile, 0.0, jnp.inf) * jnp.ones((n_beams,), p.dtype), direction)
-    return jax.lax.while_loop(cond, body, (jnp.int32(0), t0))[1]
+    j0, t_first = next_entry(jnp.full((n_beams, 2), -1, jnp.int32))
+    state = (j0, t_first, t0)
+    return jax.lax.while_loop(cond, body, state)[2]
 
 
-@functools.partial(jax.jit, static_argnames=("block", "n_tiles"))
-def _raycast(occ, origin, resolution, sensor_pose, angles, range_min, range_max, block, n_tiles):
+@functools.partial(jax.jit, static_argnames=("block",))
+def _raycast(occ, origin, resolution, sensor_pose, angles, range_min, range_max, block):
     dtype = angles.dtype
     occ = (occ > 0).astype(jnp.uint8)
     resolution = jnp.asarray(resolution, dtype)
@@ -239,7 +240,7 @@ def _raycast(occ, origin, resolution, sensor_pose, angles, range_min, range_max,
     )
     # One rounding of the sensor position and directions for every consumer (see _window_hits).
     p, direction = jax.lax.optimization_barrier((p, direction))
-    t_hit = _first_hit(occ, p, direction, block, n_tiles, range_max / resolution)
+    t_hit = _first_hit(occ, p, direction, block, range_max / resolution)
     start_occupied = _lookup(occ, jnp.floor(p[1]), jnp.floor(p[0]))
     t_hit = jnp.where(start_occupied, 0.0, t_hit)
     r = t_hit * resolution
@@ -256,16 +257,14 @@ def raycast(
     range_min: float,
     range_max: float,
     block: int = 8,
-    n_tiles: int = 3,
 ) -> jnp.ndarray:
     """Exact ranges (metres) of beams from ``sensor_pose`` (x, y, theta) on an occupancy grid.
 
     grid_occ: (H, W) bool/uint8 mask, nonzero = obstacle, row 0 at the smallest y; origin
     (x, y, yaw) of cell (0, 0)'s lower-left corner; angles (B,) beam angles (rad) in the
     sensor frame. Returns (B,) ranges in [range_min, range_max] (see the module docstring).
-    ``block`` (tile size of the coarse level, 1 = plain walk) and ``n_tiles`` (obstacle tiles
-    searched in one shot) only trade speed. Pure JAX; compiled once per (grid shape, number of
-    beams, dtype, block, n_tiles).
+    ``block`` (tile size of the coarse level, 1 = plain walk) only trades speed. Pure JAX;
+    compiled once per (grid shape, number of beams, dtype, block).
     """
     occ = grid_occ if isinstance(grid_occ, jax.Array) else jnp.asarray(grid_occ)
     if occ.ndim != 2:
@@ -282,7 +281,6 @@ def raycast(
         range_min,
         range_max,
         block=int(block),
-        n_tiles=int(n_tiles),
     )
 
 

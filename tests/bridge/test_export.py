@@ -55,17 +55,16 @@ def test_artifact_gives_the_in_process_controllers_commands(deployed):
 
 
 def test_deployed_controller_never_traces_python_controller_code(deployed, monkeypatch):
-    import jaxwheel.control.cost as cost
+    import jaxwheel.control.controller as ctrl
     import jaxwheel.control.mpc as mpc
-    import jaxwheel.control.via_points as vp
 
     def boom(*a, **k):
         raise AssertionError("Python controller code was traced")
 
-    # Any retrace would call these Python functions; the deserialised programs must not.
-    monkeypatch.setattr(mpc, "_solve", boom)
-    monkeypatch.setattr(cost, "total_cost", boom)
-    monkeypatch.setattr(vp, "via_points", boom)
+    # Any retrace of the cycle would call these Python functions; the programs must not.
+    monkeypatch.setattr(ctrl, "_solve", boom)
+    monkeypatch.setattr(ctrl, "via_points", boom)
+    monkeypatch.setattr(mpc, "total_cost", boom)
     cmds, statuses = _drive(deployed.controller, n=3)
     assert np.all(np.isfinite(cmds)) and statuses[0] == "ok"
 
@@ -99,10 +98,10 @@ def _rewrite_manifest(path, **changes):
 
 
 def test_corrupt_program_refused(copy):
-    blob = bytearray((copy / "solve.jaxexport").read_bytes())
+    blob = bytearray((copy / "step.jaxexport").read_bytes())
     blob[len(blob) // 2] ^= 0xFF
-    (copy / "solve.jaxexport").write_bytes(bytes(blob))
-    with pytest.raises(E.ArtifactError, match=r"solve\.jaxexport: checksum mismatch"):
+    (copy / "step.jaxexport").write_bytes(bytes(blob))
+    with pytest.raises(E.ArtifactError, match=r"step\.jaxexport: checksum mismatch"):
         E.load_artifact(str(copy))
 
 
@@ -126,11 +125,11 @@ def test_mismatches_refused(copy):
 def test_missing_and_unreadable_refused(copy, tmp_path):
     with pytest.raises(E.ArtifactError, match="artifact directory not found"):
         E.load_artifact(str(tmp_path / "nope"))
-    (copy / "via.jaxexport").write_bytes(b"not a flatbuffer")
+    (copy / "pack.jaxexport").write_bytes(b"not a flatbuffer")
     m = json.loads((copy / E.MANIFEST).read_text())
-    m["files"]["via.jaxexport"] = hashlib.sha256(b"not a flatbuffer").hexdigest()
+    m["files"]["pack.jaxexport"] = hashlib.sha256(b"not a flatbuffer").hexdigest()
     _rewrite_manifest(copy, files=m["files"])
-    with pytest.raises(E.ArtifactError, match="via.jaxexport: cannot deserialise"):
+    with pytest.raises(E.ArtifactError, match="pack.jaxexport: cannot deserialise"):
         E.load_artifact(str(copy))
 
 

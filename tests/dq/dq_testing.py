@@ -37,7 +37,9 @@ def random_spatial_dqs(rng, n):
     q = rng.normal(size=(n, 4))
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     t = rng.uniform(-3.0, 3.0, size=(n, 3))
-    return np.stack([pt.dual_quaternion_from_pq(np.r_[ti, qi]) for ti, qi in zip(t, q, strict=False)])
+    return np.stack(
+        [pt.dual_quaternion_from_pq(np.r_[ti, qi]) for ti, qi in zip(t, q, strict=False)]
+    )
 
 
 def same_transform(d_a, d_b, atol):

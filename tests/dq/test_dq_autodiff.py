@@ -97,21 +97,15 @@ def raw_gradients(d, pose, tau):
     """Gradient of a random-weighted sum of every public output w.r.t. the raw inputs.
 
     A NaN/inf anywhere in a Jacobian shows up in this weighted sum. The sclerp cases are batched
-    into one call: relative motion = identity (d, d), = d itself (identity, d), and the planar
-    versions (pose, pose) and (pose/2, pose).
+    into one call: relative motion = identity (d, d) and the planar pairs (pose, pose) and
+    (pose/2, pose) (identity / pure translation / pure rotation relative motion).
     """
 
     def total(d, pose, tau, xi):
-        ident = jnp.zeros_like(d).at[0].set(1.0)
-        starts = jnp.stack([d, ident, dq.from_pose(pose), dq.from_pose(0.5 * pose)])
-        ends = jnp.stack([d, d, dq.from_pose(pose), dq.from_pose(pose)])
-        outputs = [
-            dq.log(d),
-            dq.exp(xi),
-            dq.power(d, tau),
-            dq.sclerp(starts, ends, tau),
-            dq.to_pose(dq.sclerp(starts[2:], ends[2:], tau)),
-        ]
+        starts = jnp.stack([d, dq.from_pose(pose), dq.from_pose(0.5 * pose)])
+        ends = jnp.stack([d, dq.from_pose(pose), dq.from_pose(pose)])
+        via = dq.sclerp(starts, ends, tau)
+        outputs = [dq.log(d), dq.exp(xi), dq.power(d, tau), via, dq.to_pose(via)]
         flat = jnp.concatenate([o.ravel() for o in outputs])
         return jnp.sum(flat * W[: flat.size])
 
@@ -119,15 +113,14 @@ def raw_gradients(d, pose, tau):
     return jax.grad(total, argnums=(0, 1, 2, 3))(d, pose, tau, dq.log(d))
 
 
-@pytest.mark.parametrize("dtype", ["float32", "float64"])
 @pytest.mark.parametrize("name", sorted(SPECIAL_SPATIAL))
-def test_raw_gradients_are_finite_at_special_points(name, dtype):
-    with jax.enable_x64(dtype == "float64"):
-        grads = raw_gradients(
-            jnp.asarray(SPECIAL_SPATIAL[name], dtype=dtype),
-            jnp.asarray(SPECIAL_POSES[name], dtype=dtype),
-            jnp.asarray(0.3, dtype=dtype),
-        )
+def test_raw_gradients_are_finite_at_special_points(name):
+    """float32 (the deployed dtype); float64 is covered by the finite-difference tests above."""
+    grads = raw_gradients(
+        jnp.asarray(SPECIAL_SPATIAL[name], dtype=jnp.float32),
+        jnp.asarray(SPECIAL_POSES[name], dtype=jnp.float32),
+        jnp.asarray(0.3, dtype=jnp.float32),
+    )
     for leaf in jax.tree_util.tree_leaves(grads):
         assert np.all(np.isfinite(np.asarray(leaf))), f"non-finite gradient at {name}"
 

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytransform3d.transformations as pt
 from dq_testing import angle_diff, coord, planar_poses, same_transform, spatial_dqs, unit_interval
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from jaxwheel import dq
@@ -21,9 +21,16 @@ def as64(x):
     return jnp.asarray(x, dtype=jnp.float64)
 
 
-def planar_via(fn, pose0, pose1, taus):
+TAUS = np.linspace(0.0, 1.0, 5)  # one tau shape for every call: one compilation per function
+
+
+def planar_via(fn, pose0, pose1, taus=TAUS):
+    """Via poses at TAUS, or at a scalar tau (the same compiled program, first row)."""
+    scalar = np.ndim(taus) == 0
+    taus = np.full(5, taus) if scalar else taus
     with jax.enable_x64(True):
-        return np.asarray(to_pose(fn(from_pose(as64(pose0)), from_pose(as64(pose1)), as64(taus))))
+        via = np.asarray(to_pose(fn(from_pose(as64(pose0)), from_pose(as64(pose1)), as64(taus))))
+    return via[0] if scalar else via
 
 
 def test_midpoints_for_the_reference_pose_pair():
@@ -46,6 +53,8 @@ def test_midpoints_for_the_reference_pose_pair():
 
 @given(spatial_dqs(), spatial_dqs(), unit_interval)
 def test_decoupled_matches_pytransform3d_pq_slerp(d0, d1, tau):
+    # A relative half turn has two shortest ways; the two libraries may pick different ones.
+    assume(abs(np.dot(d0[:4], d1[:4])) > 1e-6)
     pq0, pq1 = pt.pq_from_dual_quaternion(d0), pt.pq_from_dual_quaternion(d1)
     expected = pt.dual_quaternion_from_pq(pt.pq_slerp(pq0, pq1, tau))
     with jax.enable_x64(True):
@@ -66,9 +75,8 @@ def test_decoupled_equals_sclerp_for_pure_rotations_and_translations(pose0, x1, 
 
 @given(planar_poses(), planar_poses())
 def test_paper_appendix_heading_is_slerp_but_position_ignores_tau(pose0, pose1):
-    taus = np.linspace(0.0, 1.0, 5)
-    via = planar_via(appendix, pose0, pose1, taus)
-    reference = planar_via(sclerp, pose0, pose1, taus)
+    via = planar_via(appendix, pose0, pose1)
+    reference = planar_via(sclerp, pose0, pose1)
     # The real part (heading) is the correct SLERP ...
     np.testing.assert_allclose(angle_diff(via[:, 2], reference[:, 2]), 0.0, atol=1e-9)
     # ... but the position is the same for every tau.
@@ -77,9 +85,9 @@ def test_paper_appendix_heading_is_slerp_but_position_ignores_tau(pose0, pose1):
 
 def test_paper_appendix_misses_both_endpoints_for_the_reference_pair():
     pose0, pose1 = np.zeros(3), np.array([1.0, -1.0, np.pi / 2])
-    via = planar_via(appendix, pose0, pose1, np.array([0.0, 1.0]))
+    via = planar_via(appendix, pose0, pose1)
     assert np.linalg.norm(via[0, :2] - pose0[:2]) > 0.5
-    assert np.linalg.norm(via[1, :2] - pose1[:2]) > 0.5
+    assert np.linalg.norm(via[-1, :2] - pose1[:2]) > 0.5
 
 
 @given(planar_poses(), coord, coord, unit_interval)

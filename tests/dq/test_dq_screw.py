@@ -84,9 +84,7 @@ def test_power_one_and_zero(d):
 def test_power_adds_exponents(d, s, t):
     with jax.enable_x64(True):
         d = as64(d)
-        np.testing.assert_allclose(
-            dq.mul(power(d, s), power(d, t)), power(d, s + t), atol=1e-9
-        )
+        np.testing.assert_allclose(dq.mul(power(d, s), power(d, t)), power(d, s + t), atol=1e-9)
 
 
 @given(spatial_dqs(), spatial_dqs(), st.lists(unit_interval, min_size=4, max_size=4))
@@ -119,7 +117,7 @@ def unicycle_arc(pose0, v, w, t):
 )
 def test_sclerp_follows_the_unicycle_arc(pose0, v, w, duration):
     assume(abs(w * duration) < 0.95 * np.pi)  # the arc is then the shortest screw
-    taus = np.linspace(0.0, 1.0, 7)
+    taus = np.linspace(0.0, 1.0, 9)
     expected = unicycle_arc(pose0, v, w, taus * duration)
     pose1 = expected[-1]
     with jax.enable_x64(True):
@@ -152,15 +150,15 @@ def test_sclerp_broadcasts_tau_against_leading_axes():
     d0 = jnp.asarray(random_spatial_dqs(rng, 5), jnp.float32)
     d1 = jnp.asarray(random_spatial_dqs(rng, 5), jnp.float32)
     taus = jnp.asarray([0.1, 0.5, 0.9], jnp.float32)
-    assert sclerp(d0[0], d1[0], taus).shape == (3, 8)
-    assert sclerp(d0, d1, taus[:, None]).shape == (3, 5, 8)
-    per_pair = np.asarray(sclerp(d0, d1, jnp.full(5, 0.3)))
+    grid = np.asarray(sclerp(d0, d1, taus[:, None]))  # (3, 1) against (5,): (3, 5, 8)
+    assert grid.shape == (3, 5, 8)
+    per_pair = np.asarray(sclerp(d0, d1, taus[np.arange(5) % 3]))  # one tau per pair
     assert per_pair.shape == (5, 8)
     for i in range(5):
-        np.testing.assert_allclose(sclerp(d0[i], d1[i], 0.3), per_pair[i], atol=1e-6)
-        np.testing.assert_allclose(
-            sclerp(d0, d1, taus[:, None])[:, i], sclerp(d0[i], d1[i], taus), atol=1e-6
-        )
+        along = np.asarray(sclerp(d0[i], d1[i], taus))  # (8,) with (3,): (3, 8)
+        assert along.shape == (3, 8)
+        np.testing.assert_allclose(grid[:, i], along, atol=1e-6)
+        np.testing.assert_allclose(per_pair[i], along[i % 3], atol=1e-6)
     assert jax.eval_shape(dq.power, d0, taus[:, None]).shape == (3, 5, 8)
 
 

@@ -68,8 +68,8 @@ def random_world(rng, density):
 
 
 @pytest.mark.parametrize("seed", range(6))
-@pytest.mark.parametrize("block,n_tiles", [(8, 3), (1, 3), (4, 1)])
-def test_raycast_matches_dda_reference(seed, block, n_tiles):
+@pytest.mark.parametrize("block", [8, 1, 4])
+def test_raycast_matches_dda_reference(seed, block):
     rng = np.random.default_rng(seed)
     occ = random_world(rng, density=[0.0, 0.01, 0.05, 0.15][seed % 4])
     free = np.argwhere(~occ)
@@ -79,7 +79,7 @@ def test_raycast_matches_dda_reference(seed, block, n_tiles):
     got = np.asarray(
         raycast(jnp.asarray(occ), (0.0, 0.0, 0.0), RES, jnp.asarray(pose, jnp.float32),
                 jnp.asarray(ANGLES, jnp.float32), RANGE_MIN, RANGE_MAX,
-                block=block, n_tiles=n_tiles)
+                block=block)
     )
     ref = reference_ranges(occ, origin, pose, ANGLES, RANGE_MIN, RANGE_MAX)
     np.testing.assert_allclose(got, ref, atol=2e-4)

@@ -212,3 +212,19 @@ def test_scenario_people_walk_in_free_space():
         d = np.min(np.hypot(*(xy[:, p, None, :] - walls[None]).transpose(2, 0, 1)), axis=1)
         # Disc vs cell squares: centre distance minus half a cell diagonal.
         assert np.min(d) - grid.resolution / math.sqrt(2) > spec["radius"], f"person {p}"
+
+
+def test_crowd_tracks_from_occluded_scans_alone(room):
+    """The loop may only call occlude_scan and tracked_predictions: the tracker still runs."""
+    crowd = people.Crowd([{"route": [[-3.0, 1.0], [3.0, 1.0]], "speed": 0.8}], speed_jitter=0.0,
+                         delay_jitter_s=0.0)
+    sensor = np.array([0.0, -1.0, 0.0])
+    occ = room.data >= 50
+    grid_ranges = np.asarray(raycast(occ, np.asarray(room.origin, np.float32), room.resolution,
+                                     sensor.astype(np.float32), ANGLES, 0.1, 20.0))
+    for k in range(15):
+        t = 0.1 * k
+        crowd.occlude_scan(grid_ranges, ANGLES, sensor, crowd.positions(t), 20.0)
+        centres, radii = crowd.tracked_predictions(t, 10, 0.1)
+    assert centres.shape == (1, 11, 2)
+    np.testing.assert_allclose(crowd.tracker.confirmed()[0].velocity, [0.8, 0.0], atol=0.2)

@@ -155,3 +155,61 @@ def test_config_space_slices_agree_with_clearance(generated):
             assert clear >= 0.05 - 1e-6  # free slices keep the margin over the whole sweep
         else:
             assert clear < 0.05 + 0.05  # blocked within margin + one cell diagonal
+
+
+def _suite():
+    import json
+
+    path = CONFIGS / "suites" / "public.json"
+    return path, json.loads(path.read_text())
+
+
+def test_public_suite_entries_are_well_formed_and_collision_free():
+    path, episodes = _suite()
+    assert 12 <= len(episodes) <= 20
+    names = [e["name"] for e in episodes]
+    assert len(set(names)) == len(names)
+    families = {"nav2_depot", "nav2_warehouse", "turtlebot3_world", "doorway", "corridor",
+                "office"}
+    assert all(any(n.startswith(f) for n in names) for f in families)
+    doors = [float(n.split("_")[1]) / 100 for n in names if n.startswith("doorway_")]
+    assert min(doors) == 0.85 and max(doors) <= 1.0
+    for e in episodes:
+        map_path = (path.parent / e["map"]).resolve()
+        if "shared" in e["map"] and not map_path.is_file():
+            pytest.skip(f"shared maps not found at {map_path}")
+        assert not Path(e["map"]).is_absolute()
+        grid = load_map(map_path)
+        for key in ("start", "goal"):
+            assert len(e[key]) == 3 and all(math.isfinite(v) for v in e[key])
+            assert worlds.footprint_clearance(grid, e[key], ROBOT) >= 0.1, (e["name"], key)
+        assert e["time_limit_s"] > 0
+
+
+def test_public_suite_generated_worlds_are_connected():
+    path, episodes = _suite()
+    for e in episodes:
+        if "worlds/" not in e["map"]:
+            continue
+        grid = load_map((path.parent / e["map"]).resolve())
+        cspace = worlds.config_space_components(grid, n_headings=36, robot=ROBOT)
+        assert cspace.connected(e["start"], e["goal"]), e["name"]
+
+
+@pytest.mark.slow
+def test_public_suite_shared_maps_are_connected():
+    path, episodes = _suite()
+    cache = {}
+    for e in episodes:
+        if "shared" not in e["map"]:
+            continue
+        map_path = (path.parent / e["map"]).resolve()
+        if not map_path.is_file():
+            pytest.skip(f"shared maps not found at {map_path}")
+        if map_path not in cache:
+            grid = load_map(map_path)
+            # The headings make_suite.py used (finer sweeps are less conservative).
+            headings = 36 if "warehouse" in e["map"] else 72
+            cache[map_path] = worlds.config_space_components(grid, n_headings=headings,
+                                                             robot=ROBOT)
+        assert cache[map_path].connected(e["start"], e["goal"]), e["name"]

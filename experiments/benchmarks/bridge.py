@@ -1,0 +1,162 @@
+"""Hardware bridge timing against the chair simulator: control rate, jitter, start-up.
+
+Each run exports the default controller for the rate (``jaxwheel-export``, its XLA cache warm),
+starts ``jaxwheel-chair-sim`` on a pty (empty world, scans on loopback) and ``jaxwheel-bridge``
+as two processes, and drives back and forth between two goals (a new goal is sent on the goal
+socket at each arrival) for ``duration_s``. Figures are from the bridge's stats JSON:
+achieved rate, period jitter |period - 1/rate| p50/p99, controller latency p50/p99, deadline
+misses (a command sent after the next tick's start), watchdog stops. Start-up: from spawning
+the bridge process (Python + JAX import included) and from the artifact load to the first
+controller command. Targets (issue): 20 Hz with jitter p99 <= 2 ms and 0 deadline misses;
+50 Hz sustained; start-up <= 2 s.
+
+    python experiments/benchmarks/bridge.py                      # configs/bench/bridge.yaml
+    python experiments/benchmarks/bridge.py rates.20.duration_s=60   # the full 60 s figure
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+class _Proc:
+    def __init__(self, args: list[str]) -> None:
+        self.p = subprocess.Popen(args, cwd=REPO, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True, bufsize=1,
+                                  start_new_session=True)
+        self.lines: queue.Queue = queue.Queue()
+        self.err: list[str] = []
+        threading.Thread(target=lambda: [self.lines.put(x.rstrip()) for x in self.p.stdout],
+                         daemon=True).start()
+        threading.Thread(target=lambda: [self.err.append(x.rstrip()) for x in self.p.stderr],
+                         daemon=True).start()
+
+    def event(self, timeout: float) -> dict | None:
+        try:
+            line = self.lines.get(timeout=timeout)
+        except queue.Empty:
+            return None
+        try:
+            return json.loads(line)
+        except json.JSONDecodeError:
+            return {"event": "text", "line": line}
+
+    def kill(self) -> None:
+        if self.p.poll() is None:
+            os.killpg(self.p.pid, signal.SIGKILL)
+        self.p.wait(timeout=10)
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def export(out: Path, rate: float, cfg: DictConfig) -> float:
+    t0 = time.perf_counter()
+    res = subprocess.run([sys.executable, "-m", "jaxwheel.bridge.export", f"out_dir={out}",
+                          f"control_rate_hz={rate}", *cfg.export_overrides], cwd=REPO,
+                         capture_output=True, text=True)
+    if res.returncode != 0:
+        raise RuntimeError(f"export failed: {res.stderr[-2000:]}")
+    return time.perf_counter() - t0
+
+
+def run_rate(rate: float, duration: float, artifact: Path, work: Path, cfg: DictConfig) -> dict:
+    a, b = list(cfg.goal_a), list(cfg.goal_b)
+    sim = _Proc([sys.executable, "-m", "jaxwheel.bridge.chair_sim",
+                 f"start_pose=[{a[0]},{a[1]},{a[2]}]", *cfg.sim_overrides])
+    bridge = None
+    try:
+        pty = sim.lines.get(timeout=120)
+        ready = sim.event(60)
+        goal_port = _free_udp_port()
+        stats_path = work / f"stats_{rate:g}hz.json"
+        spawn = time.monotonic()
+        bridge = _Proc([sys.executable, "-m", "jaxwheel.bridge.runtime", f"port={pty}",
+                        f"artifact={artifact}", f"control_rate_hz={rate}",
+                        f"scan_port={ready['scan_port']}", "watchdog.scan_stale_s=1.0",
+                        f"goal_port={goal_port}", f"initial_pose=[{a[0]},{a[1]},{a[2]}]",
+                        f"goal=[{b[0]},{b[1]},{b[2]}]", f"max_run_s={duration}",
+                        f"stats_path={stats_path}", *cfg.bridge_overrides])
+        first_cmd_wall = None
+        goals = [a, b]
+        n_goal = 1
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        deadline = time.monotonic() + duration + cfg.startup_timeout_s + 30
+        while bridge.p.poll() is None and time.monotonic() < deadline:
+            ev = bridge.event(0.5)
+            if ev is None:
+                continue
+            if ev.get("event") == "first_command" and first_cmd_wall is None:
+                first_cmd_wall = time.monotonic() - spawn
+            if ev.get("event") == "arrived":
+                n_goal += 1
+                sock.sendto(json.dumps({"goal": goals[n_goal % 2]}).encode(),
+                            ("127.0.0.1", goal_port))
+        bridge.p.wait(timeout=60)
+        stats = json.loads(stats_path.read_text())
+        stats["spawn_to_first_command_s"] = first_cmd_wall
+        stats["goals_sent"] = n_goal
+        return stats
+    finally:
+        if bridge is not None:
+            bridge.kill()
+        sim.kill()
+
+
+def run(cfg: DictConfig) -> dict:
+    work = Path(cfg.work_dir) if cfg.work_dir else Path(tempfile.mkdtemp(prefix="bench_bridge_"))
+    work.mkdir(parents=True, exist_ok=True)
+    out: dict = {"rates": {}}
+    for rate_key, rc in cfg.rates.items():
+        rate = float(rate_key)
+        artifact = work / f"artifact_{rate:g}hz"
+        export_s = export(artifact, rate, cfg)
+        st = run_rate(rate, float(rc.duration_s), artifact, work, cfg)
+        jit, lat = st["period_jitter_ms"], st["controller_latency_ms"]
+        summary = {
+            "duration_s": st["duration_s"], "achieved_rate_hz": st["achieved_rate_hz"],
+            "period_jitter_ms": jit, "start_lateness_ms": st["start_lateness_ms"],
+            "controller_latency_ms": lat, "deadline_misses": st["deadline_misses"],
+            "ticks": st["ticks"], "commands_sent": st["commands_sent"],
+            "stop_counts": st["stop_counts"], "arrivals": st["goals_sent"] - 1,
+            "startup_to_first_command_s": st["startup_to_first_command_s"],
+            "spawn_to_first_command_s": st["spawn_to_first_command_s"],
+            "artifact_load_s": st["artifact_load_s"], "export_s": export_s,
+        }
+        out["rates"][f"{rate:g}"] = summary
+        target = float(rc.jitter_p99_target_ms)
+        print(f"bridge {rate:g} Hz for {st['duration_s']:.1f} s: achieved {st['achieved_rate_hz']:.2f} Hz, "
+              f"jitter p50 {jit['p50']:.3f} ms p99 {jit['p99']:.3f} ms "
+              f"({jit['p99'] / target:.2f}x the {target:g} ms target), deadline misses "
+              f"{st['deadline_misses']}, controller latency p50 {lat['p50']:.2f} ms p99 "
+              f"{lat['p99']:.2f} ms ({lat['p99'] / (1e3 / rate):.2f}x the period), stops "
+              f"{st['stop_counts']}")
+        print(f"bridge {rate:g} Hz start-up: artifact -> first command "
+              f"{st['startup_to_first_command_s']:.2f} s after the bridge module loaded, "
+              f"{st['spawn_to_first_command_s']:.2f} s from process spawn (target 2 s); "
+              f"artifact load + warm-up {st['artifact_load_s']:.2f} s")
+    out["load_average"] = os.getloadavg()
+    return out
+
+
+if __name__ == "__main__":
+    defaults = OmegaConf.load(REPO / "configs" / "bench" / "bridge.yaml")
+    config = OmegaConf.merge(defaults, OmegaConf.from_cli(sys.argv[1:]))
+    print(json.dumps(run(config), indent=2))

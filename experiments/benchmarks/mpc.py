@@ -1,0 +1,217 @@
+"""SLERP-MPC timing: one control step, samples sweep, batched rollouts, first compile.
+
+Problem: a 20 m x 20 m map at 0.05 m with a corridor and boxes near the path; the chair drives
+the path in closed loop (exact unicycle steps at the control period) with the default controller,
+and every cycle's ``compute`` is timed (``mpc_step_ms``, Python overhead included; ``solve_ms`` is
+the jitted solve alone). The MPC problems met on the way are recorded and re-solved with
+``n_samples`` in ``samples`` (``step_ms_by_samples``), with each variant's cost relative to the
+best cost any variant found on the same problem (``cost_ratio``) and its ``ok`` rate: the data to
+choose the default from. ``rollouts_2000x56_ms``: 2000 sequences x 56 steps of 0.05 s (Nav2 MPPI's
+shipped size) through the full cost, signed-distance lookups at all footprint circles included.
+``compile_s``: the first ``compute`` call (tracing + XLA compile of the controller step).
+
+    python experiments/benchmarks/mpc.py                  # defaults: configs/bench/mpc.yaml
+    python experiments/benchmarks/mpc.py n_steps=50 samples=[0,256]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO))
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+from jaxwheel.control import (  # noqa: E402
+    ControlInput,
+    ControllerConfig,
+    MovingObstacles,
+    SlerpMPCController,
+    init_state,
+    solve_mpc,
+    total_cost,
+)
+from jaxwheel.control.controller import mpc_settings  # noqa: E402
+from jaxwheel.control.mpc import STATUS_CODES  # noqa: E402
+from jaxwheel.control.reference import build_reference  # noqa: E402
+from jaxwheel.maps.grid import OccupancyGrid  # noqa: E402
+from jaxwheel.maps.sdf import signed_distance_field  # noqa: E402
+from jaxwheel.robot import WheelchairParams, unicycle_step  # noqa: E402
+
+
+def bench_world(resolution: float = 0.05):
+    """A corridor (y in [0.6, 3.4]) with boxes beside the path y = 2 and a long path along it."""
+    size = int(round(20.0 / resolution))
+    data = np.zeros((size, size), np.int8)
+
+    def box(x0, x1, y0, y1):
+        data[int(y0 / resolution): int(y1 / resolution), int(x0 / resolution): int(x1 / resolution)] = 100
+
+    box(0.0, 20.0, 0.0, 0.6)
+    box(0.0, 20.0, 3.4, 4.0)
+    for x, y0, y1 in ((4.0, 2.35, 3.4), (7.0, 0.6, 1.6), (10.0, 2.4, 3.4), (13.0, 0.6, 1.65)):
+        box(x, x + 0.4, y0, y1)
+    sdf = signed_distance_field(OccupancyGrid(data, resolution, (0.0, 0.0, 0.0)))
+    xs = np.linspace(1.0, 17.0, 321)
+    path = np.stack([xs, np.full_like(xs, 2.0), np.zeros_like(xs)], axis=-1)
+    return sdf, path
+
+
+def _percentiles(ms) -> dict:
+    ms = np.asarray(ms, dtype=float)
+    return {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99)),
+            "mean": float(ms.mean()), "n": int(ms.size)}
+
+
+def closed_loop(cfg: ControllerConfig, robot, sdf, path, n_steps: int, period: float):
+    """Drive the path; returns (compute ms, solve-only inputs recorded, first-call s, statuses)."""
+    ctl = SlerpMPCController(cfg, robot, period)
+    pose, vel = np.array([1.0, 2.0, 0.0]), np.zeros(2)
+    goal = path[-1]
+    step_ms, problems, statuses = [], [], []
+    first_s = None
+    for _ in range(n_steps + 1):
+        inp = ControlInput(pose=pose, velocity=vel, path=path, goal=goal, sdf=sdf)
+        ref = build_reference(path, pose, goal, cfg.horizon, cfg.dt, cfg.nominal_speed,
+                              cfg.goal_decel, cfg.heading_blend_distance)
+        problem, _ = ctl.build_problem(pose, vel, ref, ctl.obstacle_field(sdf))
+        problems.append((problem, ctl.mpc_state))
+        t0 = time.perf_counter()
+        out = ctl.compute(inp)
+        dt_s = time.perf_counter() - t0
+        if first_s is None:
+            first_s = dt_s
+        else:
+            step_ms.append(1e3 * dt_s)
+        statuses.append(out.status)
+        pose = np.asarray(unicycle_step(jnp.asarray(pose), jnp.asarray(out.command), period))
+        vel = out.command
+        if out.status in ("arrived", "safe_stop"):
+            break
+    return step_ms, problems, first_s, statuses, pose
+
+
+def solve_sweep(problems, base_settings, samples, repeats: int) -> dict:
+    """Re-solve recorded problems with each n_samples: time, cost and ok rate."""
+    costs, times, ok = {}, {}, {}
+    for n in samples:
+        settings = dataclasses.replace(base_settings, n_samples=int(n))
+        problem0, state0 = problems[0]
+        jax.block_until_ready(solve_mpc(problem0, state0, jax.random.PRNGKey(0), settings))
+        c, t, k = [], [], []
+        for i, (problem, state) in enumerate(problems):
+            key = jax.random.PRNGKey(i)
+            best = np.inf
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                result, _ = solve_mpc(problem, state, key, settings)
+                jax.block_until_ready(result)
+                best = min(best, time.perf_counter() - t0)
+            t.append(1e3 * best)
+            c.append(float(result.cost))
+            k.append(int(result.status) == STATUS_CODES["ok"])
+        costs[n], times[n], ok[n] = np.array(c), np.array(t), np.array(k)
+    best_cost = np.min(np.stack(list(costs.values())), axis=0)
+    out = {}
+    for n in samples:
+        ratio = costs[n] / np.maximum(best_cost, 1e-9)
+        out[str(n)] = {
+            "median_ms": float(np.median(times[n])),
+            "p99_ms": float(np.percentile(times[n], 99)),
+            "median_cost_ratio": float(np.median(ratio)),
+            "p95_cost_ratio": float(np.percentile(ratio, 95)),
+            "within_1pct": float(np.mean(ratio <= 1.01)),
+            "ok_rate": float(np.mean(ok[n])),
+        }
+    return out
+
+
+def bench_rollouts(robot, sdf, batch: int, steps: int, dt: float, repeats: int,
+                   moving: int = 0) -> float:
+    """Median ms of the full batched cost of ``batch`` x ``steps`` random control sequences."""
+    cfg = ControllerConfig(horizon=steps, dt=dt, safety_horizon_s=dt * steps)
+    ctl = SlerpMPCController(cfg, robot, dt)
+    settings = mpc_settings(cfg, robot)
+    pose = np.array([3.0, 2.0, 0.0])
+    _, path = bench_world()
+    ref = build_reference(path, pose, path[-1], steps, dt, 0.3, 0.15, 1.0)
+    problem, _ = ctl.build_problem(pose, np.zeros(2), ref, ctl.obstacle_field(sdf))
+    if moving:
+        k = problem.moving.mask.shape[0]
+        t = np.arange(steps + 1) * dt
+        centres = np.zeros((k, steps + 1, 2), np.float32)
+        for j in range(min(moving, k)):
+            centres[j] = np.stack([5.0 + j - 0.3 * t, np.full_like(t, 2.0 + 0.3 * j)], -1)
+        mask = (np.arange(k) < moving).astype(np.float32)
+        problem = problem._replace(moving=MovingObstacles(
+            jnp.asarray(centres), jnp.full((k,), 0.3, jnp.float32), jnp.asarray(mask)))
+    rng = np.random.default_rng(0)
+    controls = jnp.asarray(rng.uniform([-0.2, -0.2], [0.4, 0.2], size=(batch, steps, 2)),
+                           jnp.float32)
+    fn = jax.jit(lambda u, p: total_cost(u, p, p.weights, settings.cost))
+    jax.block_until_ready(fn(controls, problem))
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(controls, problem))
+        ts.append(1e3 * (time.perf_counter() - t0))
+    return float(np.median(ts))
+
+
+def run(cfg: DictConfig) -> dict:
+    robot = WheelchairParams()
+    sdf, path = bench_world()
+    controller = ControllerConfig()
+    period = float(cfg.control_period)
+
+    step_ms, problems, first_s, statuses, final = closed_loop(
+        controller, robot, sdf, path, int(cfg.n_steps), period)
+    step = _percentiles(step_ms)
+    print(f"mpc step (controller.compute, default n_samples={controller.n_samples}): "
+          f"median {step['median']:.2f} ms, p99 {step['p99']:.2f} ms over {step['n']} steps "
+          f"(targets 2 / 5 ms); first call {first_s:.2f} s; final pose {np.round(final, 2)}; "
+          f"statuses { {s: statuses.count(s) for s in set(statuses)} }", flush=True)
+
+    stride = max(1, len(problems) // int(cfg.n_sweep_problems))
+    sweep = solve_sweep(problems[::stride], mpc_settings(controller, robot), list(cfg.samples),
+                        int(cfg.sweep_repeats))
+    for n, row in sweep.items():
+        print(f"  n_samples={n:>5}: solve median {row['median_ms']:.2f} ms, p99 "
+              f"{row['p99_ms']:.2f} ms | cost / best: median {row['median_cost_ratio']:.4f}, "
+              f"within 1% {100 * row['within_1pct']:.0f}% | ok {100 * row['ok_rate']:.0f}%",
+              flush=True)
+
+    rollouts = bench_rollouts(robot, sdf, int(cfg.rollout_batch), int(cfg.rollout_steps),
+                              float(cfg.rollout_dt), int(cfg.rollout_repeats))
+    rollouts_moving = bench_rollouts(robot, sdf, int(cfg.rollout_batch), int(cfg.rollout_steps),
+                                     float(cfg.rollout_dt), int(cfg.rollout_repeats), moving=3)
+    print(f"rollouts {cfg.rollout_batch} x {cfg.rollout_steps} with the full cost: "
+          f"{rollouts:.2f} ms (target 4 ms); with 3 moving discs {rollouts_moving:.2f} ms",
+          flush=True)
+    solve_default = sweep.get(str(controller.n_samples), {})
+    return {
+        "mpc_step_ms": {"median": step["median"], "p99": step["p99"]},
+        "mpc_solve_ms": {"median": solve_default.get("median_ms"),
+                         "p99": solve_default.get("p99_ms")},
+        "step_ms_by_samples": {n: row["median_ms"] for n, row in sweep.items()},
+        "mpc_samples_sweep": sweep,
+        "rollouts_2000x56_ms": rollouts,
+        "rollouts_2000x56_moving_ms": rollouts_moving,
+        "compile_s": float(first_s),
+        "mpc_closed_loop_statuses": {s: statuses.count(s) for s in set(statuses)},
+    }
+
+
+if __name__ == "__main__":
+    defaults = OmegaConf.load(REPO / "configs" / "bench" / "mpc.yaml")
+    config = OmegaConf.merge(defaults, OmegaConf.from_cli(sys.argv[1:]))
+    print(json.dumps(run(config), indent=2))

@@ -1,0 +1,162 @@
+"""The closed loop: outcome rules with scripted controllers, and full episodes with the MPC.
+
+One module-scoped Navigator (the MPC compiled once) runs the MPC episodes; the scripted
+controllers need no MPC, so their navigators are cheap.
+"""
+
+import numpy as np
+import pytest
+
+from jaxwheel.control import ControllerConfig
+from jaxwheel.control.interface import STATUS_OK, STATUS_STOPPED, ControlOutput
+from jaxwheel.errors import ConfigError
+from jaxwheel.maps.grid import OccupancyGrid
+from jaxwheel.planning import PlannerConfig
+from jaxwheel.robot import WheelchairParams
+from jaxwheel.sim.collision import CollisionChecker
+from jaxwheel.sim.config import PedestrianConfig, SimConfig
+from jaxwheel.sim.episode import Navigator
+
+RES = 0.05
+ROBOT = WheelchairParams()
+# A smaller MPC than the default keeps compilation short; it still drives these rooms.
+FAST_MPC = ControllerConfig(horizon=20, dt=0.15, n_iters=10, n_samples=128)
+
+
+def room(width_m=7.0, height_m=3.0):
+    h, w = int(round(height_m / RES)), int(round(width_m / RES))
+    d = np.zeros((h, w), np.int8)
+    d[0, :] = d[-1, :] = d[:, 0] = d[:, -1] = 100
+    return d
+
+
+class Scripted:
+    """A controller that sends a fixed command (and optionally a fixed status)."""
+
+    name = "scripted"
+
+    def __init__(self, command, status=STATUS_OK, message=""):
+        self.command = np.asarray(command, float)
+        self.status = status
+        self.message = message
+        self.resets = 0
+
+    def reset(self):
+        self.resets += 1
+
+    def compute(self, inp):
+        return ControlOutput(command=self.command.copy(), status=self.status, message=self.message)
+
+
+def scripted_nav(command, sim=None, **kw):
+    sim = sim or SimConfig(map_known=True, time_limit_s=20.0)
+    ctrl = Scripted(command, **kw)
+    return Navigator(ROBOT, sim, PlannerConfig(), controller=ctrl), ctrl
+
+
+GRID = OccupancyGrid(room(), RES)
+
+
+def test_driving_into_a_wall_is_a_collision_at_first_contact():
+    nav, _ = scripted_nav([0.4, 0.0])
+    rec = nav.run(GRID, [5.0, 1.5, 0.0], [[6.0, 1.5, 0.0]])
+    s = rec.summary
+    assert s.outcome == "collision"
+    assert s.min_clearance_m == 0.0
+    checker = CollisionChecker(GRID, ROBOT, 0.6)
+    assert checker.check(rec.pose_true[-1])[0]
+    assert not checker.check(rec.pose_true[-2])[0]
+    # The nose reached the wall (x = 6.95 minus the 0.735 m front overhang).
+    assert rec.pose_true[-1, 0] == pytest.approx(6.95 - ROBOT.footprint_x_max, abs=0.05)
+
+
+def test_standing_still_is_a_safe_stop_or_a_timeout():
+    nav, _ = scripted_nav([0.0, 0.0], sim=SimConfig(map_known=True, time_limit_s=30.0,
+                                                     stall_timeout_s=5.0))
+    s = nav.run(GRID, [1.0, 1.5, 0.0], [[5.0, 1.5, 0.0]]).summary
+    assert s.outcome == "safe_stop" and "no progress" in s.message
+    assert s.sim_time_s == pytest.approx(5.0, abs=0.11) and s.min_clearance_m > 0
+    nav, _ = scripted_nav([0.0, 0.0], sim=SimConfig(map_known=True, time_limit_s=3.0))
+    s = nav.run(GRID, [1.0, 1.5, 0.0], [[5.0, 1.5, 0.0]]).summary
+    assert s.outcome == "timeout" and s.sim_time_s == pytest.approx(3.0, abs=0.11)
+
+
+def test_controller_safe_stop_is_retried_then_reported():
+    nav, ctrl = scripted_nav([0.0, 0.0], status=STATUS_STOPPED, message="solver failed")
+    s = nav.run(GRID, [1.0, 1.5, 0.0], [[5.0, 1.5, 0.0]]).summary
+    assert s.outcome == "safe_stop" and s.message == "solver failed"
+    assert ctrl.resets == 1 + nav.sim.recovery_attempts  # episode start + each re-sent goal
+
+
+def test_bad_poses_are_config_errors():
+    nav, _ = scripted_nav([0.0, 0.0])
+    with pytest.raises(ConfigError, match="start.*occupied"):
+        nav.run(GRID, [6.6, 1.5, 0.0], [[3.0, 1.5, 0.0]])
+    with pytest.raises(ConfigError, match="goal.*off the map"):
+        nav.run(GRID, [1.0, 1.5, 0.0], [[30.0, 1.5, 0.0]])
+    with pytest.raises(ConfigError, match="start.*finite"):
+        nav.run(GRID, [np.nan, 1.5, 0.0], [[3.0, 1.5, 0.0]])
+
+
+def test_person_walking_into_the_stopped_chair_is_no_collision():
+    person = PedestrianConfig(route=[[5.0, 1.5], [0.5, 1.5]], speed=1.0, radius=0.25)
+    sim = SimConfig(map_known=True, time_limit_s=8.0, people=[person])
+    nav, _ = scripted_nav([0.0, 0.0], sim=sim)
+    rec = nav.run(GRID, [1.5, 1.5, 0.0], [[5.0, 1.5, 0.0]])
+    assert rec.summary.outcome == "timeout"
+    assert any("walked into" in e for _, e in rec.events)
+    assert rec.people_xy.shape == (rec.steps, 1, 2)
+
+
+def test_driving_into_a_person_is_a_collision():
+    person = PedestrianConfig(route=[[6.0, 1.5], [0.5, 1.5]], speed=0.8, radius=0.25)
+    sim = SimConfig(map_known=True, time_limit_s=10.0, people=[person])
+    nav, _ = scripted_nav([0.4, 0.0], sim=sim)
+    s = nav.run(GRID, [1.0, 1.5, 0.0], [[5.0, 1.5, 0.0]]).summary
+    assert s.outcome == "collision" and "person" in s.message
+
+
+# ----------------------------------------------------------------------------- with the MPC
+@pytest.fixture(scope="module")
+def mpc_nav():
+    sim = SimConfig(map_known=False, time_limit_s=60.0)
+    return Navigator(ROBOT, sim, PlannerConfig(), FAST_MPC)
+
+
+def test_unknown_map_mapping_and_goal_sequence(mpc_nav):
+    d = room()
+    d[50:59, 60:70] = 100  # a box against the north wall, beside the route
+    grid = OccupancyGrid(d, RES)
+    rec = mpc_nav.run(grid, [0.8, 1.2, 0.0], [[3.0, 1.2, 0.0], [5.6, 1.2, 0.0]], seed=1)
+    s = rec.summary
+    assert s.outcome == "reached", s.message
+    assert s.goals_reached == 2 and s.min_clearance_m > 0
+    assert rec.goal_index[0] == 0 and rec.goal_index[-1] == 2
+    known = rec.known_map.data
+    # Mapping started from nothing: the unseen inside of the box stays unknown.
+    assert np.all(known[52:58, 62:68] == -1)
+    # Precision: mapped obstacles lie within one cell of a true obstacle.
+    from scipy import ndimage
+
+    near_true = ndimage.binary_dilation(d == 100, iterations=1)
+    mapped = known == 100
+    assert mapped.sum() > 200
+    assert (mapped & near_true).sum() / mapped.sum() > 0.97
+    # Recall on the box's visible south face (row 50, the face the chair drove along).
+    assert (known[49:52, 60:70] == 100).any(axis=0).mean() > 0.9
+    # Free space the chair drove through is mapped free.
+    rc = grid.world_to_cell(rec.pose_true[:, :2])
+    assert np.all(known[rc[:, 0], rc[:, 1]] == 0)
+
+
+def test_walled_off_goal_ends_in_safe_stop_not_collision(mpc_nav):
+    d = room()
+    d[:, 80:83] = 100  # a wall across the whole room at x = 4.0..4.15
+    grid = OccupancyGrid(d, RES)
+    rec = mpc_nav.run(grid, [0.8, 1.5, 0.0], [[5.6, 1.5, 0.0]], seed=2)
+    s = rec.summary
+    assert s.outcome == "safe_stop", s.message
+    assert "no path" in s.message
+    assert s.min_clearance_m > 0
+    # It stopped in front of the wall, never beyond it.
+    assert rec.pose_true[:, 0].max() < 4.0 - ROBOT.footprint_x_max
