@@ -24,7 +24,13 @@ register_configs()
 
 def run(cfg: DictConfig, out_dir: str | None = None) -> dict:
     """The app without Hydra's decorator (tests call it with a composed config)."""
-    from jaxwheel.sim.app import build_navigator, evaluate_suite, format_table, write_json
+    from jaxwheel.sim.app import (
+        build_navigator,
+        evaluate_suite,
+        format_table,
+        write_json,
+    )
+
 
     nav = build_navigator(cfg)
     results = evaluate_suite(
@@ -43,6 +49,10 @@ def run(cfg: DictConfig, out_dir: str | None = None) -> dict:
 @hydra.main(version_base="1.3", config_path="../configs", config_name="evaluate")
 @run_app
 def main(cfg: DictConfig) -> dict:
+    from jaxwheel.sim.app import enable_compilation_cache, quiet_jax_logging
+
+    quiet_jax_logging()
+    enable_compilation_cache()
     return run(cfg)["aggregate"]
 
 

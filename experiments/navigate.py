@@ -50,6 +50,10 @@ def run(cfg: DictConfig, out_dir: str | None = None) -> dict:
 @hydra.main(version_base="1.3", config_path="../configs", config_name="navigate")
 @run_app
 def main(cfg: DictConfig) -> dict:
+    from jaxwheel.sim.app import enable_compilation_cache, quiet_jax_logging
+
+    quiet_jax_logging()
+    enable_compilation_cache()
     return run(cfg)
 
 

@@ -110,6 +110,9 @@ def run_rate(rate: float, duration: float, artifact: Path, work: Path, cfg: Dict
                 sock.sendto(json.dumps({"goal": goals[n_goal % 2]}).encode(),
                             ("127.0.0.1", goal_port))
         bridge.p.wait(timeout=60)
+        if not stats_path.exists():
+            raise RuntimeError(f"bridge at {rate:g} Hz wrote no stats (exit {bridge.p.returncode}):"
+                               "\n" + "\n".join(bridge.err[-30:]))
         stats = json.loads(stats_path.read_text())
         stats["spawn_to_first_command_s"] = first_cmd_wall
         stats["goals_sent"] = n_goal

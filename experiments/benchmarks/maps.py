@@ -170,6 +170,9 @@ def bench_raycast(cfg: DictConfig, rng: np.random.Generator) -> dict:
         "speedup": t_peer / t_ours,
         "max_abs_diff_vs_peer_m": float(diffs.max()),
         "median_abs_diff_vs_peer_m": float(np.median(diffs)),
+        # Marching can step over the corner of a cell that the exact caster (tested against a
+        # per-beam DDA) stops at, so a few beams differ by much more than a cell.
+        "frac_within_1_cell_of_peer": float(np.mean(diffs <= res)),
         "target_ms": 1.0,
         "meets_target": t_ours <= 1.0,
         "jax_backend": jax.default_backend(),
@@ -177,9 +180,9 @@ def bench_raycast(cfg: DictConfig, rng: np.random.Generator) -> dict:
     print(
         f"raycast {cfg.n_beams} beams on {hh}x{ww}: jaxwheel median {t_ours:.3f} ms "
         f"(p90 {out['jaxwheel_p90_ms']:.3f} ms, compile {compile_s:.2f} s), NumPy marching peer "
-        f"{t_peer:.1f} ms, speedup {t_peer / t_ours:.0f}x; |diff| max "
-        f"{out['max_abs_diff_vs_peer_m']:.3f} m (peer step {cfg.peer_step_cells} cells) "
-        f"(target <= 1 ms)"
+        f"{t_peer:.1f} ms, speedup {t_peer / t_ours:.0f}x; "
+        f"{100 * out['frac_within_1_cell_of_peer']:.1f}% of beams within 1 cell of the peer "
+        f"(step {cfg.peer_step_cells} cells; it can skip cell corners) (target <= 1 ms)"
     )
     return out
 

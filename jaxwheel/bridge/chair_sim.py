@@ -226,7 +226,7 @@ class ChairSimulator:
     def _setup_lidar(self) -> None:
         from jaxwheel.maps.lidar import beam_angles, raycast
 
-        lid = self.cfg.lidar
+        lid = self.lidar = self.cfg.lidar.to_lidar_config()
         self._raycast = raycast
         self._angles = beam_angles(lid)
         self._occ_dev = np.asarray(self.model.occ)
@@ -234,7 +234,7 @@ class ChairSimulator:
         self.publisher.seq = 0
 
     def scan(self, now: float) -> ScanMessage:
-        lid = self.cfg.lidar
+        lid = self.lidar
         x, y, th = self.model.pose
         c, s = math.cos(th), math.sin(th)
         sensor = (x + c * lid.mount_x - s * lid.mount_y, y + s * lid.mount_x + c * lid.mount_y,

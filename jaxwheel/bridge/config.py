@@ -18,7 +18,6 @@ from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from jaxwheel.errors import ConfigError, require
-from jaxwheel.maps.config import LidarConfig
 
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
 CONFIG_DIR = os.path.join(
@@ -66,6 +65,29 @@ class ChairLimits:
 
 
 @dataclass
+class SimLidarConfig:
+    """The simulator's 2-D LiDAR; the fields of :class:`jaxwheel.maps.config.LidarConfig` (kept
+    here so that loading a bridge config does not import JAX: the bridge sets XLA's thread
+    options first). Defaults: 360 beams over 360 deg, 10 m, on the chair's left front."""
+
+    n_beams: int = 360
+    fov_deg: float = 360.0
+    angle_min_deg: float = -180.0
+    range_min: float = 0.1
+    range_max: float = 10.0
+    noise_std: float = 0.01
+    mount_x: float = 0.6
+    mount_y: float = 0.2
+    mount_yaw: float = 0.0
+
+    def to_lidar_config(self):
+        """The maps package's LidarConfig (validates the values)."""
+        from jaxwheel.maps.config import LidarConfig
+
+        return LidarConfig(**{k: getattr(self, k) for k in self.__dataclass_fields__})
+
+
+@dataclass
 class ChairSimConfig:
     """``jaxwheel-chair-sim``: a WHILL Model CR/CR2 on a pseudo-terminal, with a true world."""
 
@@ -85,7 +107,7 @@ class ChairSimConfig:
     scan_host: str = "127.0.0.1"
     scan_port: int = 0  # 0 = pick a free port (printed on stdout)
     scan_rate_hz: float = 10.0
-    lidar: LidarConfig = field(default_factory=lambda: LidarConfig(n_beams=360, range_max=10.0))
+    lidar: SimLidarConfig = field(default_factory=SimLidarConfig)
     seed: int = 0
     corrupt_probability: float = 0.0  # fraction of data frames corrupted (fault injection)
     status_interval_s: float = 0.0  # > 0: print a truth line on stdout this often
@@ -166,6 +188,8 @@ class BridgeConfig:
     debug_controller_delay_s: float = 0.0  # artificial extra latency per step (overrun test)
     status_interval_s: float = 0.0  # > 0: print a JSON status line on stdout this often
     switch_interval_s: float = 0.0005  # sys.setswitchinterval: the control thread waits less
+    xla_threads: int = 1  # XLA CPU threads: 1 = the controller runs on the control thread
+    realtime_priority: int = 0  # 1..99: SCHED_FIFO for the control thread (CAP_SYS_NICE); 0 = off
     startup_timeout_s: float = 30.0  # give up if the chair has not answered by then
 
     def __post_init__(self) -> None:
@@ -179,6 +203,9 @@ class BridgeConfig:
         _non_negative("status_interval_s", self.status_interval_s)
         _loopback("scan_host", self.scan_host)
         _loopback("goal_host", self.goal_host)
+        require(self.xla_threads >= 1, "xla_threads", f"must be >= 1, got {self.xla_threads}")
+        require(0 <= self.realtime_priority <= 99, "realtime_priority",
+                f"must be 0 (off) or 1..99, got {self.realtime_priority}")
         _pose("initial_pose", self.initial_pose)
         if self.goal:
             _pose("goal", self.goal)

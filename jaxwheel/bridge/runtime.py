@@ -169,7 +169,10 @@ class Bridge:
     def _on_data_set_1(self, ds, now: float) -> None:
         pose = self.odo.update(ds.right_angle, ds.left_angle, ds.right_speed_kmh, ds.left_speed_kmh)
         self.odom = (pose, self.odo.velocity.copy())
+        first = self.odom_time == -math.inf
         self.odom_time = now
+        if first:
+            self.plan_event.set()
         if self.bag is not None:
             self.bag.put("write_odom", now, pose, self.odom[1])
 
@@ -241,7 +244,11 @@ class Bridge:
                 return
             next_t = time.monotonic() + 1.0 / self.cfg.plan_rate_hz
             start = time.perf_counter()
-            while self.scans:
+            state = self.plan_state
+            fresh_goal = self.goal is not None and (
+                state is None or state[0] != self.goal_seq or state[1] is None)
+            # A new goal is planned on the current map at once; scans go in on the next round.
+            while self.scans and not fresh_goal:
                 msg, pose = self.scans.popleft()
                 c, s = math.cos(pose[2]), math.sin(pose[2])
                 sensor = (pose[0] + c * mount[0] - s * mount[1],
@@ -269,6 +276,8 @@ class Bridge:
                 path = None
             self.plan_state = (seq, path, sdf)
             self.plan_ms.append(1e3 * (time.perf_counter() - start))
+            if fresh_goal:
+                self.plan_event.set()  # integrate the queued scans right away
             if self.bag is not None and path is not None:
                 self.bag.put("write_path", "/plan", time.monotonic(), path, "odom")
 
@@ -383,6 +392,13 @@ class Bridge:
         if self.goal is not None:
             self.plan_event.set()
         sys.setswitchinterval(cfg.switch_interval_s)
+        if cfg.realtime_priority > 0:
+            try:  # this thread only; threads started above keep normal scheduling
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(cfg.realtime_priority))
+                log(f"control thread: SCHED_FIFO priority {cfg.realtime_priority}")
+            except (OSError, AttributeError) as exc:
+                log(f"realtime_priority={cfg.realtime_priority} not granted ({exc}); normal "
+                    "scheduling")
         self.emit({"event": "running", "t": time.monotonic() - self.t0})
         deadline_run = self.t0 + cfg.max_run_s if cfg.max_run_s > 0 else math.inf
         next_tick = time.monotonic()
@@ -491,6 +507,9 @@ def main(argv: list[str] | None = None) -> int:
         cfg = load_config(BridgeConfig, args.config, args.overrides)
         if not cfg.port:
             raise JaxwheelError("port: give the serial device or the simulator's pty (port=...)")
+        from jaxwheel.config import set_thread_env
+
+        set_thread_env(cfg.xla_threads)  # before JAX is imported
         from jaxwheel.bridge.export import load_artifact
 
         artifact = load_artifact(cfg.artifact, control_rate_hz=cfg.control_rate_hz,

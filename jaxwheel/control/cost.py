@@ -24,8 +24,8 @@ moving_obstacle      sum over circles and discs of mask * relu(margin - clearanc
 ===================  ======================================================================
 
 The squared hinges are C1, so gradients are continuous. The obstacle field is the signed
-distance field packed for speed (:func:`pack_sdf`): each cell stores its four bilinear corner
-values, so one lookup is one 4-wide gather; it equals :func:`jaxwheel.maps.sdf.sdf_query`.
+distance field (:func:`pack_sdf`) read by :func:`field_distance`, which equals
+:func:`jaxwheel.maps.sdf.sdf_query` (bilinear) but is faster on XLA:CPU.
 """
 
 from __future__ import annotations
@@ -85,10 +85,10 @@ TERM_WEIGHT = dict(zip(TERM_NAMES, CostWeights._fields, strict=True))
 
 
 class ObstacleField(NamedTuple):
-    """A signed distance field packed for fast lookups: ``corners`` (H, W, 4) =
-    (v[r, c], v[r, c+1], v[r+1, c], v[r+1, c+1]) clamped at the border."""
+    """The signed distance field as the cost reads it: ``values`` (H, W) metres at cell centres,
+    ``origin`` (3,), ``resolution`` () (see :func:`pack_sdf`)."""
 
-    corners: jax.Array
+    values: jax.Array
     origin: jax.Array
     resolution: jax.Array
 
@@ -129,25 +129,27 @@ class CostSettings:
     bounds_margin: float = 0.3
 
 
-@jax.jit
-def pack_sdf(sdf: SignedDistanceField) -> ObstacleField:
-    """Pack a :class:`SignedDistanceField` into an :class:`ObstacleField` (once per map update)."""
-    v = sdf.values
-    down = jnp.concatenate([v[1:], v[-1:]], axis=0)  # v[min(r+1, H-1), c]
-    right = jnp.concatenate([v[:, 1:], v[:, -1:]], axis=1)
-    down_right = jnp.concatenate([down[:, 1:], down[:, -1:]], axis=1)
-    corners = jnp.stack([v, right, down, down_right], axis=-1)
-    return ObstacleField(corners=corners, origin=sdf.origin, resolution=sdf.resolution)
+def pack_sdf(sdf: SignedDistanceField, dtype=jnp.float32) -> ObstacleField:
+    """The :class:`ObstacleField` of a :class:`SignedDistanceField` (once per map update)."""
+    return ObstacleField(
+        values=jnp.asarray(sdf.values, dtype),
+        origin=jnp.asarray(sdf.origin, dtype),
+        resolution=jnp.asarray(sdf.resolution, dtype),
+    )
 
 
 def field_distance(field: ObstacleField, points: jax.Array) -> jax.Array:
-    """Signed distance (m) at world points (..., 2): bilinear, same values as ``sdf_query``."""
-    dtype = field.corners.dtype
+    """Signed distance (m) at world points (..., 2): bilinear, same values as ``sdf_query``.
+
+    Four scalar gathers from the flattened grid (on XLA:CPU several times faster than one
+    4-wide gather from a packed corner array).
+    """
+    dtype = field.values.dtype
     ox, oy, yaw = field.origin[0], field.origin[1], field.origin[2]
     dx, dy = points[..., 0] - ox, points[..., 1] - oy
     c, s = jnp.cos(yaw), jnp.sin(yaw)
     gx, gy = c * dx + s * dy, -s * dx + c * dy
-    h, w = field.corners.shape[:2]
+    h, w = field.values.shape
     fc = jnp.clip(gx / field.resolution - 0.5, 0.0, w - 1.0)
     fr = jnp.clip(gy / field.resolution - 0.5, 0.0, h - 1.0)
     r0 = jnp.clip(jnp.floor(fr), 0, max(h - 2, 0))
@@ -155,64 +157,92 @@ def field_distance(field: ObstacleField, points: jax.Array) -> jax.Array:
     tr = (fr - r0).astype(dtype)
     tc = (fc - c0).astype(dtype)
     index = r0.astype(jnp.int32) * w + c0.astype(jnp.int32)
-    v = jnp.take(field.corners.reshape(h * w, 4), index, axis=0, mode="clip")
-    top = v[..., 0] + tc * (v[..., 1] - v[..., 0])
-    bottom = v[..., 2] + tc * (v[..., 3] - v[..., 2])
+    flat = field.values.reshape(h * w)
+    right = 1 if w > 1 else 0  # sdf_query clamps c0 + 1 and r0 + 1 to the grid
+    down = w if h > 1 else 0
+    v00 = jnp.take(flat, index, mode="clip")
+    v01 = jnp.take(flat, index + right, mode="clip")
+    v10 = jnp.take(flat, index + down, mode="clip")
+    v11 = jnp.take(flat, index + down + right, mode="clip")
+    top = v00 + tc * (v01 - v00)
+    bottom = v10 + tc * (v11 - v10)
     return top + tr * (bottom - top)
 
 
-def cumsum(x: jax.Array, axis: int) -> jax.Array:
-    """Cumulative sum by a log-depth associative scan (XLA:CPU's cumsum is several times slower)."""
-    return jax.lax.associative_scan(jnp.add, x, axis=axis % x.ndim)
+def cumsum(x: jax.Array) -> jax.Array:
+    """Cumulative sum over the last axis as a product with a triangular matrix of ones.
+
+    The horizon is short (N <= ~100), and on XLA:CPU the matrix product is several times faster
+    than ``jnp.cumsum`` or an associative scan along the minor axis (measured).
+    """
+    n = x.shape[-1]
+    return x @ jnp.triu(jnp.ones((n, n), x.dtype))
+
+
+def _sum_last(x: jax.Array) -> jax.Array:
+    """Sum over the last axis as a matrix-vector product (faster than a row reduction on CPU)."""
+    return x @ jnp.ones((x.shape[-1],), x.dtype)
 
 
 _SINC_SERIES_BELOW = 1e-3  # |a| below which sin(a)/a = 1 - a^2/6 (error < a^4/120 < 1e-14)
 
 
-def _predict(x0: jax.Array, controls: jax.Array, dt: float):
-    """Poses (..., N+1, 3) and the cos/sin of their headings (..., N+1) under controls."""
-    v, w = controls[..., 0], controls[..., 1]
-    turned = dt * cumsum(w, axis=-1)  # (..., N) heading change after each step
-    heading = x0[2] + jnp.concatenate([jnp.zeros_like(turned[..., :1]), turned], axis=-1)
-    c, s = jnp.cos(heading), jnp.sin(heading)  # (..., N+1)
-    # Exact arc of unicycle_step: the chord is v dt sinc(a/2) long along the mid heading
-    # theta_k + a/2 (a = w dt); cos/sin of the mid heading by the angle-addition formulas.
+class Rollout(NamedTuple):
+    """Predicted poses k = 1..N as separate arrays (..., N) (structure of arrays)."""
+
+    x: jax.Array
+    y: jax.Array
+    heading: jax.Array  # not wrapped
+    cos: jax.Array
+    sin: jax.Array
+
+
+def rollout_soa(x0: jax.Array, v: jax.Array, w: jax.Array, dt: float) -> Rollout:
+    """Poses after each of N steps under speeds v, w (..., N) from x0 (3,), without a scan.
+
+    The exact constant-(v, w) arc of :func:`jaxwheel.robot.kinematics.unicycle_step`: the chord
+    of step k is v dt sinc(a/2) long along the mid heading theta_k + a/2 (a = w dt), its cos/sin
+    from the angle-addition formulas; headings and positions are cumulative sums.
+    """
+    heading = x0[2] + dt * cumsum(w)  # (..., N) after each step
+    c, s = jnp.cos(heading), jnp.sin(heading)
+    c0 = jnp.broadcast_to(jnp.cos(x0[2]), c[..., :1].shape).astype(c.dtype)
+    s0 = jnp.broadcast_to(jnp.sin(x0[2]), s[..., :1].shape).astype(s.dtype)
+    ck = jnp.concatenate([c0, c[..., :-1]], axis=-1)  # at the start of each step
+    sk = jnp.concatenate([s0, s[..., :-1]], axis=-1)
     half = 0.5 * dt * w
     small = jnp.abs(half) < _SINC_SERIES_BELOW
     safe = jnp.where(small, 1.0, half)  # double-where: finite gradient at w = 0
     sh, ch = jnp.sin(half), jnp.cos(half)
-    sinc = jnp.where(small, 1.0 - half * half / 6.0, sh / safe)
-    chord = v * dt * sinc
-    ck, sk = c[..., :-1], s[..., :-1]
-    step = jnp.stack([chord * (ck * ch - sk * sh), chord * (sk * ch + ck * sh)], axis=-1)
-    xy = x0[:2] + cumsum(step, axis=-2)
-    first = jnp.broadcast_to(x0[:2], (*xy.shape[:-2], 1, 2)).astype(xy.dtype)
-    states = jnp.concatenate([jnp.concatenate([first, xy], axis=-2), heading[..., None]], -1)
-    return states, c, s
+    chord = v * dt * jnp.where(small, 1.0 - half * half / 6.0, sh / safe)
+    x = x0[0] + cumsum(chord * (ck * ch - sk * sh))
+    y = x0[1] + cumsum(chord * (sk * ch + ck * sh))
+    return Rollout(x=x, y=y, heading=heading, cos=c, sin=s)
 
 
 def predict_states(x0: jax.Array, controls: jax.Array, dt: float) -> jax.Array:
-    """Poses (..., N+1, 3) under controls (..., N, 2) from x0 (3,), without a sequential scan.
+    """Poses (..., N+1, 3) under controls (..., N, 2) from x0 (3,) (headings not wrapped).
 
-    The exact constant-(v, w) arcs of :func:`jaxwheel.robot.kinematics.unicycle_step` (tested
-    equal to ``robot.rollout``); headings are cumulative sums (not wrapped), positions too.
+    Equals ``jaxwheel.robot.rollout`` (tested); see :func:`rollout_soa`.
     """
-    return _predict(x0, controls, dt)[0]
+    r = rollout_soa(x0, controls[..., 0], controls[..., 1], dt)
+    states = jnp.stack([r.x, r.y, r.heading], axis=-1)
+    first = jnp.broadcast_to(x0, (*states.shape[:-2], 1, 3)).astype(states.dtype)
+    return jnp.concatenate([first, states], axis=-2)
 
 
-def _centres(states, c, s, settings: CostSettings):
-    offsets = np.asarray(settings.circle_offsets, dtype=float)
-    ox = jnp.asarray(offsets[:, 0], states.dtype)
-    oy = jnp.asarray(offsets[:, 1], states.dtype)
-    c, s = c[..., None], s[..., None]
-    return jnp.stack(
-        [states[..., 0:1] + c * ox - s * oy, states[..., 1:2] + s * ox + c * oy], axis=-1
-    )
+def _circle_xy(x, y, c, s, settings: CostSettings):
+    """World (x, y) of each footprint circle: lists of K arrays shaped like x."""
+    return [
+        (x + c * ox - s * oy, y + s * ox + c * oy) for ox, oy in settings.circle_offsets
+    ]
 
 
 def circle_centres(states: jax.Array, settings: CostSettings) -> jax.Array:
     """World centres (..., K, 2) of the footprint circles at poses (..., 3)."""
-    return _centres(states, jnp.cos(states[..., 2]), jnp.sin(states[..., 2]), settings)
+    c, s = jnp.cos(states[..., 2]), jnp.sin(states[..., 2])
+    xy = _circle_xy(states[..., 0], states[..., 1], c, s, settings)
+    return jnp.stack([jnp.stack(p, axis=-1) for p in xy], axis=-2)
 
 
 def footprint_clearance(field: ObstacleField, states: jax.Array, settings: CostSettings):
@@ -233,58 +263,71 @@ def _hinge2(x):
     return jnp.square(jnp.maximum(x, 0.0))
 
 
+def _point_distance(field: ObstacleField, x: jax.Array, y: jax.Array) -> jax.Array:
+    return field_distance(field, jnp.stack([x, y], axis=-1))
+
+
 def cost_terms(
     controls: jax.Array, problem: MPCProblem, weights: CostWeights, settings: CostSettings
 ) -> dict[str, jax.Array]:
     """Weighted cost terms, each of shape ``controls.shape[:-2]`` (leading axes broadcast)."""
-    states, cos_h, sin_h = _predict(problem.x0, controls, settings.dt)
-    pred = states[..., 1:, :]
-    ref = problem.reference[1:]
     v, w = controls[..., 0], controls[..., 1]
-    pos_err = jnp.sum(jnp.square(pred[..., :2] - ref[:, :2]), axis=-1)
-    prev = jnp.broadcast_to(problem.u_prev, (*controls.shape[:-2], 1, 2))
-    rate = jnp.diff(jnp.concatenate([prev, controls], axis=-2), axis=-2)
+    r = rollout_soa(problem.x0, v, w, settings.dt)  # poses k = 1..N, each (..., N)
+    ref = problem.reference[1:]
+    pos_err = jnp.square(r.x - ref[:, 0]) + jnp.square(r.y - ref[:, 1])
     # 2 (1 - cos(theta - theta_ref)) from the cosines/sines already computed.
-    head_err = 2.0 * (1.0 - (cos_h[..., 1:] * jnp.cos(ref[:, 2]) + sin_h[..., 1:] * jnp.sin(ref[:, 2])))
+    head_err = 2.0 * (1.0 - (r.cos * jnp.cos(ref[:, 2]) + r.sin * jnp.sin(ref[:, 2])))
+    v_prev = jnp.concatenate([jnp.broadcast_to(problem.u_prev[0], v[..., :1].shape), v[..., :-1]],
+                             axis=-1)
+    w_prev = jnp.concatenate([jnp.broadcast_to(problem.u_prev[1], w[..., :1].shape), w[..., :-1]],
+                             axis=-1)
 
-    steps = np.asarray(settings.via_steps, dtype=int)
-    at_via = states[..., steps, :]  # (..., V, 3)
-    via_pos = jnp.sum(jnp.square(at_via[..., :2] - problem.via_poses[:, :2]), -1)
-    via_head = 2.0 * (1.0 - (cos_h[..., steps] * jnp.cos(problem.via_poses[:, 2])
-                             + sin_h[..., steps] * jnp.sin(problem.via_poses[:, 2])))
+    idx = np.asarray(settings.via_steps, dtype=int) - 1  # step s is entry s - 1 of the rollout
+    vp = problem.via_poses
+    via_pos = jnp.square(r.x[..., idx] - vp[:, 0]) + jnp.square(r.y[..., idx] - vp[:, 1])
+    via_head = 2.0 * (1.0 - (r.cos[..., idx] * jnp.cos(vp[:, 2]) + r.sin[..., idx] * jnp.sin(vp[:, 2])))
 
-    centres = _centres(pred, cos_h[..., 1:], sin_h[..., 1:], settings)
-    clearance = field_distance(problem.field, centres) - settings.circle_radius
-    margin_lo = problem.state_lo + settings.bounds_margin
-    margin_hi = problem.state_hi - settings.bounds_margin
-    bounds = _hinge2(margin_lo - pred[..., :2]) + _hinge2(pred[..., :2] - margin_hi)
+    obstacle = 0.0
+    for cx, cy in _circle_xy(r.x, r.y, r.cos, r.sin, settings):
+        clearance = _point_distance(problem.field, cx, cy) - settings.circle_radius
+        obstacle = obstacle + _hinge2(settings.obstacle_margin - clearance)
+    lo = problem.state_lo + settings.bounds_margin
+    hi = problem.state_hi - settings.bounds_margin
+    bounds = (_hinge2(lo[0] - r.x) + _hinge2(r.x - hi[0]) + _hinge2(lo[1] - r.y)
+              + _hinge2(r.y - hi[1]))
 
-    def moving_cost(states):
-        clear = moving_clearance(states[..., 1:, :], problem.moving._replace(
-            centres=problem.moving.centres[:, 1:]), settings)
-        pen = problem.moving.mask * _hinge2(settings.moving_margin - clear)
-        return jnp.sum(pen, axis=(-3, -2, -1))
+    def moving_cost(r):
+        centres = problem.moving.centres[:, 1:]  # (Km, N, 2)
+        total = 0.0
+        for cx, cy in _circle_xy(r.x, r.y, r.cos, r.sin, settings):
+            dx = cx[..., None, :] - centres[:, :, 0]  # (..., Km, N)
+            dy = cy[..., None, :] - centres[:, :, 1]
+            clear = jnp.sqrt(dx * dx + dy * dy + 1e-12) - settings.circle_radius
+            clear = clear - problem.moving.radii[:, None]
+            pen = problem.moving.mask[:, None] * _hinge2(settings.moving_margin - clear)
+            total = total + jnp.sum(pen, axis=-2)
+        return _sum_last(total)
 
     batch = controls.shape[:-2]
     moving = jax.lax.cond(
         jnp.any(problem.moving.mask > 0),
         moving_cost,
-        lambda s: jnp.zeros(batch, s.dtype),
-        states,
+        lambda r: jnp.zeros(batch, r.x.dtype),
+        r,
     )
     raw = {
-        "tracking": jnp.sum(pos_err, -1),
-        "effort_v": jnp.sum(v * v, -1),
-        "via": jnp.sum(problem.via_mask * via_pos, -1),
-        "via_heading": jnp.sum(problem.via_mask * via_head, -1),
-        "heading": jnp.sum(head_err, -1),
-        "effort_w": jnp.sum(w * w, -1),
-        "rate_v": jnp.sum(jnp.square(rate[..., 0]), -1),
-        "rate_w": jnp.sum(jnp.square(rate[..., 1]), -1),
+        "tracking": _sum_last(pos_err),
+        "effort_v": _sum_last(v * v),
+        "via": _sum_last(problem.via_mask * via_pos),
+        "via_heading": _sum_last(problem.via_mask * via_head),
+        "heading": _sum_last(head_err),
+        "effort_w": _sum_last(w * w),
+        "rate_v": _sum_last(jnp.square(v - v_prev)),
+        "rate_w": _sum_last(jnp.square(w - w_prev)),
         "terminal": pos_err[..., -1],
         "terminal_heading": head_err[..., -1],
-        "obstacle": jnp.sum(_hinge2(settings.obstacle_margin - clearance), (-2, -1)),
-        "state_bounds": jnp.sum(bounds, (-2, -1)),
+        "obstacle": _sum_last(obstacle),
+        "state_bounds": _sum_last(bounds),
         "moving_obstacle": moving,
     }
     return {k: getattr(weights, TERM_WEIGHT[k]) * raw[k] for k in TERM_NAMES}

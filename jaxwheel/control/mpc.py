@@ -153,7 +153,8 @@ def decode(z: jax.Array, u_prev: jax.Array, settings: MPCSettings) -> jax.Array:
         # The clip only removes float rounding (mid + half * (+-1) can overshoot by 1 ulp).
         return jnp.clip(0.5 * (lo + hi) + 0.5 * (hi - lo) * jnp.tanh(z), lo, hi)
     step = _step_max(settings, z.dtype)
-    return jnp.clip(u_prev + cumsum(step * jnp.tanh(z), axis=-2), lo, hi)
+    increments = jnp.swapaxes(step * jnp.tanh(z), -1, -2)  # (..., 2, N): cumsum over time
+    return jnp.clip(u_prev + jnp.swapaxes(cumsum(increments), -1, -2), lo, hi)
 
 
 def encode(controls: jax.Array, u_prev: jax.Array, settings: MPCSettings) -> jax.Array:

@@ -272,14 +272,16 @@ def raycast(
     angles = angles if isinstance(angles, jax.Array) else jnp.asarray(angles, jnp.float32)
     if not jnp.issubdtype(angles.dtype, jnp.floating):
         angles = angles.astype(jnp.float32)
+    # One argument signature for every caller (tuples, numpy, Python floats) -> one compile.
+    dtype = angles.dtype
     return _raycast(
         occ,
-        origin,
-        resolution,
-        sensor_pose,
+        origin if isinstance(origin, jax.Array) else np.asarray(origin, dtype),
+        np.asarray(resolution, dtype),
+        sensor_pose if isinstance(sensor_pose, jax.Array) else np.asarray(sensor_pose, dtype),
         angles,
-        range_min,
-        range_max,
+        np.asarray(range_min, dtype),
+        np.asarray(range_max, dtype),
         block=int(block),
     )
 

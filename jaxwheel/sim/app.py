@@ -32,6 +32,34 @@ from jaxwheel.sim.record import (
 from jaxwheel.sim.suite import EpisodeSpec, load_suite, parse_goals, parse_pose
 
 
+def enable_compilation_cache(path: str | None = None) -> str | None:
+    """Persist XLA compilations across runs (the MPC takes ~10-30 s to compile on a busy CPU).
+
+    Directory: ``path``, else ``$JAXWHEEL_JAX_CACHE``, else ``~/.cache/jaxwheel/jax``; the value
+    ``off`` disables it. Only compilations slower than 1 s are stored.
+    """
+    import jax
+
+    path = path or os.environ.get("JAXWHEEL_JAX_CACHE", "~/.cache/jaxwheel/jax")
+    if path == "off":
+        return None
+    path = os.path.expanduser(path)
+    try:
+        os.makedirs(path, exist_ok=True)
+        jax.config.update("jax_compilation_cache_dir", path)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    except (OSError, AttributeError):  # read-only home or an old jax: just compile every time
+        return None
+    return path
+
+
+def quiet_jax_logging() -> None:
+    """Hydra's logging config shows JAX's INFO lines (e.g. 'Unable to initialize backend tpu')."""
+    import logging
+
+    logging.getLogger("jax").setLevel(logging.WARNING)
+
+
 def resolve_config_path(path: str) -> str:
     """A relative path resolves against the working directory first, then ``configs/``."""
     p = Path(os.path.expanduser(str(path)))

@@ -118,7 +118,7 @@ class GoalToleranceConfig:
 
     position_m: float = 0.10
     heading_rad: Optional[float] = 0.10  # noqa: UP045 (OmegaConf); None = any heading (BARN)
-    speed_mps: float = 0.02
+    speed_mps: Optional[float] = 0.02  # noqa: UP045; None = pass through (BARN's rule)
     # The chair must satisfy all three for this long (filters a pass-through at speed ~0).
     hold_s: float = 0.0
 
@@ -129,7 +129,11 @@ class GoalToleranceConfig:
             "heading_rad",
             f"must be > 0 rad or null, got {self.heading_rad}",
         )
-        require(self.speed_mps > 0, "speed_mps", f"must be > 0 m/s, got {self.speed_mps}")
+        require(
+            self.speed_mps is None or self.speed_mps > 0,
+            "speed_mps",
+            f"must be > 0 m/s or null, got {self.speed_mps}",
+        )
         require(self.hold_s >= 0, "hold_s", f"must be >= 0 s, got {self.hold_s}")
 
 

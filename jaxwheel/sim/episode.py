@@ -122,7 +122,9 @@ class _Scanner:
 
         self._lidar = lidar
         self.cfg = sim.lidar
-        self.mount = tuple(float(v) for v in sim.lidar.mount)
+        # The mount comes from the robot group (it changes with robot=jackal); sim.lidar's
+        # mount_* fields describe the same WHILL mount for the maps layer's own use.
+        self.mount = (float(robot.lidar_x), float(robot.lidar_y), float(robot.lidar_yaw))
         self.angles = np.asarray(lidar.beam_angles(self.cfg))
         self._fns: dict[float, Any] = {}
 
@@ -656,7 +658,7 @@ class Navigator:
             plans=plans,
             scans=scans,
             footprint=np.asarray(footprint_corners(replace(self.robot, footprint_padding=0.0))),
-            lidar_mount=tuple(float(v) for v in self.sim.lidar.mount),
+            lidar_mount=self.scanner.mount,
             true_map=grid,
             known_map=known,
             people_xy=people_xy,

@@ -23,13 +23,14 @@ def goal_errors(pose, goal) -> tuple[float, float]:
 
 
 def at_goal(pose, velocity, goal, tol: GoalToleranceConfig) -> bool:
-    """Within position and heading tolerance (heading ignored if ``tol.heading_rad`` is None)."""
+    """Within position and heading tolerance and slower than ``tol.speed_mps`` (a None tolerance
+    is not checked)."""
     pos_err, head_err = goal_errors(pose, goal)
     if not pos_err <= tol.position_m:
         return False
     if tol.heading_rad is not None and not head_err <= tol.heading_rad:
         return False
-    return bool(abs(float(velocity[0])) < tol.speed_mps)
+    return tol.speed_mps is None or bool(abs(float(velocity[0])) < tol.speed_mps)
 
 
 def path_length(poses) -> float:

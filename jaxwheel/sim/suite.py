@@ -78,7 +78,7 @@ def _tolerance(value: Any, where: str) -> dict[str, Any]:
         raise ConfigError(f"{where}goal_tolerance: unknown keys {sorted(unknown)}; allowed {sorted(allowed)}")
     out = {}
     for key, v in value.items():
-        if v is None and key == "heading_rad":
+        if v is None and key in ("heading_rad", "speed_mps"):
             out[key] = None
             continue
         if not isinstance(v, int | float) or isinstance(v, bool) or not math.isfinite(v) or v < 0:

@@ -21,14 +21,15 @@ def _last_via(record) -> np.ndarray | None:
 
 
 def plot_episode(record, grid: OccupancyGrid | None = None, out_dir: str | os.PathLike = ".",
-                 footprint_every_s: float = 2.0,
+                 footprint_spacing_m: float = 0.6, prediction_every_s: float = 2.0,
                  limits: tuple[float, float, float, float] | None = None) -> list[Path]:
     """Write ``trajectory.png`` (map, A* path, executed path, footprints every
-    ``footprint_every_s``, via points, start/goal arrows) and ``panels.png`` (Fig. 10)."""
+    ``footprint_spacing_m`` of travel or 0.5 rad of turning, MPC predictions every
+    ``prediction_every_s``, via points, start/goal arrows) and ``panels.png`` (Fig. 10)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     grid = grid if grid is not None else record.true_map
-    every = max(1, int(round(footprint_every_s / max(record.dt, 1e-9))))
+    every = max(1, int(round(prediction_every_s / max(record.dt, 1e-9))))
     plans = [p.poses for p in record.plans]
     title = f"{record.name}: {record.controller}, seed {record.seed}"
     if record.summary is not None:
@@ -37,7 +38,7 @@ def plot_episode(record, grid: OccupancyGrid | None = None, out_dir: str | os.Pa
     trajectory_figure(
         record.pose_true, grid=grid, plan=plans[-1] if plans else None, plans=plans[:-1],
         via_points=_last_via(record), predictions=record.prediction, footprint=record.footprint,
-        footprint_every=every, start=record.start, goals=record.goals,
+        footprint_every=every, footprint_spacing_m=footprint_spacing_m, start=record.start, goals=record.goals,
         people_xy=record.people_xy, people_radius=record.people_radius, title=title, path=traj)
     panels = out / "panels.png"
     panels_figure(record.t, record.pose_true, record.velocity_true, record.command, title=title,

@@ -19,6 +19,22 @@ from jaxwheel.viz.maps import (
 )
 
 
+def footprint_indices(poses: np.ndarray, spacing_m: float, turn_rad: float = 0.5) -> np.ndarray:
+    """Steps at which the chair moved ``spacing_m`` or turned ``turn_rad`` since the last chosen
+    step (the first and last steps always)."""
+    poses = np.asarray(poses, float).reshape(-1, 3)
+    chosen = [0]
+    for k in range(1, len(poses)):
+        ref = poses[chosen[-1]]
+        moved = np.hypot(*(poses[k, :2] - ref[:2]))
+        turned = abs(np.angle(np.exp(1j * (poses[k, 2] - ref[2]))))
+        if moved >= spacing_m or turned >= turn_rad:
+            chosen.append(k)
+    if chosen[-1] != len(poses) - 1:
+        chosen.append(len(poses) - 1)
+    return np.asarray(chosen)
+
+
 def draw_trajectory(
     ax: Axes,
     poses: np.ndarray,
@@ -30,6 +46,7 @@ def draw_trajectory(
     predictions: Sequence[np.ndarray | None] = (),
     footprint: np.ndarray | None = None,
     footprint_every: int = 20,
+    footprint_spacing_m: float | None = None,
     start: np.ndarray | None = None,
     goals: np.ndarray | None = None,
     people_xy: np.ndarray | None = None,
@@ -40,7 +57,9 @@ def draw_trajectory(
 ) -> Axes:
     """Draw one run on ``ax``. Arrays: poses (T, 3); plan (M, 3) the final global path (solid);
     plans earlier paths (thin); via_points (V, 3) arrows; predictions per step (N+1, 3) (every
-    ``footprint_every``-th drawn thin); goals (G, 3); people_xy (T, P, 2) traces."""
+    ``footprint_every``-th drawn thin); goals (G, 3); people_xy (T, P, 2) traces. Footprints are
+    drawn every ``footprint_every`` steps, or with ``footprint_spacing_m`` wherever the chair has
+    moved that far or turned by 0.5 rad since the last one drawn (no pile-up while it stands)."""
     poses = np.asarray(poses, float).reshape(-1, 3)
     if crop == "auto":
         crop = bounds_of(poses, plan, goals, start, margin=1.0) if len(poses) else None
@@ -64,21 +83,30 @@ def draw_trajectory(
                 label=None if drawn_pred else "MPC prediction")
         drawn_pred = True
     if len(poses):
-        idx = np.unique(np.r_[np.arange(0, len(poses), every), len(poses) - 1])
+        if footprint_spacing_m is not None:
+            idx = footprint_indices(poses, footprint_spacing_m)
+        else:
+            idx = np.unique(np.r_[np.arange(0, len(poses), every), len(poses) - 1])
         draw_footprints(ax, poses[idx], footprint, color=color, alpha=0.18)
         ax.plot(poses[:, 0], poses[:, 1], color=color, lw=1.8, label=label, zorder=5)
     if via_points is not None and np.size(via_points):
         draw_pose_arrows(ax, via_points, color="gold", length=0.3, label="via points")
     if people_xy is not None and np.size(people_xy):
+        from matplotlib.patches import Circle
+
         people_xy = np.asarray(people_xy, float)
+        radius = (np.full(people_xy.shape[1], 0.25) if people_radius is None
+                  else np.asarray(people_radius, float))
         for p in range(people_xy.shape[1]):
             ax.plot(people_xy[:, p, 0], people_xy[:, p, 1], ":", color="tab:purple", lw=1.0,
-                    zorder=4, label="people" if p == 0 else None)
-            if people_radius is not None:
-                from matplotlib.patches import Circle
-
-                ax.add_patch(Circle(people_xy[-1, p], float(people_radius[p]), fc="tab:purple",
-                                    alpha=0.3, zorder=4))
+                    zorder=4, label="people (closest approach)" if p == 0 else None)
+            if len(poses) == people_xy.shape[0]:
+                # The person and the chair when they were nearest to each other.
+                k = int(np.argmin(np.hypot(*(people_xy[:, p] - poses[:, :2]).T)))
+                ax.add_patch(Circle(people_xy[k, p], float(radius[p]), fc="tab:purple",
+                                    alpha=0.35, zorder=6))
+                draw_footprints(ax, poses[k:k + 1], footprint, color="tab:purple", alpha=0.15,
+                                zorder=6)
     if start is not None:
         draw_pose_arrows(ax, np.asarray(start)[None], color="tab:orange", length=0.6,
                          label="start", width=0.006)

@@ -49,7 +49,7 @@ def test_query_broadcasts_leading_axes(grid):
     sdf = signed_distance_field(grid)
     pts = jnp.asarray(np.random.default_rng(1).uniform(0, 2, (4, 5, 2)) + [-0.5, 0.7],
                       jnp.float32)
-    out = sdf_query(sdf, pts)
+    out = jax.jit(sdf_query)(sdf, pts)
     assert out.shape == (4, 5)
     np.testing.assert_allclose(np.asarray(out).ravel(),
                                np.asarray(sdf_query(sdf, pts.reshape(-1, 2))), atol=1e-6)
@@ -60,13 +60,15 @@ def test_gradient_matches_finite_differences(grid):
     with jax.enable_x64(True):
         sdf64 = signed_distance_field(grid, dtype=np.float64)
         pts = rng.uniform([-0.8, 0.7], [1.8, 2.5], (40, 2))
-        grad = jax.vmap(jax.grad(lambda p: sdf_query(sdf64, p)))(jnp.asarray(pts))
+        query = jax.jit(sdf_query)
+        grad = jax.jit(jax.vmap(jax.grad(sdf_query, argnums=1), (None, 0)))(
+            sdf64, jnp.asarray(pts))
         eps = 1e-6
         for axis in range(2):
             step = np.zeros(2)
             step[axis] = eps
-            fd = (np.asarray(sdf_query(sdf64, jnp.asarray(pts + step)))
-                  - np.asarray(sdf_query(sdf64, jnp.asarray(pts - step)))) / (2 * eps)
+            fd = (np.asarray(query(sdf64, jnp.asarray(pts + step)))
+                  - np.asarray(query(sdf64, jnp.asarray(pts - step)))) / (2 * eps)
             np.testing.assert_allclose(np.asarray(grad)[:, axis], fd, atol=1e-5)
 
 

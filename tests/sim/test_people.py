@@ -10,6 +10,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 from omegaconf import OmegaConf
+from scipy.spatial import cKDTree
 
 from jaxwheel.maps.grid import OCCUPIED, OccupancyGrid
 from jaxwheel.maps.io import load_map
@@ -204,12 +205,10 @@ def test_scenario_people_walk_in_free_space():
     assert 2 <= len(specs) <= 3
     routes = people.make_routes(specs)
     xy = np.asarray(people.route_state(routes, np.arange(0.0, 60.0, 0.1)))[0]
-    occ = grid.occupied_mask()
-    cells = np.argwhere(occ)
-    walls = grid.cell_to_world(cells)
+    walls = cKDTree(grid.cell_to_world(np.argwhere(grid.occupied_mask())))
     for p, spec in enumerate(specs):
         assert 0.5 <= spec["speed"] <= 1.2
-        d = np.min(np.hypot(*(xy[:, p, None, :] - walls[None]).transpose(2, 0, 1)), axis=1)
+        d, _ = walls.query(xy[:, p])
         # Disc vs cell squares: centre distance minus half a cell diagonal.
         assert np.min(d) - grid.resolution / math.sqrt(2) > spec["radius"], f"person {p}"
 

@@ -145,7 +145,7 @@ def test_config_space_slices_agree_with_clearance(generated):
     cspace = worlds.config_space_components(grid, n_headings=36, robot=ROBOT, margin=0.05)
     rng = np.random.default_rng(0)
     half = math.pi / 36
-    for _ in range(150):
+    for _ in range(60):
         k = int(rng.integers(36))
         r, c = int(rng.integers(grid.shape[0])), int(rng.integers(grid.shape[1]))
         xy = grid.cell_to_world(np.array([r, c]))

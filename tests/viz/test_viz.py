@@ -120,3 +120,17 @@ def test_comparisons_overlay_runs(record, tmp_path):
     assert [t.get_text() for t in ax.get_legend().get_texts()][:2] == ["base", "shifted"]
     fig = compare_panels(runs, limits=(-0.2, 0.4, -0.2, 0.2), path=tmp_path / "cp.png")
     np.testing.assert_allclose(fig.axes[2].lines[1].get_ydata(), other["poses"][:, 1])
+
+
+def test_footprint_indices_skip_standing_and_catch_turns():
+    from jaxwheel.viz.trajectory import footprint_indices
+
+    still = np.zeros((10, 3))
+    turning = np.c_[np.zeros((10, 2)), np.linspace(0.1, 1.0, 10)]
+    driving = np.c_[np.linspace(0.1, 3.0, 30), np.zeros(30), np.ones(30)]
+    idx = footprint_indices(np.concatenate([still, turning, driving]), 1.0, turn_rad=0.5)
+    # first pose, the turn crossing 0.5 rad (index 14), every 1 m of driving, the last pose
+    assert idx[0] == 0 and idx[-1] == 49
+    assert 14 in idx and not any(1 <= i <= 9 for i in idx)
+    xs = np.concatenate([still, turning, driving])[idx[idx >= 20], 0]
+    assert np.all(np.diff(xs)[:-1] >= 1.0 - 1e-9)

@@ -204,7 +204,7 @@ class BaselineController:
         self.in_position = False
         self.stopped = False
         self.stop_reason = ""
-        self.fail_time = 0.0
+        self.fail_time: float | None = None
         self.cycle = 0
         self.tracker.reset()
         self._reset_state()
@@ -302,18 +302,19 @@ class BaselineController:
         if not np.all(np.isfinite(command)):
             return self._stop(STATUS_NAN, "the controller produced non-finite numbers")
         if step.ok:
-            self.fail_time = 0.0
+            self.fail_time = None
             command = self.limit(command)
             self.last_command = command
             return ControlOutput(
                 command=command, status=STATUS_OK, prediction=step.prediction,
                 cost_terms=step.cost_terms or {}, message=step.message,
             )
-        self.fail_time += self.period
+        # Time since the first failed cycle of this run of failures (Nav2 failure_tolerance).
+        self.fail_time = 0.0 if self.fail_time is None else self.fail_time + self.period
         if self.fail_time > cfg.failure_patience_s + 1e-9:
             self.stopped = True
             self.stop_reason = (
-                f"safe stop: {step.message} for {self.fail_time:.1f} s; send a new goal"
+                f"safe stop: {step.message} for {self.fail_time:.2f} s; send a new goal"
             )
             out = self._stop(STATUS_STOPPED, self.stop_reason)
             out.request_replan = True

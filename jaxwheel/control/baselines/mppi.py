@@ -164,7 +164,8 @@ def critic_costs(traj, controls, eps, u, path, valid, goal, dist_goal, field, s:
 
 @partial(jax.jit, static_argnames=("s",))
 def mppi_step(pose, velocity, u, path, valid, goal, field, key, *, s: MppiSettings):
-    """-> (command, ok, optimal rollout (T+1, 3), next warm start (T, 2), weighted critic costs)."""
+    """-> (command, ok, optimal rollout (T+1, 3), next warm start (T, 2), softmax-weighted critic
+    costs (len(CRITICS),), effective sample size 1 / sum(weights^2) of the last iteration)."""
     dist_goal = jnp.hypot(goal[0] - pose[0], goal[1] - pose[1])
     std = jnp.asarray([s.vx_std, s.wz_std], u.dtype)
 
@@ -180,16 +181,18 @@ def mppi_step(pose, velocity, u, path, valid, goal, field, key, *, s: MppiSettin
         weights = jax.nn.softmax(-(cost - jnp.min(cost)) / s.temperature)
         u_new = jnp.einsum("b,btk->tk", weights, controls)
         expected = jnp.stack([jnp.sum(weights * terms[k]) for k in CRITICS])
-        return u_new, jnp.logical_not(jnp.all(collide)), expected
+        ess = 1.0 / jnp.sum(weights * weights)
+        return u_new, jnp.logical_not(jnp.all(collide)), expected, ess
 
-    init = (u, jnp.asarray(True), jnp.zeros(len(CRITICS), u.dtype))
-    u_opt, ok, expected = jax.lax.fori_loop(0, s.iterations, iteration, init)
+    init = (u, jnp.asarray(True), jnp.zeros(len(CRITICS), u.dtype), jnp.zeros((), u.dtype))
+    u_opt, ok, expected, ess = jax.lax.fori_loop(
+        0, s.iterations, lambda i, c: iteration(i, c[:3]), init)
     u_opt = _motion_model(velocity, u_opt, s)
     prediction = predict_states(pose, u_opt, s.dt)
     shifted = jnp.concatenate([u_opt[s.shift:], jnp.repeat(u_opt[-1:], min(s.shift, s.steps), 0)])
     shifted = shifted[: s.steps]
     nxt = jnp.where(ok, shifted, jnp.zeros_like(u))
-    return u_opt[0], ok, prediction, nxt, expected
+    return u_opt[0], ok, prediction, nxt, expected, ess
 
 
 class MppiController(BaselineController):
@@ -207,12 +210,14 @@ class MppiController(BaselineController):
 
     def _step(self, pose, velocity, goal, window: PathWindow, field) -> StepResult:
         f32 = np.float32
-        command, ok, prediction, self.u, expected = mppi_step(
+        command, ok, prediction, self.u, expected, ess = mppi_step(
             pose.astype(f32), velocity.astype(f32), self.u, window.poses.astype(f32),
             np.int32(window.valid), goal.astype(f32), field,
             jax.random.fold_in(self.key, self.cycle), s=self.settings,
         )
-        command, ok, prediction, expected = jax.device_get((command, ok, prediction, expected))
+        command, ok, prediction, expected, ess = jax.device_get(
+            (command, ok, prediction, expected, ess))
+        self.effective_samples = float(ess)
         message = "" if ok else "every sampled trajectory collides"
         terms = dict(zip(CRITICS, (float(x) for x in expected), strict=True))
         return StepResult(np.asarray(command, float), bool(ok), np.asarray(prediction, float),

@@ -22,11 +22,12 @@ obstacle           below(clearance_i, min_obstacle_dist + epsilon) and (inflatio
                    below(clearance_i, inflation_dist); clearance = footprint circles on the SDF;
                    the obstacle weight grows by weight_adapt_factor every outer iteration
 via points         |p_j - via_j|, via points every global_plan_viapoint_sep metres of the path,
-                   each attached to the nearest band pose (re-attached every outer iteration)
+                   each attached to the nearest band pose (re-attached every iteration)
 =================  ===========================================================================
 
 with bound(x, [a, b]) = max(a + eps - x, 0) + max(x - (b - eps), 0) (eps = penalty_epsilon).
-``no_outer_iterations`` x ``no_inner_iterations`` LM steps run in one jit call; the band warm
+``no_outer_iterations`` x ``no_inner_iterations`` LM steps (Marquardt-scaled damping, Cholesky
+solve, Jacobian by forward mode) run in one jit call; the band warm
 starts from the previous one re-anchored at the robot (poses behind the robot dropped, the rest
 resampled by arc length with their timing). The command comes from the first segment:
 v = v_0, w = w_0. A collision of the footprint at one of the first ``feasibility_check_no_poses``
@@ -274,32 +275,29 @@ def teb_step(pose, velocity, path, valid, remaining, prev_band, prev_dts, use_wa
         return _residuals(x, pose, local_goal, velocity, goal_stop, via, via_mask, via_idx,
                           field, w_obs, s)
 
-    def inner(_, carry):
-        x, mu, via_idx, w_obs = carry
-        r = residual_fn(x, via_idx, w_obs)
-        jac = jax.jacfwd(residual_fn)(x, via_idx, w_obs)
-        g = jac.T @ r
-        h = jac.T @ jac
-        damp = mu * (jnp.diag(h) + 1e-6)
-        step = -jnp.linalg.solve(h + jnp.diag(damp), g)
-        x_new = x + step
-        r_new = residual_fn(x_new, via_idx, w_obs)
-        better = jnp.all(jnp.isfinite(r_new)) & (jnp.sum(r_new * r_new) < jnp.sum(r * r))
-        return (jnp.where(better, x_new, x), jnp.where(better, mu * 0.3, mu * 10.0),
-                via_idx, w_obs)
-
     def attach(x):
         band, _ = _unpack(x, pose, local_goal, s)
         d = jnp.hypot(via[:, None, 0] - band[None, :, 0], via[:, None, 1] - band[None, :, 1])
         return jnp.clip(jnp.argmin(d, -1), 1, s.n - 2)
 
-    def outer(i, carry):
+    def lm_iteration(i, carry):
+        # Outer iteration i // inner: via points re-attached, obstacle weight adapted.
         x, mu = carry
-        w_obs = s.w_obstacle * s.adapt**i
-        x, mu, _, _ = jax.lax.fori_loop(0, s.inner, inner, (x, mu, attach(x), w_obs))
-        return x, mu
+        via_idx = attach(x)
+        w_obs = s.w_obstacle * s.adapt ** (i // s.inner)
+        r, lin = jax.linearize(lambda z: residual_fn(z, via_idx, w_obs), x)
+        jac = jax.vmap(lin, in_axes=1, out_axes=1)(jnp.eye(x.shape[0], dtype=x.dtype))
+        g = jac.T @ r
+        h = jac.T @ jac
+        h = h + jnp.diag(mu * (jnp.diag(h) + 1e-6))
+        step = -jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(h), g)
+        x_new = x + step
+        r_new = residual_fn(x_new, via_idx, w_obs)
+        better = jnp.all(jnp.isfinite(r_new)) & (jnp.sum(r_new * r_new) < jnp.sum(r * r))
+        return jnp.where(better, x_new, x), jnp.where(better, mu * 0.3, mu * 10.0)
 
-    x, _ = jax.lax.fori_loop(0, s.outer, outer, (x0, jnp.asarray(s.mu0, x0.dtype)))
+    x, _ = jax.lax.fori_loop(0, s.outer * s.inner, lm_iteration,
+                             (x0, jnp.asarray(s.mu0, x0.dtype)))
     band, dts = _unpack(x, pose, local_goal, s)
     _, _, _, v, w, _, _ = _kinematics(band, dts)
     clear = footprint_clearance(field, band[: s.feasibility_poses], s.fp)

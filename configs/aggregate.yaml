@@ -1,0 +1,25 @@
+# python experiments/aggregate.py dir=multirun/evaluate/<time>     (or dir=latest)
+# A sweep directory -> aggregate.md / .csv / .json / .png (see experiments/aggregate.py).
+dir: ???                 # a Hydra multirun directory (or any directory holding results.json files)
+latest_base: multirun/evaluate  # where dir=latest looks for the newest sweep
+out: null                # output directory; null = <dir>/aggregate
+confidence: 0.95         # two-sided Student-t interval across seeds
+# Override keys (fnmatch patterns) that do not define a configuration: runs differing only in
+# these are pooled (their episodes' seeds are the samples of the interval).
+ignore: [seed, seeds, progress, limit, threads, hydra.*]
+metrics: null            # null = all: success, collision, time_to_goal_s, path_length_m,
+                         # goal_heading_error_rad, rms_jerk, solve_ms, barn_score
+barn: auto               # BARN score: auto (suites with reference_path_m) | true | false
+barn_score:              # jaxwheel.sim.barn.BarnScoreConfig (the challenge's constants)
+  optimal_speed_mps: 2.0
+  clip_low: 2.0
+  clip_high: 8.0
+  clearance_m: 0.165
+plots: true
+
+hydra:
+  run:
+    dir: outputs/aggregate/${now:%Y-%m-%d_%H-%M-%S}
+  output_subdir: null
+  job:
+    chdir: false

@@ -1,0 +1,19 @@
+# @package _global_
+# BARN (the challenge's 50-world sample, its success rules in the suite file) with the Jackal.
+#   python experiments/evaluate.py -m +experiment=barn
+#   python experiments/aggregate.py dir=latest          # success/collision/timeout + BARN score
+# All 300 worlds: suite=suites/barn300.json.
+defaults:
+  - override /robot: jackal
+  - override /hydra/launcher: local
+
+suite: suites/barn50.json
+seeds: 1
+progress: false
+
+hydra:
+  sweeper:
+    params:
+      controller: slerp_mpc,mppi,dwa
+  sweep:
+    dir: multirun/evaluate/${now:%Y-%m-%d_%H-%M-%S}_barn

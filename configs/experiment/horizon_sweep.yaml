@@ -1,0 +1,17 @@
+# @package _global_
+# Prediction horizon x model step (2-6 s of lookahead).
+#   python experiments/evaluate.py -m +experiment=horizon_sweep
+defaults:
+  - override /hydra/launcher: local
+
+suite: suites/sweep6.json
+seeds: 3
+progress: false
+
+hydra:
+  sweeper:
+    params:
+      controller.horizon: 20,30,40
+      controller.dt: 0.1,0.15
+  sweep:
+    dir: multirun/evaluate/${now:%Y-%m-%d_%H-%M-%S}_horizon_sweep

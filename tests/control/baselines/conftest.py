@@ -1,0 +1,80 @@
+"""Fixtures of the baseline tests: one corridor SDF shape (compile once) and fast configs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from jaxwheel.control.baselines.config import DwaConfig, MppiConfig, RppConfig, TebConfig
+from jaxwheel.maps.grid import OccupancyGrid
+from jaxwheel.maps.sdf import signed_distance_field, sdf_query
+from jaxwheel.robot import WheelchairParams, footprint_circles
+
+RESOLUTION = 0.05
+SHAPE = (40, 120)  # 2 m x 6 m; every test map has this shape so each step compiles once
+PERIOD = 0.1
+# Corridor 1.6 m wide between walls at y in [0, 0.2] and [1.8, 2.0].
+WALLS = ((0.0, 6.0, 0.0, 0.2), (0.0, 6.0, 1.8, 2.0))
+
+
+def grid_sdf(boxes):
+    data = np.zeros(SHAPE, np.int8)
+    for x0, x1, y0, y1 in boxes:
+        r0, r1 = int(round(y0 / RESOLUTION)), int(round(y1 / RESOLUTION))
+        c0, c1 = int(round(x0 / RESOLUTION)), int(round(x1 / RESOLUTION))
+        data[r0:r1, c0:c1] = 100
+    return signed_distance_field(OccupancyGrid(data, RESOLUTION, (0.0, 0.0, 0.0)))
+
+
+def straight_path(x0, x1, y, spacing=0.05):
+    n = int(round((x1 - x0) / spacing)) + 1
+    return np.stack([np.linspace(x0, x1, n), np.full(n, y), np.zeros(n)], axis=-1)
+
+
+# Small but faithful settings (MPPI: fewer samples than the shipped 2000 to keep tests fast).
+FAST_CONFIGS = {
+    "teb": TebConfig(),
+    "dwa": DwaConfig(),
+    "rpp": RppConfig(),
+    "mppi": MppiConfig(batch_size=400),
+}
+
+
+@pytest.fixture(scope="session")
+def robot():
+    return WheelchairParams()
+
+
+@pytest.fixture(scope="session")
+def corridor_sdf():
+    return grid_sdf(WALLS)
+
+
+def footprint_min_clearance(sdf, pose, robot) -> float:
+    """Clearance of the footprint circles at a pose with the reference sdf_query (not the packed
+    field the controllers use)."""
+    centres, radius = footprint_circles(robot)
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    world = pose[:2] + centres @ np.array([[c, s], [-s, c]])
+    return float(np.min(np.asarray(sdf_query(sdf, world))) - radius)
+
+
+def drive(ctl, sdf, pose, goal, path, steps, robot=None):
+    """Closed loop on the exact unicycle; returns (poses, commands, statuses)."""
+    from jaxwheel.control.interface import ControlInput
+    from jaxwheel.robot import unicycle_step
+
+    pose = np.asarray(pose, float)
+    velocity = np.zeros(2)
+    poses, commands, statuses = [pose.copy()], [], []
+    for k in range(steps):
+        out = ctl.compute(ControlInput(pose=pose, velocity=velocity, path=path, goal=goal,
+                                       sdf=sdf, time=k * PERIOD))
+        commands.append(np.asarray(out.command, float))
+        statuses.append(out.status)
+        if out.status == "arrived":
+            break
+        pose = np.asarray(unicycle_step(pose, out.command, PERIOD), float)
+        velocity = np.asarray(out.command, float)
+        poses.append(pose.copy())
+    return np.array(poses), np.array(commands), statuses

@@ -1,0 +1,143 @@
+"""Ipopt (CasADi) on the MPC's NLP: optimality, constraints, warm starts, and the cross-check
+of the gradient solver against it (jaxwheel.control.ipopt, experiments/crosscheck_ipopt.py)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+from jaxwheel.control.config import ControllerConfig
+from jaxwheel.control.controller import SlerpMPCController
+from jaxwheel.control.ipopt import (
+    IpoptSettings,
+    crosscheck_problem,
+    evaluate_cost,
+    max_violation,
+    solve_ipopt,
+)
+from jaxwheel.control.problems import ProblemConfig, advance, build_problem, random_scenario
+from jaxwheel.errors import ConfigError
+
+N_PROBLEMS = 4
+SEED = 11
+OPTIONS = IpoptSettings(max_iter=150)
+SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+@pytest.fixture(scope="module")
+def setup(robot):
+    cfg = ControllerConfig()
+    scenarios = [random_scenario(np.random.default_rng([SEED, i]), ProblemConfig(), robot)
+                 for i in range(N_PROBLEMS)]
+    problems = [build_problem(SlerpMPCController(cfg, robot), sc) for sc in scenarios]
+    settings = SlerpMPCController(cfg, robot).settings
+    return cfg, settings, scenarios, problems
+
+
+@pytest.fixture(scope="module")
+def crosscheck_rows(setup):
+    _, settings, _, problems = setup
+    key = jax.random.PRNGKey(0)
+    return [crosscheck_problem(p, settings, jax.random.fold_in(key, i), OPTIONS, repeats=1)
+            for i, p in enumerate(problems)]
+
+
+def _feasible_directions(rng, u, u_prev, settings, step, count):
+    """Random small perturbations of u that keep the bounds and acceleration limits."""
+    out = []
+    while len(out) < count:
+        d = rng.normal(size=u.shape) * step
+        if max_violation(u + d, u_prev, settings) <= 0.0:
+            out.append(d)
+    return out
+
+
+def test_ipopt_solution_is_feasible_and_no_feasible_perturbation_improves_it(setup):
+    _, settings, _, problems = setup
+    problem = problems[1]
+    res = solve_ipopt(problem, None, settings, options=OPTIONS)
+    assert res.status in SUCCESS
+    assert max_violation(res.controls, problem.u_prev, settings) <= 1e-7
+    # Independent optimality check: evaluate the float64 cost at random feasible perturbations.
+    rng = np.random.default_rng(0)
+    inner = np.clip(res.controls, [settings.v_min + 1e-3, settings.w_min + 1e-3],
+                    [settings.v_max - 1e-3, settings.w_max - 1e-3])
+    base = evaluate_cost(res.controls, problem, None, settings)
+    assert abs(evaluate_cost(inner, problem, None, settings) - base) < 0.05 * abs(base)
+    for d in _feasible_directions(rng, res.controls, problem.u_prev, settings, 2e-3, 20):
+        assert evaluate_cost(res.controls + d, problem, None, settings) >= base - 1e-6 * abs(base)
+
+
+def test_exact_hessian_and_lbfgs_reach_the_same_optimum(setup):
+    _, settings, _, problems = setup
+    problem = problems[2]
+    exact = solve_ipopt(problem, None, settings, options=OPTIONS)
+    lbfgs = solve_ipopt(problem, None, settings,
+                        options=IpoptSettings(hessian="limited-memory", max_iter=400))
+    assert exact.status in SUCCESS and lbfgs.status in SUCCESS
+    assert lbfgs.cost == pytest.approx(exact.cost, rel=1e-3)
+
+
+def test_warm_start_from_the_previous_cycle_matches_a_cold_solve(setup):
+    _, settings, scenarios, problems = setup
+    first = solve_ipopt(problems[1], None, settings, options=OPTIONS)
+    cfg = ControllerConfig()
+    robot_next = advance(scenarios[1], first.controls[0], cfg.dt)
+    from jaxwheel.robot import WheelchairParams
+
+    problem = build_problem(SlerpMPCController(cfg, WheelchairParams()), robot_next)
+    warm = solve_ipopt(problem, None, settings, warm=first, options=OPTIONS)
+    cold = solve_ipopt(problem, None, settings, options=OPTIONS)
+    assert warm.status in SUCCESS and cold.status in SUCCESS
+    assert warm.cost == pytest.approx(cold.cost, rel=1e-4)
+    assert max_violation(warm.controls, problem.u_prev, settings) <= 1e-7
+    # The same previous command enters the acceleration limits: the first step is rate limited.
+    assert np.all(np.abs(warm.controls[0] - np.asarray(problem.u_prev))
+                  <= np.array([settings.dv_max, settings.dw_max]) + 1e-7)
+
+
+def test_jax_solution_satisfies_bounds_and_acceleration_limits(crosscheck_rows):
+    for row in crosscheck_rows:
+        assert row["jax_max_violation"] <= 1e-6
+        assert row["ipopt_max_violation"] <= 1e-6
+
+
+def test_jax_cost_within_one_percent_of_ipopt_on_most_problems(crosscheck_rows):
+    passed = [r["jax_cost"] <= 1.01 * r["ipopt_cost"] + 1e-3 for r in crosscheck_rows]
+    gaps = [round(r["rel_gap"], 4) for r in crosscheck_rows]
+    assert sum(passed) >= N_PROBLEMS - 1, f"relative gaps {gaps}"
+
+
+def test_ipopt_settings_are_validated():
+    with pytest.raises(ConfigError, match="hessian"):
+        IpoptSettings(hessian="bfgs")
+    with pytest.raises(ConfigError, match="tol"):
+        IpoptSettings(tol=0.0)
+
+
+def test_app_writes_crosscheck_json(repo_dir, tmp_path):
+    env = dict(os.environ, JAXWHEEL_THREADS="1")
+    cmd = [sys.executable, str(repo_dir / "experiments" / "crosscheck_ipopt.py"), "n_problems=2",
+           "seed=5", "repeats=1", "ipopt.hessian=limited-memory", "ipopt.max_iter=60",
+           f"hydra.run.dir={tmp_path}"]
+    proc = subprocess.run(cmd, cwd=repo_dir, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = json.loads((tmp_path / "crosscheck.json").read_text())
+    assert len(out["problems"]) == 2
+    for row in out["problems"]:
+        for key in ("jax_cost", "ipopt_cost", "jax_ms", "ipopt_ms", "jax_max_violation"):
+            assert isinstance(row[key], float) and np.isfinite(row[key])
+        assert isinstance(row["ipopt_status"], str)
+        assert row["rel_gap"] == pytest.approx(
+            (row["jax_cost"] - row["ipopt_cost"]) / abs(row["ipopt_cost"]))
+    for key in ("median_rel_gap", "p95_rel_gap", "median_speedup"):
+        assert np.isfinite(out["summary"][key])
+    bad = subprocess.run(cmd[:2] + ["n_problems=0", f"hydra.run.dir={tmp_path}"], cwd=repo_dir,
+                         env=env, capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "n_problems" in bad.stderr

@@ -1,0 +1,41 @@
+"""Shared helpers of the app tests: a small world on disk, composing configs, loading the apps."""
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+from hydra import compose, initialize_config_dir
+
+from jaxwheel.config import CONFIG_DIR, register_configs
+from jaxwheel.maps.grid import OccupancyGrid
+from jaxwheel.maps.io import save_map
+
+REPO = Path(__file__).resolve().parents[2]
+# A smaller MPC than the default (shorter compilation), the same as tests/sim/test_episode.py.
+FAST = [
+    "controller.horizon=20", "controller.dt=0.15", "controller.n_iters=10",
+    "controller.n_samples=128", "sim.time_limit_s=40",
+]
+
+
+def small_world(directory: Path) -> Path:
+    """A 6 m x 3 m walled room at 0.05 m as a ROS map."""
+    d = np.zeros((60, 120), np.int8)
+    d[0, :] = d[-1, :] = d[:, 0] = d[:, -1] = 100
+    return save_map(OccupancyGrid(d, 0.05, (0.0, 0.0, 0.0)), directory / "room.yaml")
+
+
+def load_app(name: str):
+    path = REPO / "experiments" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"jaxwheel_app_{name}", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def compose_app(config_name: str, overrides: list[str]):
+    register_configs()
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        return compose(config_name=config_name, overrides=overrides)
