@@ -7,7 +7,6 @@ suite: ???  # a suite JSON file (list of {name, map, start, goal}; see jaxwheel.
 seeds: 1  # each episode runs with seeds seed, seed+1, ..., seed+seeds-1
 progress: true  # tqdm progress bar
 limit: null  # run only the first N episodes of the suite (quick checks)
-threads: 1
 
 hydra:
   run:

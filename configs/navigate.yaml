@@ -10,11 +10,10 @@ viz:
 log:
   bag: true  # rosbag2 (MCAP) with /odom /scan /cmd_vel /plan /local_plan
   csv: true  # trajectory.csv
-threads: 1  # XLA/BLAS threads (Hydra multirun jobs share the cores)
 
 hydra:
   run:
-    dir: outputs/navigate/${now:%Y-%m-%d_%H-%M-%S}_${name}
+    dir: outputs/navigate/${now:%Y-%m-%d_%H-%M-%S}_${oc.select:name,episode}
   sweep:
     dir: multirun/navigate/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}

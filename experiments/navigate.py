@@ -11,7 +11,9 @@ import os
 
 from jaxwheel.config import set_thread_env
 
-set_thread_env(int(os.environ.get("JAXWHEEL_THREADS", "1")))  # before jax is imported
+# XLA/BLAS threads per process (JAXWHEEL_THREADS, default 1) before jax is imported, so Hydra
+# multirun jobs (joblib) do not fight over the cores.
+set_thread_env(int(os.environ.get("JAXWHEEL_THREADS", "1")))
 
 import hydra  # noqa: E402
 from hydra.core.hydra_config import HydraConfig  # noqa: E402

@@ -13,3 +13,4 @@ export_overrides: []       # e.g. ["controller_overrides=[n_samples=64]"]
 sim_overrides: ["lidar.n_beams=360", "lidar.range_max=10.0"]
 bridge_overrides: []       # e.g. ["watchdog.overrun_periods=2"]
 work_dir: ""               # "" = a fresh temporary directory
+reuse_artifacts: false     # true: keep artifacts already exported in work_dir

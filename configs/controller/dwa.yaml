@@ -7,6 +7,7 @@ defaults:
 name: dwa
 goal_position_tol: 0.10
 goal_heading_tol: 0.10
+goal_entry_margin: 0.03           # m inside goal_position_tol before turning to the goal heading
 failure_patience_s: 15.0          # move_base controller_patience
 vx_samples: 20
 vth_samples: 20

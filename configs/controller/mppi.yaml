@@ -8,6 +8,7 @@ name: mppi
 dt: 0.05                          # control period default (20 Hz); the simulator passes its own
 goal_position_tol: 0.10
 goal_heading_tol: 0.10
+goal_entry_margin: 0.03           # m inside goal_position_tol before turning to the goal heading
 failure_patience_s: 0.3           # Nav2 controller_server failure_tolerance
 batch_size: 2000
 time_steps: 56

@@ -7,6 +7,7 @@ defaults:
 name: rpp
 goal_position_tol: 0.10
 goal_heading_tol: 0.10
+goal_entry_margin: 0.03           # m inside goal_position_tol before turning to the goal heading
 failure_patience_s: 0.3           # Nav2 controller_server failure_tolerance
 desired_linear_vel: 0.5           # clipped to robot v_max
 lookahead_dist: 0.6

@@ -8,6 +8,7 @@ defaults:
 name: teb
 goal_position_tol: 0.10
 goal_heading_tol: 0.10
+goal_entry_margin: 0.03           # m inside goal_position_tol before turning to the goal heading
 failure_patience_s: 15.0          # move_base controller_patience
 n_poses: 20                       # fixed band size (TEB autoresizes around dt_ref)
 dt_ref: 0.3

@@ -2,15 +2,18 @@
 # The real-world experiment (section 4.3, Figs. 13-17): leave the lab through a 0.95 m door with a
 # threshold (velocity jolts), pass three trash cans in a 1.5 m corridor, turn around in the
 # elevator lobby at its end, come back into the lab. The user sends the goals one after another;
-# goal 4 (index 3, (8.0, 0.85)) lies inside the corridor's north wall, as in the paper where the
-# LiDAR could not see the narrow corridor's walls. World: jaxwheel.sim.worlds.lab_loop().
+# goal 4 (index 3, (8.0, 0.76)) lies inside the corridor's north wall, as in the paper where the
+# LiDAR could not see the narrow corridor's walls. It is in the wall's first cell row (y in
+# [0.75, 0.80]), which the LiDAR sees as occupied while driving past, so the planner's
+# nearest_free policy moves it to the corridor side (~(8.0, 0.48)); deeper in the wall, the
+# nearest passable cell would be the unknown space behind the wall. World: worlds.lab_loop().
 name: lab_loop
 start: [0.0, 0.0, 0.0]
 goals:
   - [4.0, 0.0, 0.0]          # through the door, past the threshold
   - [14.5, 0.0, 0.0]         # past the trash cans at x = 5.5 (north), 9.0 (south), 12.5 (north)
   - [17.4, 0.0, 3.141592653589793]  # elevator lobby (3 x 3 m): turn around in place
-  - [8.0, 0.85, 3.141592653589793]  # the user's goal inside the north wall (y in [0.75, 0.9])
+  - [8.0, 0.76, 3.141592653589793]  # the user's goal inside the north wall (y >= 0.75)
   - [-0.5, 0.0, 3.141592653589793]  # back into the lab
 goal: [-0.5, 0.0, 3.141592653589793]  # = goals[-1] (the final goal of the sequence)
 map:

@@ -130,7 +130,10 @@ def run(cfg: DictConfig) -> dict:
     for rate_key, rc in cfg.rates.items():
         rate = float(rate_key)
         artifact = work / f"artifact_{rate:g}hz"
-        export_s = export(artifact, rate, cfg)
+        if cfg.reuse_artifacts and (artifact / "manifest.json").exists():
+            export_s = None  # exported by an earlier run in this work_dir
+        else:
+            export_s = export(artifact, rate, cfg)
         st = run_rate(rate, float(rc.duration_s), artifact, work, cfg)
         jit, lat = st["period_jitter_ms"], st["controller_latency_ms"]
         summary = {

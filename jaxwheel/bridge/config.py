@@ -235,12 +235,14 @@ class ExportConfig:
     sdf_shape: list[int] = field(default_factory=lambda: [240, 240])  # = bridge map cells (rows, cols)
     platforms: list[str] = field(default_factory=lambda: ["cpu"])
     warm_cache: bool = True  # compile once into the artifact's XLA cache (fast bridge start-up)
+    xla_threads: int = 1  # must equal the bridge's xla_threads: XLA flags are part of the cache key
 
     def __post_init__(self) -> None:
         require(len(self.sdf_shape) == 2 and all(int(s) >= 2 for s in self.sdf_shape), "sdf_shape",
                 f"must be [rows, cols] with each >= 2, got {list(self.sdf_shape)}")
         _positive("control_rate_hz", self.control_rate_hz)
         require(len(self.platforms) >= 1, "platforms", "must name at least one platform")
+        require(self.xla_threads >= 1, "xla_threads", f"must be >= 1, got {self.xla_threads}")
 
 
 CONFIG_SCHEMAS = {"bridge": BridgeConfig, "chair_sim": ChairSimConfig, "export": ExportConfig}

@@ -206,6 +206,7 @@ def export_controller(export_cfg: ExportConfig, controller_cfg=None, robot=None)
         "sdf_shape": list(shape),
         "horizon": int(controller_cfg.horizon),
         "hooks": HOOKS,
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
         "controller": dataclasses.asdict(controller_cfg),
         "robot": dataclasses.asdict(robot),
         "settings": repr(controller.settings),
@@ -378,6 +379,10 @@ def load_artifact(path: str, control_rate_hz: float | None = None,
         raise ArtifactError(f"{mpath}: exported for a map of {manifest['sdf_shape']} cells, the "
                             f"bridge's map has {list(sdf_shape)}; re-export with "
                             f"sdf_shape={list(sdf_shape)}")
+    if manifest.get("xla_flags", "") != os.environ.get("XLA_FLAGS", ""):
+        print(f"warning: {mpath}: exported with XLA_FLAGS={manifest.get('xla_flags', '')!r}, "
+              f"running with {os.environ.get('XLA_FLAGS', '')!r}: the compilation cache will "
+              "miss (set the same xla_threads in export and bridge)", file=sys.stderr)
     if manifest.get("jax_version") != jax.__version__:
         print(f"warning: {mpath}: exported with jax {manifest.get('jax_version')}, running jax "
               f"{jax.__version__} (StableHLO is compatible across nearby versions)", file=sys.stderr)
@@ -423,6 +428,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg = load_config(ExportConfig, args.config, args.overrides)
         t0 = time.perf_counter()
+        from jaxwheel.config import set_thread_env
+
+        set_thread_env(cfg.xla_threads)  # read when XLA's CPU client starts (no computation yet)
         out = export_controller(cfg)
     except JaxwheelError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -123,6 +123,7 @@ def mpc_settings(cfg: ControllerConfig, robot: WheelchairParams) -> MPCSettings:
         obstacle_margin=float(cfg.obstacle_margin),
         moving_margin=float(cfg.moving_obstacle_margin),
         bounds_margin=float(cfg.state_bounds_margin),
+        w_abs_max=float(max(abs(robot.w_min), abs(robot.w_max))),
     )
     return MPCSettings(
         cost=cost,

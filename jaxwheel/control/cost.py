@@ -127,6 +127,7 @@ class CostSettings:
     obstacle_margin: float = 0.15
     moving_margin: float = 0.3
     bounds_margin: float = 0.3
+    w_abs_max: float = float("inf")  # bound on |w| of the controls (lets rollouts skip trig)
 
 
 def pack_sdf(sdf: SignedDistanceField, dtype=jnp.float32) -> ObstacleField:
@@ -197,12 +198,27 @@ class Rollout(NamedTuple):
     sin: jax.Array
 
 
-def rollout_soa(x0: jax.Array, v: jax.Array, w: jax.Array, dt: float) -> Rollout:
+# Below this bound on |w dt / 2| the half-turn's sin/cos are Taylor polynomials (the first
+# dropped terms, x^9/9! and x^10/10!, are < 3e-15 at 0.1 rad: exact in float32 and float64).
+_POLY_HALF_TURN_BELOW = 0.1
+
+
+def _sin_cos_small(x):
+    x2 = x * x
+    sin = x * (1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0))))
+    cos = 1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0 * (1.0 - x2 / 56.0)))
+    return sin, cos
+
+
+def rollout_soa(
+    x0: jax.Array, v: jax.Array, w: jax.Array, dt: float, w_abs_max: float = float("inf")
+) -> Rollout:
     """Poses after each of N steps under speeds v, w (..., N) from x0 (3,), without a scan.
 
     The exact constant-(v, w) arc of :func:`jaxwheel.robot.kinematics.unicycle_step`: the chord
     of step k is v dt sinc(a/2) long along the mid heading theta_k + a/2 (a = w dt), its cos/sin
-    from the angle-addition formulas; headings and positions are cumulative sums.
+    from the angle-addition formulas; headings and positions are cumulative sums. ``w_abs_max``
+    (static) bounds |w|: when |w| dt / 2 <= 0.1 rad the half-turn's sin/cos are polynomials.
     """
     heading = x0[2] + dt * cumsum(w)  # (..., N) after each step
     c, s = jnp.cos(heading), jnp.sin(heading)
@@ -213,7 +229,10 @@ def rollout_soa(x0: jax.Array, v: jax.Array, w: jax.Array, dt: float) -> Rollout
     half = 0.5 * dt * w
     small = jnp.abs(half) < _SINC_SERIES_BELOW
     safe = jnp.where(small, 1.0, half)  # double-where: finite gradient at w = 0
-    sh, ch = jnp.sin(half), jnp.cos(half)
+    if 0.5 * dt * w_abs_max <= _POLY_HALF_TURN_BELOW:
+        sh, ch = _sin_cos_small(half)
+    else:
+        sh, ch = jnp.sin(half), jnp.cos(half)
     chord = v * dt * jnp.where(small, 1.0 - half * half / 6.0, sh / safe)
     x = x0[0] + cumsum(chord * (ck * ch - sk * sh))
     y = x0[1] + cumsum(chord * (sk * ch + ck * sh))
@@ -272,7 +291,7 @@ def cost_terms(
 ) -> dict[str, jax.Array]:
     """Weighted cost terms, each of shape ``controls.shape[:-2]`` (leading axes broadcast)."""
     v, w = controls[..., 0], controls[..., 1]
-    r = rollout_soa(problem.x0, v, w, settings.dt)  # poses k = 1..N, each (..., N)
+    r = rollout_soa(problem.x0, v, w, settings.dt, settings.w_abs_max)  # k = 1..N, (..., N)
     ref = problem.reference[1:]
     pos_err = jnp.square(r.x - ref[:, 0]) + jnp.square(r.y - ref[:, 1])
     # 2 (1 - cos(theta - theta_ref)) from the cosines/sines already computed.

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+import traceback
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -93,7 +94,7 @@ def build_navigator(cfg: DictConfig) -> Navigator:
     robot = to_object(cfg.robot, "robot")
     sim = to_object(cfg.sim, "sim")
     planner = to_object(cfg.planner, "planner")
-    controller = to_object(cfg.controller, "controller")
+    controller = cfg.controller  # make_controller validates it with the schema of its name
     return Navigator(robot, sim, planner, controller)
 
 
@@ -122,8 +123,15 @@ def tolerance_for(sim: SimConfig, overrides: dict[str, Any]) -> GoalToleranceCon
         raise ConfigError(f"goal_tolerance.{exc}") from None
 
 
-def run_spec(nav: Navigator, spec: EpisodeSpec, seed: int, grid_cache: dict | None = None):
-    """Run one suite/config episode; bad input -> (None, error summary) instead of raising."""
+def run_spec(
+    nav: Navigator, spec: EpisodeSpec, seed: int, grid_cache: dict | None = None,
+    keep_going: bool = False,
+):
+    """Run one suite/config episode; bad input -> (None, error summary) instead of raising.
+
+    ``keep_going``: any other exception (a bug) also becomes an ``error`` episode whose message
+    says "internal error" and where, so one broken episode does not end a long evaluation.
+    """
     try:
         if spec.error:
             raise ConfigError(spec.error)
@@ -146,6 +154,14 @@ def run_spec(nav: Navigator, spec: EpisodeSpec, seed: int, grid_cache: dict | No
         return record, record.summary
     except JaxwheelError as exc:
         return None, error_summary(spec.name, int(seed), nav.controller_name, str(exc),
+                                   str(spec.map_path or ""))
+    except Exception as exc:  # noqa: BLE001 - a bug in one episode must not end a sweep
+        if not keep_going:
+            raise
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        message = (f"internal error: {type(exc).__name__}: {exc} "
+                   f"({os.path.basename(where.filename)}:{where.lineno})")
+        return None, error_summary(spec.name, int(seed), nav.controller_name, message,
                                    str(spec.map_path or ""))
 
 
@@ -267,7 +283,7 @@ def evaluate_suite(
     cache: dict[str, OccupancyGrid] = {}
     summaries: list[EpisodeSummary] = []
     for spec, seed in jobs:
-        _, summary = run_spec(nav, spec, seed, cache)
+        _, summary = run_spec(nav, spec, seed, cache, keep_going=True)
         summaries.append(summary)
         if bar is not None:
             bar.set_postfix_str(f"{spec.name}: {summary.outcome}")

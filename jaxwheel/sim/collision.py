@@ -81,12 +81,6 @@ def window_cells(rect: Rectangle, resolution: float, window_m: float) -> int:
     return int(math.ceil((rect.circumradius + window_m) / resolution)) + 1
 
 
-def _point_box_distance(p: jax.Array, centre: jax.Array, half: jax.Array) -> jax.Array:
-    """Distance from points to axis-aligned boxes (0 inside); broadcasts."""
-    d = jnp.maximum(jnp.abs(p - centre) - half, 0.0)
-    return jnp.sqrt(jnp.sum(d * d, axis=-1) + 1e-30) * (jnp.sum(d * d, axis=-1) > 0)
-
-
 def footprint_clearance(
     cgrid: CollisionGrid, pose: jax.Array, rect: Rectangle, half: int, window_m: float
 ) -> tuple[jax.Array, jax.Array]:
@@ -113,7 +107,6 @@ def footprint_clearance(
     rows = (row0 + jnp.arange(size)).astype(jnp.float32)
     cols = (col0 + jnp.arange(size)).astype(jnp.float32)
     cell_c = jnp.stack(jnp.meshgrid((cols + 0.5) * res, (rows + 0.5) * res, indexing="xy"), -1)
-    cell_half = jnp.stack([0.5 * res, 0.5 * res])
 
     # Rectangle axes and corners in the grid frame.
     ax = jnp.stack([c, s])
@@ -134,16 +127,20 @@ def footprint_clearance(
     overlap = occ & ~(sep_gx | sep_gy | sep_ax | sep_ay)
     collides = jnp.any(overlap)
 
-    # Distances: rectangle corners to cell squares, and cell corners to the rectangle.
-    d_rc = _point_box_distance(corners[None, None, :, :], cell_c[..., None, :], cell_half)  # (S,S,4)
-    cell_signs = jnp.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) * 0.5 * res
-    cell_corners = cell_c[..., None, :] + cell_signs  # (S, S, 4, 2)
-    rel = cell_corners - centre
-    local = jnp.stack([rel @ ax, rel @ ay], -1)
-    d_cr = _point_box_distance(local, jnp.zeros(2), jnp.stack([hl, hw]))
-    dist = jnp.minimum(jnp.min(d_rc, -1), jnp.min(d_cr, -1))
-    dist = jnp.where(occ, dist, jnp.inf)
-    clearance = jnp.minimum(jnp.min(dist), window_m)
+    # Squared distances: rectangle corners to cell squares, and cell corners to the rectangle.
+    # Cell corners are the (S+1)^2 grid lattice points, each shared by up to four cells.
+    gap = jnp.maximum(jnp.abs(corners[None, None] - cell_c[..., None, :]) - 0.5 * res, 0.0)
+    d_rc = jnp.min(jnp.sum(gap * gap, -1), -1)  # (S, S)
+    lat_x = (col0 + jnp.arange(size + 1)).astype(jnp.float32) * res - centre[0]
+    lat_y = (row0 + jnp.arange(size + 1)).astype(jnp.float32) * res - centre[1]
+    along = jnp.abs(lat_x[None, :] * c + lat_y[:, None] * s) - hl  # (S+1, S+1)
+    across = jnp.abs(-lat_x[None, :] * s + lat_y[:, None] * c) - hw
+    lattice = jnp.maximum(along, 0.0) ** 2 + jnp.maximum(across, 0.0) ** 2
+    d_cr = jnp.minimum(
+        jnp.minimum(lattice[:-1, :-1], lattice[1:, :-1]), jnp.minimum(lattice[:-1, 1:], lattice[1:, 1:])
+    )
+    dist2 = jnp.where(occ, jnp.minimum(d_rc, d_cr), jnp.inf)
+    clearance = jnp.minimum(jnp.sqrt(jnp.min(dist2)), window_m)
     clearance = jnp.where(collides, 0.0, clearance)
     return collides, clearance
 

@@ -118,7 +118,7 @@ class GoalToleranceConfig:
 
     position_m: float = 0.10
     heading_rad: Optional[float] = 0.10  # noqa: UP045 (OmegaConf); None = any heading (BARN)
-    speed_mps: Optional[float] = 0.02  # noqa: UP045; None = pass through (BARN's rule)
+    speed_mps: Optional[float] = 0.02  # noqa: UP045 (OmegaConf); None = pass through (BARN)
     # The chair must satisfy all three for this long (filters a pass-through at speed ~0).
     hold_s: float = 0.0
 
@@ -149,18 +149,20 @@ class SimConfig:
     # the current path (within the inflated footprint) or the controller asks for it.
     replan_period_s: float = 2.0
     replan_on_blocked: bool = True
+    min_replan_interval_s: float = 0.5
     # The A* path is checked against newly seen obstacles this far ahead of the chair.
     blocked_check_distance_m: float = 4.0
     # Scans per control step (the RS-Helios turns at 10 Hz = once per control step).
     scan_every: int = 1
     # Local mapping/SDF window (square, centred on the chair): only this part of the map is
     # updated per scan and handed to the MPC, so per-step work is independent of the map size.
-    # Must cover the MPC's horizon reach (0.4 m/s x ~3 s) plus the footprint.
-    local_window_m: float = 8.0
+    # Must cover the MPC's horizon reach (0.4 m/s x 3 s = 1.2 m) plus the footprint (0.8 m)
+    # from anywhere within sdf_recentre_m of the window's centre: 6 m leaves >= 2.25 m.
+    local_window_m: float = 6.0
     # The MPC gets the SDF of the known map in that window; it is recomputed when the window's
     # obstacles change or the chair is farther than sdf_recentre_m from the window's centre (so
     # >= local_window_m / 2 - sdf_recentre_m of map around the chair in every direction).
-    sdf_recentre_m: float = 1.0
+    sdf_recentre_m: float = 0.75
     # Safe-stop rules. The controller's own STATUS_STOPPED ends the episode at once; the loop also
     # stops safely when no global path exists for no_path_timeout_s, or when the chair made less
     # than stall_distance_m progress in stall_timeout_s (stuck without a controller verdict).
@@ -175,6 +177,10 @@ class SimConfig:
     clearance_window_m: float = 0.6
     # A person touching the chair counts as a collision only if the chair moves faster than this.
     person_contact_speed: float = 0.02  # m/s
+    # Seeded perturbation of the start pose (the paper's trials vary the initial pose): Gaussian
+    # std in x/y [m] and heading [rad]; draws that collide are redrawn. 0 = the exact start.
+    start_noise_xy: float = 0.0
+    start_noise_theta: float = 0.0
     # Pad maps to multiples of this many cells so maps of similar size share compiled functions.
     shape_bucket: int = 64
     goal_tolerance: GoalToleranceConfig = field(default_factory=GoalToleranceConfig)
@@ -192,6 +198,7 @@ class SimConfig:
             f"must be > 0 s, got {self.time_limit_s}",
         )
         require(self.replan_period_s > 0, "replan_period_s", f"must be > 0 s, got {self.replan_period_s}")
+        require(self.min_replan_interval_s >= 0, "min_replan_interval_s", "must be >= 0 s")
         require(self.scan_every >= 1, "scan_every", f"must be >= 1, got {self.scan_every}")
         require(
             0 <= self.sdf_recentre_m < 0.5 * self.local_window_m,
@@ -206,6 +213,12 @@ class SimConfig:
         require(self.recovery_attempts >= 0, "recovery_attempts", "must be >= 0")
         require(self.clearance_window_m > 0, "clearance_window_m", "must be > 0 m")
         require(self.person_contact_speed >= 0, "person_contact_speed", "must be >= 0 m/s")
+        require(self.start_noise_xy >= 0, "start_noise_xy", f"must be >= 0 m, got {self.start_noise_xy}")
+        require(
+            self.start_noise_theta >= 0,
+            "start_noise_theta",
+            f"must be >= 0 rad, got {self.start_noise_theta}",
+        )
         require(self.shape_bucket >= 1, "shape_bucket", f"must be >= 1, got {self.shape_bucket}")
 
 

@@ -313,6 +313,7 @@ class Navigator:
         checker = CollisionChecker(world, robot, sim.clearance_window_m)
         # Cells added by padding count as map border for collisions.
         validate_episode(grid, start, goals, checker)
+        start = self._perturbed_start(start, seed, checker)
 
         self.scanner.bind(world)
         self.known.reset(world, self.scanner.angles)
@@ -356,6 +357,9 @@ class Navigator:
         progress_ref = (0.0, start.copy())
         min_clear = np.inf
         target = goals[0]
+        # The pose the chair must reach for the current goal: the user's goal, or where the
+        # planner's nearest_free policy moved a goal that lies inside an obstacle.
+        effective = goals[0]
         step = 0
         t = 0.0
         command = np.zeros(2)
@@ -382,7 +386,7 @@ class Navigator:
                 min_clear = min(min_clear, max(float(np.min(d)), 0.0))
 
             # Goal test on the true pose.
-            if outcome is None and at_goal(pose_true, vel_true, target, tol):
+            if outcome is None and at_goal(pose_true, vel_true, effective, tol):
                 hold_since = t if hold_since is None else hold_since
                 if t - hold_since >= tol.hold_s - 1e-9:
                     events.append((t, f"goal {goal_index} reached"))
@@ -392,6 +396,7 @@ class Navigator:
                         outcome = OUTCOME_REACHED
                     else:
                         target = goals[goal_index]
+                        effective = target
                         self.controller.reset()
                         need_plan = True
                         path = None
@@ -433,7 +438,10 @@ class Navigator:
             if path_poses is not None and sim.replan_on_blocked:
                 blocked = self._blocked(path_poses, pose_est, sdf_values, sdf_window)
             requested = bool(out is not None and out.request_replan)
-            if need_plan or due or blocked or requested:
+            # Blocked/requested replans at most every min_replan_interval_s (a path that cannot
+            # avoid a fresh obstacle would otherwise be replanned every step).
+            early_ok = t - last_plan_t >= sim.min_replan_interval_s - 1e-9
+            if need_plan or due or ((blocked or requested) and early_ok):
                 new_path, why = self._plan(known, pose_est, target)
                 last_plan_t = t
                 replans += 1
@@ -450,8 +458,11 @@ class Navigator:
                     path_poses = np.asarray(new_path.poses, dtype=float)
                     no_path_since = None
                     plans.append(PlanSnapshot(t, path_poses.copy(), goal_index))
+                    effective = target
                     if getattr(new_path, "goal_moved", False):
-                        events.append((t, f"goal {goal_index} inside an obstacle: planner moved it"))
+                        effective = np.array([*path_poses[-1, :2], target[2]])
+                        events.append((t, f"goal {goal_index} inside an obstacle: planner moved it "
+                                          f"to ({effective[0]:.2f}, {effective[1]:.2f})"))
             if path is None and no_path_since is not None and t - no_path_since >= sim.no_path_timeout_s:
                 outcome, message = OUTCOME_SAFE_STOP, f"no path to goal {goal_index}: {no_path_msg}"
                 self._log_step(log, t, pose_true, pose_est, np.zeros(2), vel_true, vel_meas,
@@ -459,9 +470,7 @@ class Navigator:
                 break
 
             # 4. controller.
-            goal_for_controller = target
-            if path is not None and getattr(path, "goal_moved", False):
-                goal_for_controller = path_poses[-1]
+            goal_for_controller = effective
             if path is None:
                 out = ControlOutput(command=np.zeros(2), status="no_path", message=no_path_msg)
                 # Brake to zero: the chair waits for the map to change or the timeout.
@@ -576,6 +585,19 @@ class Navigator:
         sdf, values, window = local_sdf(known, centre, win)
         self._sdf_cache = (sdf, values, window, centre)
         return sdf, values, window
+
+    def _perturbed_start(self, start: np.ndarray, seed: int, checker: CollisionChecker):
+        sim = self.sim
+        if sim.start_noise_xy <= 0 and sim.start_noise_theta <= 0:
+            return start
+        rng = np.random.default_rng([int(seed), 7919])  # independent of the JAX noise streams
+        std = np.array([sim.start_noise_xy, sim.start_noise_xy, sim.start_noise_theta])
+        for _ in range(20):
+            pose = start + std * rng.standard_normal(3)
+            pose[2] = float(np.angle(np.exp(1j * pose[2])))
+            if not checker.check(pose)[0]:
+                return pose
+        return start
 
     def controller_horizon(self) -> tuple[int, float]:
         """(N, model dt) of the controller's prediction (for moving-obstacle predictions)."""

@@ -190,12 +190,17 @@ class TrackerConfig:
     accel_std: float = 1.0  # m/s^2, white-noise acceleration of a walking person
     init_speed_std: float = 1.0  # m/s, velocity prior of a new track
     min_hits: int = 3  # updates before a track is reported
+    # A map built from the same scans (the chair's mapper) marks a person's cells occupied at
+    # once; only cells occupied for this long count as static background. A person standing
+    # still longer becomes background (the MPC still avoids them through the map).
+    static_age_s: float = 2.0
     max_missed_s: float = 1.0  # drop a track not seen for this long
     max_tracks: int = 16
 
     def __post_init__(self) -> None:
         for name in ("static_tolerance", "cluster_gap", "max_extent", "radius_min", "gate",
-                     "meas_std", "accel_std", "init_speed_std", "max_missed_s", "max_range"):
+                     "meas_std", "accel_std", "init_speed_std", "max_missed_s", "max_range",
+                     "static_age_s"):
             value = getattr(self, name)
             require(math.isfinite(value) and value > 0, name, f"must be > 0, got {value}")
         require(self.radius_max >= self.radius_min, "radius_max",
@@ -237,12 +242,14 @@ def _cv_matrices(dt: float, accel_std: float) -> tuple[np.ndarray, np.ndarray]:
     return f, q
 
 
-def static_mask(points: np.ndarray, grid: OccupancyGrid, tolerance: float) -> np.ndarray:
-    """True for points within ``tolerance`` of an occupied cell of ``grid`` (numpy, vectorised)."""
+def static_mask(points: np.ndarray, grid: OccupancyGrid, tolerance: float,
+                occupied: np.ndarray | None = None) -> np.ndarray:
+    """True for points within ``tolerance`` of an occupied cell of ``grid`` (numpy, vectorised);
+    ``occupied`` (H, W) overrides which cells count (default: occupancy >= 50)."""
     points = np.asarray(points, float).reshape(-1, 2)
     if points.shape[0] == 0:
         return np.zeros(0, bool)
-    occ = grid.occupied_mask(50)
+    occ = grid.occupied_mask(50) if occupied is None else occupied
     geom = grid.geometry
     n = int(math.ceil(tolerance / geom.resolution))
     rc = geom.world_to_cell(points)  # (N, 2)
@@ -304,10 +311,27 @@ class PeopleTracker:
     cfg: TrackerConfig = field(default_factory=TrackerConfig)
     tracks: list[Track] = field(default_factory=list)
     _next_id: int = 0
+    _occupied_since: np.ndarray | None = None  # per map cell: time it became occupied (inf: not)
+    _map_key: tuple | None = None
 
     def reset(self) -> None:
         self.tracks = []
         self._next_id = 0
+        self._occupied_since = None
+        self._map_key = None
+
+    def background(self, t: float, static_map: OccupancyGrid) -> np.ndarray:
+        """Cells of ``static_map`` occupied for at least ``static_age_s`` (see TrackerConfig).
+
+        Cells already occupied when a map (shape, origin) is first seen count as old."""
+        occ = static_map.occupied_mask(50)
+        key = (occ.shape, tuple(static_map.origin), float(static_map.resolution))
+        if self._map_key != key:
+            self._map_key = key
+            self._occupied_since = np.where(occ, -np.inf, np.inf)
+        since = np.where(occ, np.minimum(self._occupied_since, t), np.inf)
+        self._occupied_since = since
+        return occ & (t - since >= self.cfg.static_age_s)
 
     def detect(self, points: np.ndarray, sensor_xy: np.ndarray) -> list[tuple[np.ndarray, float]]:
         """Discs (centre, radius) from dynamic points (N, 2): compact clusters only."""
@@ -380,7 +404,8 @@ class PeopleTracker:
         valid = np.isfinite(ranges) & (ranges > range_min) & (ranges < range_max)
         a = th + np.asarray(angles, float)[valid]
         pts = np.stack([x + ranges[valid] * np.cos(a), y + ranges[valid] * np.sin(a)], -1)
-        dynamic = pts[~static_mask(pts, static_map, self.cfg.static_tolerance)]
+        background = self.background(float(t), static_map)
+        dynamic = pts[~static_mask(pts, static_map, self.cfg.static_tolerance, background)]
         return self.update(t, dynamic, (x, y))
 
     def confirmed(self) -> list[Track]:

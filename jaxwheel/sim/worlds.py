@@ -112,7 +112,7 @@ LAB_GOALS = (
     (4.0, 0.0, 0.0),
     (14.5, 0.0, 0.0),
     (17.4, 0.0, np.pi),
-    (8.0, 0.85, np.pi),  # inside the north wall (y in [0.75, 0.9])
+    (8.0, 0.76, np.pi),  # in the north wall's first cell row (y in [0.75, 0.80])
     (-0.5, 0.0, np.pi),
 )
 LAB_GOAL_IN_WALL = 3  # index into LAB_GOALS

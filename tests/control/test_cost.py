@@ -21,6 +21,7 @@ from jaxwheel.control.cost import (
     mpc_cost,
     pack_sdf,
     predict_states,
+    rollout_soa,
 )
 from jaxwheel.control.reference import build_reference
 from jaxwheel.maps.sdf import sdf_query
@@ -78,6 +79,21 @@ def test_predict_states_equals_robot_rollout(seed):
         ref = rollout(x0, u, 0.1)
         np.testing.assert_allclose(fast[:, :2], ref[:, :2], atol=1e-10)
         np.testing.assert_allclose(wrap_angle(fast[:, 2] - ref[:, 2]), 0.0, atol=1e-10)
+
+
+@given(st.integers(0, 10_000))
+def test_polynomial_rollout_equals_robot_rollout(seed):
+    """With |w| dt / 2 <= 0.1 the rollout uses Taylor polynomials for the half-turn."""
+    rng = np.random.default_rng(seed)
+    x0 = rng.uniform([-5, -5, -np.pi], [5, 5, np.pi])
+    u = rng.uniform([-0.2, -0.5], [0.4, 0.5], size=(20, 2))
+    with jax.enable_x64(True):
+        x0, u = jnp.asarray(x0), jnp.asarray(u)
+        r = rollout_soa(x0, u[:, 0], u[:, 1], 0.1, w_abs_max=0.5)
+        ref = rollout(x0, u, 0.1)[1:]
+        np.testing.assert_allclose(r.x, ref[:, 0], atol=1e-12)
+        np.testing.assert_allclose(r.y, ref[:, 1], atol=1e-12)
+        np.testing.assert_allclose(wrap_angle(r.heading - ref[:, 2]), 0.0, atol=1e-12)
 
 
 def test_field_distance_equals_sdf_query():

@@ -8,9 +8,8 @@ import sys
 import numpy as np
 import pytest
 import yaml
-from scipy import stats
-
 from _sim_apps import REPO, load_app
+from scipy import stats
 
 aggregate = load_app("aggregate")
 
@@ -55,7 +54,7 @@ def sweep(tmp_path_factory):
         for seed in SEEDS:
             eps = [_episode(rng, s, seed, gamma) for s in SCENARIOS]
             truth[(gamma, seed)] = eps
-            _write_run(root / str(job), [f"+experiment=gamma_sweep",
+            _write_run(root / str(job), ["+experiment=gamma_sweep",
                                           f"controller.weights.gamma={gamma}", f"seed={seed}"], eps)
             job += 1
     (root / "multirun.yaml").write_text("hydra: {}\n")

@@ -160,3 +160,14 @@ def test_walled_off_goal_ends_in_safe_stop_not_collision(mpc_nav):
     assert s.min_clearance_m > 0
     # It stopped in front of the wall, never beyond it.
     assert rec.pose_true[:, 0].max() < 4.0 - ROBOT.footprint_x_max
+
+
+def test_start_noise_is_seeded_and_collision_free():
+    sim = SimConfig(map_known=True, time_limit_s=0.3, start_noise_xy=0.3, start_noise_theta=0.5)
+    nav, _ = scripted_nav([0.0, 0.0], sim=sim)
+    start = [0.6, 1.5, 0.0]  # 0.35 m from the west wall: many draws would collide
+    starts = [nav.run(GRID, start, [[5.0, 1.5, 0.0]], seed=s).start for s in (0, 0, 1, 2, 3)]
+    np.testing.assert_array_equal(starts[0], starts[1])
+    assert len({tuple(s) for s in starts}) == 4
+    checker = CollisionChecker(GRID, ROBOT, 0.6)
+    assert not any(checker.check(s)[0] for s in starts)

@@ -227,3 +227,26 @@ def test_crowd_tracks_from_occluded_scans_alone(room):
         centres, radii = crowd.tracked_predictions(t, 10, 0.1)
     assert centres.shape == (1, 11, 2)
     np.testing.assert_allclose(crowd.tracker.confirmed()[0].velocity, [0.8, 0.0], atol=0.2)
+
+
+def test_tracker_with_a_map_built_from_the_same_scans(room):
+    """As in the simulator: the chair's mapper inserts each scan (marking the person's cells
+    occupied at once) before the tracker sees it; only long-occupied cells are background."""
+    from jaxwheel.maps.mapper import OccupancyMapper
+
+    mapper = OccupancyMapper(room, angles=ANGLES)
+    crowd = people.Crowd([{"route": [[-3.0, 1.5], [4.0, 1.5]], "speed": 0.9}],
+                         speed_jitter=0.0, delay_jitter_s=0.0)
+    sensor = np.array([-1.0, -1.0, 0.3])
+    for k in range(40):
+        t = 0.1 * k
+        ranges = _scan(room, sensor, crowd.positions(t), crowd.radii)
+        mapper.update(ranges, sensor)
+        crowd.observe(t, ranges, ANGLES, sensor, mapper.grid(), 0.1, 20.0)
+    tracks = crowd.tracker.confirmed()
+    _, vel = crowd.state(3.9)
+    moving = [tr for tr in tracks if np.linalg.norm(tr.velocity) > 0.3]
+    assert len(moving) == 1
+    np.testing.assert_allclose(moving[0].velocity, vel[0], atol=0.2)
+    # Walls first seen in this run became background after static_age_s: no tracks on them.
+    assert len(tracks) == 1

@@ -54,6 +54,7 @@ def test_scenario_poses_free_and_connected(name):
         clearance = worlds.footprint_clearance(grid, goal, ROBOT)
         if i in in_wall:
             assert clearance == 0.0, f"goal {i} {goal} should lie in a wall"
+            assert grid.data[tuple(grid.world_to_cell(np.array(goal[:2])))] == OCCUPIED
             assert not cspace.connected(cfg.start, goal)
         else:
             assert clearance > 0.1, f"goal {i} {goal}: clearance {clearance}"

@@ -134,3 +134,16 @@ def test_footprint_indices_skip_standing_and_catch_turns():
     assert 14 in idx and not any(1 <= i <= 9 for i in idx)
     xs = np.concatenate([still, turning, driving])[idx[idx >= 20], 0]
     assert np.all(np.diff(xs)[:-1] >= 1.0 - 1e-9)
+
+
+def test_people_drawn_at_closest_approach(record):
+    steps = record.steps
+    person = np.c_[np.linspace(4.0, -2.0, steps), np.full(steps, 0.3)][:, None, :]
+    fig = trajectory_figure(record.pose_true, grid=record.true_map, people_xy=person,
+                            people_radius=np.array([0.3]))
+    ax = fig.axes[0]
+    k = int(np.argmin(np.hypot(*(person[:, 0] - record.pose_true[:, :2]).T)))
+    circles = [p for p in ax.patches if hasattr(p, "get_radius")]
+    assert len(circles) == 1
+    np.testing.assert_allclose(circles[0].center, person[k, 0])
+    assert circles[0].get_radius() == 0.3

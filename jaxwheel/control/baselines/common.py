@@ -4,8 +4,8 @@
 
 1. non-finite input (pose, velocity, path, goal, SDF) -> zero command, status ``nan``;
 2. after a ``safe_stop`` the command stays zero until ``reset()`` (a new goal);
-3. in position (within ``goal_position_tol``, latched until twice that distance) -> turn in
-   place to the goal heading (collision-checked), then ``arrived`` once within
+3. in position (entered ``goal_entry_margin`` inside ``goal_position_tol``, left beyond it) ->
+   turn in place to the goal heading (collision-checked), then ``arrived`` once within
    ``goal_heading_tol`` and slow enough to stop within the acceleration limits;
 4. otherwise the subclass's jitted step on a fixed-size window of the path. A step that finds
    no valid command (the planner's own verdict: DWA no valid trajectory, RPP collision ahead,
@@ -282,9 +282,11 @@ class BaselineController:
 
         dist_goal = float(np.hypot(*(goal[:2] - pose[:2])))
         heading_err = abs(float(wrap(goal[2] - pose[2])))
-        if dist_goal <= cfg.goal_position_tol:
+        # Enter "in position" a margin inside the tolerance (stopping distance and pose estimate
+        # errors would otherwise leave the chair on the tolerance's edge); leave it beyond it.
+        if dist_goal <= max(cfg.goal_position_tol - cfg.goal_entry_margin, 0.5 * cfg.goal_position_tol):
             self.in_position = True
-        elif dist_goal > 2.0 * cfg.goal_position_tol:
+        elif dist_goal > cfg.goal_position_tol:
             self.in_position = False
         last = self.last_command
         can_stop = (abs(last[0]) <= self.robot.a_max * self.period + 1e-9

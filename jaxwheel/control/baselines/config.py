@@ -56,6 +56,10 @@ class BaselineCommonConfig:
     dt: float = 0.1  # s: default control period (make_controller's dt overrides it)
     goal_position_tol: float = 0.10  # m: in position (same tolerance as the SLERP-MPC)
     goal_heading_tol: float = 0.10  # rad: arrived when also within this heading error
+    # The chair counts as in position (stops driving, turns to the goal heading) this much inside
+    # goal_position_tol (at least half the tolerance), so that its stopping distance and pose
+    # estimate errors do not leave it on the tolerance's edge.
+    goal_entry_margin: float = 0.03  # m
     # In position, the chair turns in place to the goal heading at up to this rate (clipped to
     # the robot's w limits), braking as sqrt(2 alpha_max |error|) so it stops on the heading.
     rotate_to_goal_max_w: float = 1.8  # rad/s (Nav2 RPP rotate_to_heading_angular_vel)
@@ -75,7 +79,7 @@ class BaselineCommonConfig:
             self, "dt", "goal_position_tol", "goal_heading_tol", "rotate_to_goal_max_w",
             "path_spacing", "path_search_dist",
         )
-        _non_negative(self, "rotate_check_time_s", "failure_patience_s")
+        _non_negative(self, "rotate_check_time_s", "failure_patience_s", "goal_entry_margin")
         require(
             isinstance(self.path_points, int) and self.path_points >= 2,
             "path_points",

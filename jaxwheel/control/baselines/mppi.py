@@ -163,10 +163,11 @@ def critic_costs(traj, controls, eps, u, path, valid, goal, dist_goal, field, s:
 
 
 @partial(jax.jit, static_argnames=("s",))
-def mppi_step(pose, velocity, u, path, valid, goal, field, key, *, s: MppiSettings):
+def mppi_step(pose, velocity, u, path, valid, goal, field, key, cycle, *, s: MppiSettings):
     """-> (command, ok, optimal rollout (T+1, 3), next warm start (T, 2), softmax-weighted critic
     costs (len(CRITICS),), effective sample size 1 / sum(weights^2) of the last iteration)."""
     dist_goal = jnp.hypot(goal[0] - pose[0], goal[1] - pose[1])
+    key = jax.random.fold_in(key, cycle)
     std = jnp.asarray([s.vx_std, s.wz_std], u.dtype)
 
     def iteration(i, carry):
@@ -213,7 +214,7 @@ class MppiController(BaselineController):
         command, ok, prediction, self.u, expected, ess = mppi_step(
             pose.astype(f32), velocity.astype(f32), self.u, window.poses.astype(f32),
             np.int32(window.valid), goal.astype(f32), field,
-            jax.random.fold_in(self.key, self.cycle), s=self.settings,
+            self.key, np.int32(self.cycle), s=self.settings,
         )
         command, ok, prediction, expected, ess = jax.device_get(
             (command, ok, prediction, expected, ess))

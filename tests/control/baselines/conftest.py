@@ -7,7 +7,7 @@ import pytest
 
 from jaxwheel.control.baselines.config import DwaConfig, MppiConfig, RppConfig, TebConfig
 from jaxwheel.maps.grid import OccupancyGrid
-from jaxwheel.maps.sdf import signed_distance_field, sdf_query
+from jaxwheel.maps.sdf import sdf_query, signed_distance_field
 from jaxwheel.robot import WheelchairParams, footprint_circles
 
 RESOLUTION = 0.05

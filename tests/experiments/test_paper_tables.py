@@ -1,0 +1,138 @@
+"""experiments/paper_tables.py: the paper's table layout on synthetic outcomes, the seeded start
+perturbation, and one tiny real run (2 trials, short MPC, a small room) end to end."""
+
+import json
+
+import numpy as np
+import pytest
+from _sim_apps import FAST, compose_app, load_app, small_world
+from omegaconf import OmegaConf
+
+from jaxwheel.maps.io import load_map
+from jaxwheel.robot.params import WheelchairParams
+from jaxwheel.sim.worlds import footprint_clearance
+
+paper_tables = load_app("paper_tables")
+
+
+def _trial(k, outcome, message="", rotation=0.0):
+    summary = {"outcome": outcome, "message": message, "sim_time_s": 30.0 + k}
+    return paper_tables.Trial(k, k - 1, np.zeros(3), summary, rotation)
+
+
+@pytest.mark.parametrize("outcome, message, result, remark", [
+    ("reached", "", "Success", "Reaching the target"),
+    ("safe_stop", "no progress", "Fail", "Pausing at the safe area"),
+    ("collision", "footprint touched an occupied cell", "Fail", "Hitting the wall"),
+    ("collision", "hit a person", "Fail", "Hitting a person"),
+    ("timeout", "time limit", "Fail", "Time limit reached"),
+    ("error", "start: off the map", "Fail", "Error: start: off the map"),
+])
+def test_result_and_remark(outcome, message, result, remark):
+    assert paper_tables.result_and_remark({"outcome": outcome, "message": message}) == (
+        result, remark)
+
+
+def test_table_layout_matches_the_paper():
+    # The paper's Table 1 (TEB): Fail, Fail, Success, Success *, Success, Fail, Fail, Success.
+    outcomes = ["collision", "collision", "reached", "reached", "reached", "collision",
+                "collision", "reached"]
+    trials = [_trial(k, o, rotation=3.0 if k == 4 else 0.2) for k, o in enumerate(outcomes, 1)]
+    text = paper_tables.format_trial_table("teb", "paper_corridor", trials, 1.57)
+    lines = text.splitlines()
+    assert lines[2:4] == ["| Test | Result | Remark |", "|---|---|---|"]
+    assert lines[4] == "| Test 1 | Fail | Hitting the wall |"
+    assert lines[7] == "| Test 4 | Success | Reaching the target * |"
+    assert lines[11] == "| Test 8 | Success | Reaching the target |"
+    assert "Success rate: 4/8 (50%)" in text
+    assert paper_tables.ROTATION_FOOTNOTE in text
+
+
+def test_summary_counts_failure_modes():
+    results = {
+        "slerp_mpc": [_trial(1, "reached"), _trial(2, "safe_stop"), _trial(3, "reached")],
+        "dwa": [_trial(1, "collision"), _trial(2, "timeout"), _trial(3, "collision")],
+    }
+    rows = {ln.split("|")[1].strip(): [c.strip() for c in ln.split("|")[1:-1]]
+            for ln in paper_tables.format_summary(results).splitlines()[2:]}
+    assert rows["slerp_mpc"][1:6] == ["2/3", "0", "1", "0", "0"]
+    assert rows["slerp_mpc"][6] == f"{np.mean([31.0, 33.0]):.1f}"
+    assert rows["slerp_mpc"][7].startswith("5/8")  # the paper's reported number next to ours
+    assert rows["dwa"][1:7] == ["0/3", "2", "0", "1", "0", "-"]
+
+
+def test_total_rotation_wraps_angles():
+    theta = np.array([3.0, -3.0, -2.9])  # +0.283 across the +-pi seam, then +0.1
+    assert paper_tables.total_rotation(theta) == pytest.approx(2 * np.pi - 6.0 + 0.1)
+
+
+def test_perturbed_start_is_seeded_and_clear(repo_dir):
+    grid = load_map(repo_dir / "configs" / "worlds" / "paper_corridor.yaml")
+    robot = WheelchairParams()
+    start = np.array([-2.0, -0.5, 0.0])
+    a = paper_tables.perturbed_start(start, 3, 0.1, 0.1, grid, robot, 0.1)
+    b = paper_tables.perturbed_start(start, 3, 0.1, 0.1, grid, robot, 0.1)
+    c = paper_tables.perturbed_start(start, 4, 0.1, 0.1, grid, robot, 0.1)
+    np.testing.assert_array_equal(a, b)
+    assert not np.allclose(a, c)
+    for pose in (a, c):
+        assert footprint_clearance(grid, pose, robot) >= 0.1
+        assert np.hypot(*(pose[:2] - start[:2])) < 0.6
+
+
+def test_impossible_start_noise_is_a_config_error(repo_dir):
+    grid = load_map(repo_dir / "configs" / "worlds" / "paper_corridor.yaml")
+    with pytest.raises(paper_tables.ConfigError, match="initial_pose_noise"):
+        paper_tables.perturbed_start(np.array([-2.0, -0.5, 0.0]), 0, 0.1, 0.1, grid,
+                                     WheelchairParams(), 5.0, attempts=5)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """2 trials x 2 controllers (short MPC, rpp) in a 6 x 3 m room: the real loop end to end."""
+    tmp = tmp_path_factory.mktemp("paper")
+    world = small_world(tmp)
+    mpc = [f"+controller_overrides.slerp_mpc.{o.removeprefix('controller.')}"
+           for o in FAST if o.startswith("controller.")]
+    cfg = compose_app("paper_tables", [
+        f"map.path={world}", "name=room", "start=[0.8,1.5,0.0]", "goal=[3.0,1.5,0.0]",
+        "sim.time_limit_s=30", "trials=2", "controllers=[slerp_mpc,rpp]",
+        *mpc, "figures.case2_test=2",
+        "progress=false"])
+    out = tmp / "out"
+    result = paper_tables.run(cfg, str(out))
+    return out, result, cfg
+
+
+def test_tiny_real_run_writes_tables_results_and_figures(tiny_run):
+    out, result, cfg = tiny_run
+    assert set(result) == {"slerp_mpc", "rpp"}
+    assert all(r["trials"] == 2 for r in result.values())
+    doc = (out / "tables.md").read_text()
+    assert "### slerp_mpc on room" in doc and "### rpp on room" in doc
+    for name in result:
+        episodes = json.loads((out / name / "results.json").read_text())["episodes"]
+        assert [ep["seed"] for ep in episodes] == [0, 1]
+        # Same seed -> same perturbed start for every controller.
+        assert episodes[1]["start"] == json.loads(
+            (out / "slerp_mpc" / "results.json").read_text())["episodes"][1]["start"]
+        for ep in episodes:
+            assert doc.count(f"| {ep['result']} | {ep['remark']}") >= 1
+    # The short MPC drives 2.2 m across an empty room.
+    assert result["slerp_mpc"]["outcomes"] == ["reached", "reached"]
+    for fig in ("fig10_test1_panels.png", "fig11_test2_trajectories.png",
+                "fig12_test2_panels.png"):
+        assert (out / fig).read_bytes()[:4] == b"\x89PNG"
+    assert OmegaConf.select(cfg, "controllers") == ["slerp_mpc", "rpp"]
+
+
+def test_results_feed_aggregate(tiny_run, tmp_path):
+    out, result, _ = tiny_run
+    aggregate = load_app("aggregate")
+    agg = aggregate.aggregate_dir(out, tmp_path / "agg", plots=False)
+    labels = {g["label"]: g for g in agg["groups"]}
+    assert set(labels) == {"controller=slerp_mpc", "controller=rpp"}
+    for name, r in result.items():
+        g = labels[f"controller={name}"]
+        assert g["metrics"]["success"]["mean"] == pytest.approx(
+            r["outcomes"].count("reached") / 2)
