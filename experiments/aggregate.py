@@ -329,6 +329,29 @@ def format_markdown(
     return "\n".join(lines)
 
 
+def format_barn(groups: list[GroupStats], varying: list[str]) -> str:
+    """The challenge's report (rates over all runs) next to its published move_base DWA row."""
+    from jaxwheel.sim.barn import PUBLISHED_DWA
+
+    lines = ["| BARN | runs | success | collision | timeout | other | score | time to goal [s] |",
+             "|---|---|---|---|---|---|---|---|"]
+    for g in groups:
+        n = max(g.episodes, 1)
+        rates = [g.outcomes.get(k, 0) / n for k in ("reached", "collision", "timeout")]
+        other = 1.0 - sum(rates)
+        score, time_s = g.metrics["barn_score"][0], g.metrics["time_to_goal_s"][0]
+        lines.append(f"| {g.label(varying)} | {g.episodes} | {rates[0]:.3f} | {rates[1]:.3f} | "
+                     f"{rates[2]:.3f} | {other:.3f} | {score:.4f} | {time_s:.1f} |")
+    p = PUBLISHED_DWA
+    lines.append(f"| published move_base DWA (Gazebo, 50 worlds x 10 runs) | 500 | {p['success']:.3f} | "
+                 f"{p['collision']:.3f} | {p['timeout']:.3f} | 0.000 | {p['score']:.4f} | "
+                 f"{p['time_s']:.1f} |")
+    lines += ["", "Ours is a kinematic simulator (first-order actuator lag, sensor noise, no wheel "
+              "slip or contact dynamics), easier than the challenge's Gazebo: compare with that "
+              "caveat. 'other' = safe stops and errors (the loop's own outcomes)."]
+    return "\n".join(lines)
+
+
 def write_csv(path: Path, groups: list[GroupStats], varying: list[str], metrics: list[str]) -> None:
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
@@ -432,6 +455,8 @@ def aggregate_dir(
     out = Path(out_dir) if out_dir else Path(sweep_dir) / "aggregate"
     out.mkdir(parents=True, exist_ok=True)
     table = format_markdown(groups, varying, metrics, confidence)
+    if scored:
+        table += "\n\n" + format_barn(groups, varying)
     (out / "aggregate.md").write_text(table + "\n")
     write_csv(out / "aggregate.csv", groups, varying, metrics)
     rows = to_json(groups, varying, metrics)

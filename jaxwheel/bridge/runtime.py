@@ -36,6 +36,7 @@ import numpy as np
 
 from jaxwheel.bridge.config import BridgeConfig, default_config_path, load_config
 from jaxwheel.bridge.odometry import WheelOdometry
+from jaxwheel.bridge.planner_worker import PlannerProcess, PlanRequest
 from jaxwheel.bridge.scan_link import ScanMessage, ScanSubscriber
 from jaxwheel.bridge.watchdog import Watchdog
 from jaxwheel.bridge.whill_link import LinkError, WhillLink
@@ -59,9 +60,10 @@ def log(msg: str) -> None:
 class BagLogger:
     """rosbag2 writes from a queue on their own thread (disk never stalls the control loop)."""
 
-    def __init__(self, path: str) -> None:
+    def __init__(self, path: str, thread_init=None) -> None:
         from jaxwheel.io.rosbag import BagWriter
 
+        self.thread_init = thread_init
         offset = time.time_ns() - time.monotonic_ns()
         self.writer = BagWriter(path, time_offset_ns=offset, overwrite=True).open()
         self.q: queue.Queue = queue.Queue(maxsize=10000)
@@ -76,6 +78,8 @@ class BagLogger:
             self.dropped += 1
 
     def _run(self) -> None:
+        if self.thread_init is not None:
+            self.thread_init()  # lowest real-time priority: it blocks on disk without the GIL
         while True:
             item = self.q.get()
             if item is None:
@@ -94,11 +98,9 @@ class BagLogger:
 
 
 class Bridge:
-    def __init__(self, cfg: BridgeConfig, artifact, out=sys.stdout) -> None:
-        from jaxwheel.config import to_object
-        from jaxwheel.maps.config import LidarConfig, MapperConfig
+    def __init__(self, cfg: BridgeConfig, artifact, planner: PlannerProcess,
+                 out=sys.stdout) -> None:
         from jaxwheel.maps.grid import GridGeometry
-        from jaxwheel.maps.mapper import OccupancyMapper
 
         self.cfg = cfg
         self.artifact = artifact
@@ -108,22 +110,8 @@ class Bridge:
         self.t0 = time.monotonic()
         self.running = True
         self.period = cfg.period_s
-        m = cfg.map
-        self.geometry = GridGeometry(m.resolution, tuple(m.origin), cfg.map_shape)
-        self.mapper = OccupancyMapper(self.geometry, MapperConfig(), lidar=LidarConfig())
-        self.prior = None
-        if m.prior_map_yaml:
-            self.prior = self._load_prior(m.prior_map_yaml)
-        if cfg.planner_yaml:
-            from omegaconf import OmegaConf
-
-            node = OmegaConf.load(cfg.planner_yaml)
-            node.pop("defaults", None)
-            self.planner_cfg = to_object(node, "planner")
-        else:
-            from jaxwheel.planning.config import PlannerConfig
-
-            self.planner_cfg = PlannerConfig()
+        self.geometry = GridGeometry(cfg.map.resolution, tuple(cfg.map.origin), cfg.map_shape)
+        self.planner = planner
         # Shared state (replaced whole, never mutated in place).
         self.odo = WheelOdometry(self.robot.wheel_radius, self.robot.tread, cfg.initial_pose)
         self.odom = (self.odo.pose.copy(), np.zeros(2))
@@ -138,7 +126,8 @@ class Bridge:
         self.link = WhillLink(cfg.port, self.robot.tread, cfg.stream_interval_ms,
                               cfg.serial_timeout_s, cfg.frame_stale_s, self._on_data_set_1)
         self.watchdog = Watchdog(cfg.watchdog, self.period, cfg.watchdog.scan_stale_s > 0, self.t0)
-        self.bag = BagLogger(cfg.bag_path) if cfg.bag_path else None
+        self.bag = BagLogger(cfg.bag_path, lambda: self.set_realtime("bag", 2)) \
+            if cfg.bag_path else None
         # Statistics.
         self.periods: list[float] = []
         self.lateness: list[float] = []
@@ -151,21 +140,12 @@ class Bridge:
         self.plans = 0
         self.plan_failures = 0
         self.plan_ms: list[float] = []
-        self.last_status = ""
         self.arrived = False
         self.startup_failed = False
+        self._stops_emitted = 0
         self.statuses: dict[str, int] = {}
 
     # ------------------------------------------------------------------ inputs
-    def _load_prior(self, path):
-        from jaxwheel.maps.io import load_map
-
-        grid = load_map(path)
-        if grid.shape != self.geometry.shape:
-            raise JaxwheelError(f"map.prior_map_yaml {path}: {grid.shape} cells, the bridge map "
-                                f"is {self.geometry.shape} (map.width_m / height_m / resolution)")
-        return grid
-
     def _on_data_set_1(self, ds, now: float) -> None:
         pose = self.odo.update(ds.right_angle, ds.left_angle, ds.right_speed_kmh, ds.left_speed_kmh)
         self.odom = (pose, self.odo.velocity.copy())
@@ -195,7 +175,21 @@ class Bridge:
         log(f"new goal {goal.round(3).tolist()}")
 
     # ------------------------------------------------------------------ threads
+    def set_realtime(self, name: str, below: int) -> None:
+        """SCHED_FIFO for the calling thread at realtime_priority - below (0 = off). Every
+        bridge thread gets it: a normal-priority thread preempted while holding the GIL would
+        otherwise stall the control thread (priority inversion through the GIL)."""
+        prio = self.cfg.realtime_priority - below
+        if self.cfg.realtime_priority <= 0:
+            return
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(max(1, prio)))
+            log(f"{name} thread: SCHED_FIFO priority {max(1, prio)}")
+        except (OSError, AttributeError) as exc:
+            log(f"{name} thread: realtime priority not granted ({exc}); normal scheduling")
+
     def serial_thread(self) -> None:
+        self.set_realtime("serial", 0)
         while self.running:
             if not self.link.connected:
                 try:
@@ -215,6 +209,7 @@ class Bridge:
                 log(f"serial error: {exc}")
 
     def goal_thread(self, sock: socket.socket) -> None:
+        self.set_realtime("goals", 1)
         sock.settimeout(0.2)
         while self.running:
             try:
@@ -229,13 +224,15 @@ class Bridge:
                 log(f"ignored malformed goal message {data[:80]!r}: {exc}")
 
     def planner_thread(self) -> None:
-        from jaxwheel.maps.costmap import inflate_costmap
-        from jaxwheel.maps.grid import OccupancyGrid
-        from jaxwheel.maps.sdf import signed_distance_field
-        from jaxwheel.planning import NoPathError, plan
+        """Feeds the planner process (scans, pose, goal) and publishes its paths and SDFs."""
+        from jaxwheel.maps.sdf import SignedDistanceField
 
+        self.set_realtime("planner", 1)
         r = self.robot
         mount = (r.lidar_x, r.lidar_y, r.lidar_yaw)
+        origin = np.asarray(self.geometry.origin, np.float32)
+        resolution = np.float32(self.geometry.resolution)
+        worker = self.planner
         next_t = time.monotonic()
         while self.running:
             self.plan_event.wait(max(0.0, next_t - time.monotonic()))
@@ -243,43 +240,41 @@ class Bridge:
             if not self.running:
                 return
             next_t = time.monotonic() + 1.0 / self.cfg.plan_rate_hz
-            start = time.perf_counter()
-            state = self.plan_state
-            fresh_goal = self.goal is not None and (
-                state is None or state[0] != self.goal_seq or state[1] is None)
-            # A new goal is planned on the current map at once; scans go in on the next round.
-            while self.scans and not fresh_goal:
+            if self.odom_time == -math.inf:
+                continue
+            scans = []
+            while self.scans:
                 msg, pose = self.scans.popleft()
                 c, s = math.cos(pose[2]), math.sin(pose[2])
-                sensor = (pose[0] + c * mount[0] - s * mount[1],
-                          pose[1] + s * mount[0] + c * mount[1], pose[2] + mount[2])
-                self.mapper.range_min, self.mapper.range_max = msg.range_min, msg.range_max
-                self.mapper.update(msg.ranges, sensor, msg.angles)
-            grid = self.mapper.grid()
-            if self.prior is not None:
-                data = np.where(grid.data < 0, self.prior.data, np.maximum(grid.data,
-                                                                          self.prior.data))
-                grid = OccupancyGrid(data, grid.resolution, grid.origin)
-            sdf = signed_distance_field(grid)
+                sensor = np.array([pose[0] + c * mount[0] - s * mount[1],
+                                   pose[1] + s * mount[0] + c * mount[1], pose[2] + mount[2]])
+                scans.append((msg.ranges, msg.angles, msg.range_min, msg.range_max, sensor))
+            state = self.plan_state
             goal, seq = self.goal, self.goal_seq
-            if goal is None or self.odom_time == -math.inf:
-                self.plan_state = (seq, None, sdf)
-                continue
-            pose = self.odom[0].copy()
+            fresh = goal is not None and (state is None or state[0] != seq or state[1] is None)
             try:
-                costmap = inflate_costmap(grid, r, self.planner_cfg.costmap)
-                path = plan(costmap, pose, goal, self.planner_cfg).poses
-                self.plans += 1
-            except NoPathError as exc:
+                worker.send(PlanRequest(seq, goal, self.odom[0].copy(), scans, fresh))
+                reply = None
+                while reply is None and self.running:
+                    reply = worker.poll_reply(0.2)
+            except (EOFError, OSError, BrokenPipeError):
+                log("planner process died: holding still")
+                self.plan_state = (seq, None, None)
+                return
+            if reply is None:
+                return
+            sdf = SignedDistanceField(values=reply.sdf_values, origin=origin, resolution=resolution)
+            if reply.error:
                 self.plan_failures += 1
-                log(f"planner: {exc}")
-                path = None
-            self.plan_state = (seq, path, sdf)
-            self.plan_ms.append(1e3 * (time.perf_counter() - start))
-            if fresh_goal:
-                self.plan_event.set()  # integrate the queued scans right away
-            if self.bag is not None and path is not None:
-                self.bag.put("write_path", "/plan", time.monotonic(), path, "odom")
+                log(f"planner: {reply.error}")
+            elif reply.path is not None:
+                self.plans += 1
+                if self.bag is not None:
+                    self.bag.put("write_path", "/plan", time.monotonic(), reply.path, "odom")
+            self.plan_state = (reply.seq, reply.path, sdf)
+            self.plan_ms.append(reply.plan_ms)
+            if fresh:
+                self.plan_event.set()  # the queued scans went in after planning: go again
 
     # ------------------------------------------------------------------ control
     def emit(self, obj: dict) -> None:
@@ -296,7 +291,7 @@ class Bridge:
             except LinkError as exc:
                 self.link_error = str(exc)
 
-    def control_tick(self, now: float) -> None:
+    def control_tick(self, now: float, lateness: float = 0.0) -> None:
         cfg = self.cfg
         starting = self.odom_time == -math.inf or (
             self.watchdog.scans_required and self.scan_time == -math.inf)
@@ -309,20 +304,19 @@ class Bridge:
                 self.running = False
             return
         ok, kind, reason = self.watchdog.check(now, self.link.connected, self.link_error,
-                                               self.odom_time, self.scan_time)
+                                               self.odom_time, self.scan_time, lateness)
         if not ok:
             self.send_zero()
-            if kind not in ("resuming",) and reason != self.last_status:
-                log(f"STOP ({kind}): {reason}")
-                self.emit({"event": "stop", "kind": kind, "reason": reason,
-                           "t": now - self.t0})
-            self.last_status = reason
+            if len(self.watchdog.stops) > self._stops_emitted:  # a new stop: log it once
+                self._stops_emitted = len(self.watchdog.stops)
+                stop = self.watchdog.stops[-1]
+                log(f"STOP ({stop.kind}): {stop.reason}")
+                self.emit({"event": "stop", **stop.as_dict()})
             return
         if kind == "resumed":
             log("inputs fresh again: resuming")
             self.emit({"event": "resumed", "t": now - self.t0})
             self.controller.reset()
-            self.last_status = ""
         state = self.plan_state
         if self.goal is None or state is None or state[0] != self.goal_seq or state[1] is None:
             self.send_zero()  # no goal or no path for this goal yet: hold still
@@ -377,7 +371,8 @@ class Bridge:
         sub = None
         if cfg.scan_port:
             sub = ScanSubscriber(cfg.scan_host, cfg.scan_port, self._on_scan,
-                                 cfg.watchdog.reconnect_interval_s)
+                                 cfg.watchdog.reconnect_interval_s,
+                                 thread_init=lambda: self.set_realtime("scans", 1))
         goal_sock = None
         if cfg.goal_port:
             goal_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -392,13 +387,7 @@ class Bridge:
         if self.goal is not None:
             self.plan_event.set()
         sys.setswitchinterval(cfg.switch_interval_s)
-        if cfg.realtime_priority > 0:
-            try:  # this thread only; threads started above keep normal scheduling
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(cfg.realtime_priority))
-                log(f"control thread: SCHED_FIFO priority {cfg.realtime_priority}")
-            except (OSError, AttributeError) as exc:
-                log(f"realtime_priority={cfg.realtime_priority} not granted ({exc}); normal "
-                    "scheduling")
+        self.set_realtime("control", 0)
         self.emit({"event": "running", "t": time.monotonic() - self.t0})
         deadline_run = self.t0 + cfg.max_run_s if cfg.max_run_s > 0 else math.inf
         next_tick = time.monotonic()
@@ -417,7 +406,7 @@ class Bridge:
                     self.periods.append(start - prev_start)
                 prev_start = start
                 self.ticks += 1
-                self.control_tick(start)
+                self.control_tick(start, start - next_tick)
                 done = time.monotonic()
                 if done > next_tick + self.period:
                     self.deadline_misses += 1
@@ -455,6 +444,7 @@ class Bridge:
             goal_sock.close()
         for t in threads:
             t.join(timeout=2.0)
+        self.planner.close()
         self.link.close()
         if self.bag is not None:
             self.bag.close()
@@ -497,6 +487,30 @@ def _count(kinds) -> dict:
     return out
 
 
+def start_planner(cfg: BridgeConfig) -> PlannerProcess:
+    """The planner child process, with the artifact's robot (read from its manifest; the
+    manifest's checksums are verified by load_artifact before anything moves)."""
+    from jaxwheel.maps.grid import GridGeometry
+
+    robot = None
+    try:
+        with open(os.path.join(cfg.artifact, "manifest.json")) as f:
+            robot = json.load(f).get("robot")
+    except (OSError, ValueError):
+        pass  # load_artifact reports the problem
+    planner_node = None
+    if cfg.planner_yaml:
+        from omegaconf import OmegaConf
+
+        if not os.path.isfile(cfg.planner_yaml):
+            raise JaxwheelError(f"planner_yaml {cfg.planner_yaml}: file not found")
+        node = OmegaConf.load(cfg.planner_yaml)
+        node.pop("defaults", None)
+        planner_node = OmegaConf.to_container(node)
+    geometry = GridGeometry(cfg.map.resolution, tuple(cfg.map.origin), cfg.map_shape)
+    return PlannerProcess(geometry, cfg.map.prior_map_yaml, robot, planner_node, cfg.xla_threads)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="jaxwheel-bridge",
                                  description="Run the exported controller on a WHILL chair.")
@@ -509,13 +523,18 @@ def main(argv: list[str] | None = None) -> int:
             raise JaxwheelError("port: give the serial device or the simulator's pty (port=...)")
         from jaxwheel.config import set_thread_env
 
-        set_thread_env(cfg.xla_threads)  # before JAX is imported
+        set_thread_env(cfg.xla_threads)  # before JAX starts its CPU client
+        planner = start_planner(cfg)  # starts while the artifact loads
         from jaxwheel.bridge.export import load_artifact
 
         artifact = load_artifact(cfg.artifact, control_rate_hz=cfg.control_rate_hz,
                                  sdf_shape=cfg.map_shape, warm_up=True)
         log(f"artifact {cfg.artifact} loaded and warm in {artifact.load_s:.2f} s")
-        bridge = Bridge(cfg, artifact)
+        problem = planner.wait_ready(cfg.startup_timeout_s)
+        if problem:
+            planner.close()
+            raise JaxwheelError(f"planner process: {problem}")
+        bridge = Bridge(cfg, artifact, planner)
     except JaxwheelError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

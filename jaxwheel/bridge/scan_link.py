@@ -140,12 +140,14 @@ class ScanSubscriber:
     """A background thread that keeps a connection to a publisher (reconnecting) and hands every
     scan to ``on_scan(msg, received_monotonic)``."""
 
-    def __init__(self, host: str, port: int, on_scan, reconnect_s: float = 0.5) -> None:
+    def __init__(self, host: str, port: int, on_scan, reconnect_s: float = 0.5,
+                 thread_init=None) -> None:
         if host not in LOOPBACK:
             raise ScanFormatError(f"scan subscriber: host must be loopback, got {host!r}")
         self.addr = ("127.0.0.1" if host == "localhost" else host, int(port))
         self.on_scan = on_scan
         self.reconnect_s = reconnect_s
+        self.thread_init = thread_init  # called first on the subscriber thread (e.g. priority)
         self.received = 0
         self.format_errors = 0
         self.connected = False
@@ -161,6 +163,8 @@ class ScanSubscriber:
         self._thread.join(timeout=2.0)
 
     def _run(self) -> None:
+        if self.thread_init is not None:
+            self.thread_init()
         while not self._stop.is_set():
             try:
                 sock = socket.create_connection(self.addr, timeout=self.reconnect_s)

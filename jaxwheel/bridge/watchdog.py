@@ -27,10 +27,12 @@ class StopEvent:
     kind: str
     odom_age_ms: float
     scan_age_ms: float
+    tick_lateness_ms: float = 0.0  # how late the control tick that saw the fault started
 
     def as_dict(self) -> dict:
         return {"t": round(self.t, 4), "kind": self.kind, "reason": self.reason,
-                "odom_age_ms": round(self.odom_age_ms, 2), "scan_age_ms": round(self.scan_age_ms, 2)}
+                "odom_age_ms": round(self.odom_age_ms, 2), "scan_age_ms": round(self.scan_age_ms, 2),
+                "tick_lateness_ms": round(self.tick_lateness_ms, 2)}
 
 
 @dataclass
@@ -54,7 +56,7 @@ class Watchdog:
         self._pending.append((kind, reason))
 
     def check(self, now: float, link_up: bool, link_error: str, odom_time: float,
-              scan_time: float) -> tuple[bool, str, str]:
+              scan_time: float, lateness_s: float = 0.0) -> tuple[bool, str, str]:
         """-> (may_move, kind, reason) for this tick; records stop transitions."""
         faults = list(self._pending)
         self._pending.clear()
@@ -73,7 +75,8 @@ class Watchdog:
             kind, reason = faults[0]
             if not self.faulted or kind != self._last_kind:
                 self.stops.append(StopEvent(now - self.t0, reason, kind, 1e3 * odom_age,
-                                            1e3 * scan_age if math.isfinite(scan_age) else -1.0))
+                                            1e3 * scan_age if math.isfinite(scan_age) else -1.0,
+                                            1e3 * lateness_s))
             self.faulted = True
             self._last_kind = kind
             self._clear_since = math.inf

@@ -37,7 +37,8 @@ Weights are tuned in log space (:func:`weights_from_log`), so they stay positive
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 from functools import partial
 from typing import NamedTuple
 
@@ -65,7 +66,7 @@ from jaxwheel.control.mpc import (
     solve_mpc,
 )
 from jaxwheel.control.via_points import via_points
-from jaxwheel.errors import ConfigError
+from jaxwheel.errors import ConfigError, require
 from jaxwheel.robot import unicycle_step, wrap_angle
 
 SOLVERS = ("refine", "full")
@@ -491,6 +492,11 @@ def loss_and_grad(log_weights: dict, base: CostWeights, scenarios: TuningScenari
 
 __all__ = [
     "METRIC_NAMES",
+    "MetricFloorsConfig",
+    "MetricWeightsConfig",
+    "ScenarioSetConfig",
+    "TuningConfig",
+    "TuningRolloutConfig",
     "Rollout",
     "RolloutSettings",
     "TuningScenarios",
@@ -509,3 +515,117 @@ __all__ = [
     "make_rollout_settings",
     "weights_from_log",
 ]
+
+
+# --------------------------------------------------------------------------- config schema
+
+
+@dataclass
+class TuningRolloutConfig:
+    """The differentiable closed loop (see :class:`RolloutSettings`)."""
+
+    steps: int = 50  # control periods per rollout (5 s at 0.1 s)
+    period: float = 0.1  # s, the simulator's control period
+    substeps: int = 4  # physics steps per period (drive lag)
+    tau_v: float = 0.15  # s, drive lag of v (the simulator's default; 0 = none)
+    tau_w: float = 0.15  # s
+    solver: str = "refine"  # refine: warm start + unrolled Adam; full: solve_mpc
+    n_samples: int = 0  # sampled candidates of the full solver (0 = fixed candidates only)
+    n_refine: int = 2  # refined candidates of the full solver
+    n_iters: int = 6  # unrolled Adam iterations per period
+    collision_margin: float = 0.05  # m above contact where the collision surrogate starts
+    near_goal_m: float = 0.5  # length scale of the goal-heading metric's proximity weight
+    jerk_length: float = 0.5  # m per rad in the jerk metric
+
+    def __post_init__(self) -> None:
+        for name in ("steps", "substeps", "n_refine"):
+            value = getattr(self, name)
+            require(value >= 1, name, f"must be >= 1, got {value}")
+        for name in ("n_samples", "n_iters"):
+            value = getattr(self, name)
+            require(value >= 0, name, f"must be >= 0, got {value}")
+        require(self.period > 0, "period", f"must be > 0, got {self.period}")
+        for name in ("tau_v", "tau_w", "collision_margin", "jerk_length"):
+            value = getattr(self, name)
+            require(value >= 0, name, f"must be >= 0, got {value}")
+        require(self.near_goal_m > 0, "near_goal_m", f"must be > 0, got {self.near_goal_m}")
+        require(self.solver in SOLVERS, "solver",
+                f"must be one of {list(SOLVERS)}, got {self.solver!r}")
+
+
+@dataclass
+class MetricWeightsConfig:
+    """Weights of the normalised surrogate metrics in the tuned objective (0 = not tuned for)."""
+
+    tracking: float = 1.0
+    remaining: float = 1.0
+    goal_heading: float = 1.0
+    collision: float = 1.0
+    jerk: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in METRIC_NAMES:
+            value = getattr(self, name)
+            require(math.isfinite(value) and value >= 0, name, f"must be >= 0, got {value}")
+
+
+@dataclass
+class MetricFloorsConfig:
+    """Lower bounds of the metric scales: each metric is divided by max(its mean under the
+    default weights on the training scenarios, this floor), so a metric that is ~0 at the
+    defaults (no collisions) is not blown up."""
+
+    tracking: float = 1e-3  # m^2 (3 cm rms)
+    remaining: float = 0.1  # m
+    goal_heading: float = 1e-2  # ~0.1 rad
+    collision: float = 1e-4  # m^2 (1 cm inside the margin)
+    jerk: float = 1e-2  # (m/s^3)^2
+
+    def __post_init__(self) -> None:
+        for name in METRIC_NAMES:
+            value = getattr(self, name)
+            require(math.isfinite(value) and value > 0, name, f"must be > 0, got {value}")
+
+
+@dataclass
+class ScenarioSetConfig:
+    n: int = 8  # scenarios
+    seed: int = 0  # scenario i is drawn from default_rng([seed, i])
+
+    def __post_init__(self) -> None:
+        require(self.n >= 1, "n", f"must be >= 1, got {self.n}")
+
+
+@dataclass
+class TuningConfig:
+    """``tuning`` section of ``configs/tune_weights.yaml``."""
+
+    tune: list[str] = field(default_factory=lambda: [
+        "lambda_", "beta", "gamma", "heading", "rate_v", "rate_w", "terminal",
+        "terminal_heading", "obstacle"])  # CostWeights fields optimised (log-parametrised)
+    iterations: int = 30  # Adam steps
+    learning_rate: float = 0.1  # Adam step on log weights
+    max_log_change: float = 2.3  # |log w - log w_default| <= this (x10 either way)
+    grad_clip: float = 1.0  # global norm of the log-weight gradient
+    n_path_points: int = 64  # path poses of each scenario (resampled by arclength)
+    train: ScenarioSetConfig = field(default_factory=ScenarioSetConfig)
+    holdout: ScenarioSetConfig = field(default_factory=lambda: ScenarioSetConfig(seed=1000))
+    rollout: TuningRolloutConfig = field(default_factory=TuningRolloutConfig)
+    metric_weights: MetricWeightsConfig = field(default_factory=MetricWeightsConfig)
+    metric_floors: MetricFloorsConfig = field(default_factory=MetricFloorsConfig)
+
+    def __post_init__(self) -> None:
+        names = CostWeights._fields
+        require(len(self.tune) >= 1, "tune", "must name at least one weight")
+        for name in self.tune:
+            require(name in names, "tune", f"unknown weight {name!r}, expected some of "
+                    f"{list(names)}")
+        require(len(set(self.tune)) == len(self.tune), "tune", f"repeated names in {self.tune}")
+        require(self.iterations >= 0, "iterations", f"must be >= 0, got {self.iterations}")
+        for name in ("learning_rate", "max_log_change", "grad_clip"):
+            value = getattr(self, name)
+            require(math.isfinite(value) and value > 0, name, f"must be > 0, got {value}")
+        require(self.n_path_points >= 2, "n_path_points",
+                f"must be >= 2, got {self.n_path_points}")
+        require(self.train.seed != self.holdout.seed, "holdout.seed",
+                f"must differ from train.seed (held-out scenarios), got {self.holdout.seed}")

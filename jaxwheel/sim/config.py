@@ -169,6 +169,11 @@ class SimConfig:
     no_path_timeout_s: float = 5.0
     stall_timeout_s: float = 20.0
     stall_distance_m: float = 0.05
+    # In a goal sequence, a goal the chair gives up on (controller safe stop after recovery, no
+    # path, no progress) is skipped and the next goal sent, as the paper's user did when a goal
+    # fell inside a wall; the last goal's failure ends the episode (safe_stop). Skipped goals
+    # are listed in the summary (goals_skipped).
+    skip_unreachable_goals: bool = True
     # Recovery: after the controller's safe_stop the loop re-sends the goal (reset + replan) up to
     # this many times before giving up, as the paper's "a new goal restarts the motion".
     recovery_attempts: int = 1

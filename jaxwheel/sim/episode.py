@@ -347,6 +347,7 @@ class Navigator:
         no_path_since = None
         no_path_msg = ""
         recoveries = 0
+        skipped: list[int] = []
         hold_since = None
         replans = 0
         outcome = None
@@ -395,11 +396,11 @@ class Navigator:
                     if goal_index >= len(goals):
                         outcome = OUTCOME_REACHED
                     else:
-                        target = goals[goal_index]
-                        effective = target
+                        target = effective = goals[goal_index]
                         self.controller.reset()
                         need_plan = True
-                        path = None
+                        path = path_poses = None
+                        recoveries = 0
                         progress_ref = (t, pose_true.copy())
             else:
                 hold_since = None
@@ -463,11 +464,9 @@ class Navigator:
                         effective = np.array([*path_poses[-1, :2], target[2]])
                         events.append((t, f"goal {goal_index} inside an obstacle: planner moved it "
                                           f"to ({effective[0]:.2f}, {effective[1]:.2f})"))
+            give_up = None  # why the current goal cannot be reached (then: next goal or stop)
             if path is None and no_path_since is not None and t - no_path_since >= sim.no_path_timeout_s:
-                outcome, message = OUTCOME_SAFE_STOP, f"no path to goal {goal_index}: {no_path_msg}"
-                self._log_step(log, t, pose_true, pose_est, np.zeros(2), vel_true, vel_meas,
-                               "safe_stop", goal_index, 0.0, clearance, None, people_xy)
-                break
+                give_up = f"no path to goal {goal_index}: {no_path_msg}"
 
             # 4. controller.
             goal_for_controller = effective
@@ -505,8 +504,7 @@ class Navigator:
                     self.controller.reset()
                     need_plan = True
                 else:
-                    outcome = OUTCOME_SAFE_STOP
-                    message = out.message or "controller stopped and could not recover"
+                    give_up = out.message or "controller stopped and could not recover"
             elif status == STATUS_ARRIVED:
                 command = np.zeros(2)
 
@@ -517,9 +515,25 @@ class Navigator:
             )
             if moved >= sim.stall_distance_m:
                 progress_ref = (t, pose_true.copy())
-            elif outcome is None and t - t_ref >= sim.stall_timeout_s:
-                outcome = OUTCOME_SAFE_STOP
-                message = f"no progress for {sim.stall_timeout_s:g} s (last status {status})"
+            elif give_up is None and t - t_ref >= sim.stall_timeout_s:
+                give_up = f"no progress for {sim.stall_timeout_s:g} s (last status {status})"
+
+            if give_up is not None:
+                command = np.zeros(2)
+                if sim.skip_unreachable_goals and goal_index < len(goals) - 1:
+                    # The user sends the next goal (the paper's goals that fell inside walls).
+                    events.append((t, f"goal {goal_index} skipped: {give_up}"))
+                    skipped.append(goal_index)
+                    goal_index += 1
+                    target = effective = goals[goal_index]
+                    self.controller.reset()
+                    need_plan = True
+                    path = path_poses = None
+                    no_path_since = None
+                    recoveries = 0
+                    progress_ref = (t, pose_true.copy())
+                else:
+                    outcome, message = OUTCOME_SAFE_STOP, give_up
 
             self._log_step(log, t, pose_true, pose_est, command, vel_true, vel_meas, status,
                            goal_index, out.solve_ms if path is not None else np.nan, clearance, out,
@@ -559,9 +573,10 @@ class Navigator:
             goal_heading_error_rad=head_err,
             control_steps=int(step),
             solve_ms=solve_stats(record.solve_ms),
-            message=message,
+            message=message or (f"reached the final goal; skipped goals {skipped}" if skipped else ""),
             map=map_path,
-            goals_reached=int(goal_index),
+            goals_reached=int(goal_index - len(skipped)),
+            goals_skipped=[int(i) for i in skipped],
             goals_total=int(len(goals)),
             realtime_factor=float((t - dt) / steady) if step > 1 and steady > 0 else float("nan"),
             first_step_wall_s=float(first_step_wall),

@@ -135,6 +135,7 @@ class EpisodeSummary:
     message: str = ""
     map: str = ""
     goals_reached: int = 0
+    goals_skipped: list[int] = field(default_factory=list)  # given up (sim.skip_unreachable_goals)
     goals_total: int = 1
     # Simulated / wall-clock time after the first control step (which includes JIT compilation
     # on a fresh process: first_step_wall_s).

@@ -209,12 +209,14 @@ def corridor(length: float = 8.0, width: float = 1.5, bend_length: float = 0.0,
 
 def cluttered_office(seed: int, size: tuple[float, float] = (10.0, 7.0), n_desks: int = 10,
                      n_pillars: int = 6, keep_clear: tuple[tuple[float, float], ...] = (),
-                     clear_radius: float = 1.0) -> OccupancyGrid:
+                     clear_radius: float = 1.0, gap: float = 1.2) -> OccupancyGrid:
     """An open-plan office: a ``size`` room (x in [0, w], y in [0, h]) with random desks and pillars.
 
     Desks are 0.8-1.6 x 0.6-0.8 m boxes, pillars 0.15-0.25 m discs, all seeded by ``seed``; none is
     placed within ``clear_radius`` of a ``keep_clear`` point (start/goal candidates) nor within
-    0.9 m of another obstacle, so the room stays traversable (the suite generator still checks).
+    ``gap`` of another obstacle's bounding box; half the desks are pushed against a wall, the
+    rest keep ``gap`` from the walls, so every passage is at least ``gap`` wide (the suite
+    generator still checks feasibility).
     """
     rng = np.random.default_rng(seed)
     w, h = size
@@ -224,14 +226,15 @@ def cluttered_office(seed: int, size: tuple[float, float] = (10.0, 7.0), n_desks
 
     def ok(b: tuple[float, float, float, float]) -> bool:
         x0, x1, y0, y1 = b
-        if x0 < 0.0 or y0 < 0.0 or x1 > w or y1 > h:
-            return False
+        # Against a wall (a desk pushed to it) or at least ``gap`` from it.
+        for lo, hi, size in ((x0, x1, w), (y0, y1, h)):
+            if lo < -1e-9 or hi > size + 1e-9 or 1e-9 < lo < gap or 1e-9 < size - hi < gap:
+                return False
         for px, py in keep_clear:
             dx = max(x0 - px, 0.0, px - x1)
             dy = max(y0 - py, 0.0, py - y1)
             if np.hypot(dx, dy) < clear_radius:
                 return False
-        gap = 0.9  # passage kept between obstacles (> chair width 0.554 + margins)
         return all(
             not (x0 < q1 + gap and q0 - gap < x1 and y0 < r1 + gap and r0 - gap < y1)
             for q0, q1, r0, r1 in placed
@@ -243,6 +246,11 @@ def cluttered_office(seed: int, size: tuple[float, float] = (10.0, 7.0), n_desks
             if rng.random() < 0.5:
                 dw, dh = dh, dw
             x, y = rng.uniform(0.0, w), rng.uniform(0.0, h)
+            if rng.random() < 0.5:  # pushed against the nearest wall, as desks often are
+                dists = (x, w - x, y, h - y)
+                side = int(np.argmin(dists))
+                x = (dw / 2, w - dw / 2, x, x)[side]
+                y = (y, y, dh / 2, h - dh / 2)[side]
             b = (x - dw / 2, x + dw / 2, y - dh / 2, y + dh / 2)
             if ok(b):
                 placed.append(b)
@@ -476,8 +484,8 @@ def generated_worlds() -> dict[str, OccupancyGrid]:
 SUITE_POSES: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
     "corridor_straight": ((-1.0, 0.0, 0.0), (9.0, 0.0, 0.0)),
     "corridor_bend": ((-1.0, 0.0, 0.0), (8.0, 5.75, float(np.pi / 2))),
-    "doorway_085": ((-2.5, -0.8, 0.3), (2.5, 0.6, 0.0)),
-    "doorway_090": ((-2.5, 0.8, -0.3), (2.5, -0.6, 0.0)),
+    "doorway_085": ((-2.5, -0.3, 0.0), (2.5, 0.3, 0.0)),
+    "doorway_090": ((-2.5, 0.5, -0.2), (2.5, -0.4, 0.0)),
     "doorway_100": ((-2.5, 0.0, 0.0), (2.8, 1.0, float(np.pi / 2))),
     **{f"office_{s}": (OFFICE_START, OFFICE_GOAL) for s in OFFICE_SEEDS},
 }

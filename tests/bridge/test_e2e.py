@@ -26,6 +26,12 @@ def bridge_args(sim, artifact_dir, tmp_path, *extra):
             f"stats_path={tmp_path / 'stats.json'}", *extra]
 
 
+def drain(proc):
+    """Forget the events so far (organic stops on a loaded machine are not the injected ones)."""
+    while not proc.lines.empty():
+        proc.lines.get_nowait()
+
+
 def wait_event(proc, event, kind=None, timeout=30.0):
     deadline = time.monotonic() + timeout
     while True:
@@ -65,6 +71,7 @@ def test_drive_to_goal_through_faults(sim_with_link, start_proc, artifact_dir, t
     wait_sim(sim, lambda st: st["odometer"] > 0.2 and st["v"] > 0.05)
 
     # 1. Odometry frozen: the chair keeps running but sends no data set 1.
+    drain(bridge)
     sim.send("freeze 0.6")
     stop = wait_event(bridge, "stop", "odometry", timeout=5)
     assert sim.status()["target"] == [0.0, 0.0]  # zero velocity was commanded
@@ -77,12 +84,14 @@ def test_drive_to_goal_through_faults(sim_with_link, start_proc, artifact_dir, t
     sim.send("corrupt 0")
 
     # 3. Scans stopped.
+    drain(bridge)
     sim.send("scans off")
     wait_event(bridge, "stop", "scans", timeout=10)
     sim.send("scans on")
     wait_event(bridge, "resumed", timeout=10)
 
     # 4. The pty closes (cable pulled) and comes back 1.5 s later under the same link path.
+    drain(bridge)
     sim.send("disconnect 1.5")
     wait_event(bridge, "stop", "serial", timeout=10)
     wait_event(bridge, "resumed", timeout=20)
@@ -96,10 +105,9 @@ def test_drive_to_goal_through_faults(sim_with_link, start_proc, artifact_dir, t
     assert math.dist(truth["pose"][:2], GOAL[:2]) < 0.15
     assert math.dist(arrived["pose"][:2], truth["pose"][:2]) < 0.05  # odometry = truth
     assert {"odometry", "scans", "serial"} <= set(stats["stop_counts"])
-    odom_stop = next(s for s in stats["stops"] if s["kind"] == "odometry")
-    # Stale after 3 periods, seen at the next tick (one more period), plus scheduling slack.
-    assert odom_stop["odom_age_ms"] < 1e3 * (4 * PERIOD) + 50, odom_stop
-    assert stop["kind"] == "odometry"
+    # Stale after 3 periods, seen at the first tick after that: at most one more period, plus
+    # however late that tick itself started (measured), plus 10 ms for the reader thread.
+    assert stop["odom_age_ms"] - stop["tick_lateness_ms"] < 1e3 * 4 * PERIOD + 10, stop
     assert stats["frames"]["corrupt_frames"] > 0 and stats["serial_opens"] >= 2
     assert truth["host_control"] is False  # released on exit
     topics = bag_topics(bag)

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 import yaml
-from _sim_apps import REPO, load_app
+from _sim_apps import REPO, compose_app, load_app
 from scipy import stats
 
 aggregate = load_app("aggregate")
@@ -142,6 +142,9 @@ def test_barn_suite_gets_scores(tmp_path):
     m = result["groups"][0]["metrics"]["barn_score"]
     # t_opt = 5 s: 20 s -> 5/20, 30 s -> 5/30, 60 s clipped to 40 s -> 5/40, collision -> 0.
     assert m["mean"] == pytest.approx(np.mean([0.25, 5 / 30, 0.125, 0.0]))
+    barn_rows = [ln for ln in result["table"].splitlines() if ln.startswith("| controller=dwa | 4 |")]
+    assert barn_rows and "| 0.750 | 0.250 | 0.000 |" in barn_rows[0]
+    assert "published move_base DWA" in result["table"] and "kinematic" in result["table"]
 
 
 def test_no_runs_is_a_clear_error(tmp_path):
@@ -158,7 +161,14 @@ def test_cli_runs(sweep, tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "controller.weights.gamma=0.5" in proc.stdout
     assert (tmp_path / "cli" / "aggregate.md").is_file()
-    bad = subprocess.run(
-        [sys.executable, str(REPO / "experiments" / "aggregate.py"), f"dir={tmp_path / 'none'}",
-         f"hydra.run.dir={tmp_path / 'h2'}"], capture_output=True, text=True, timeout=120)
-    assert bad.returncode == 2 and bad.stderr.strip().startswith("error: dir:")
+
+
+def test_bad_dir_exits_with_one_line(capsys, tmp_path):
+    from jaxwheel.config import run_app
+
+    cfg = compose_app("aggregate", [f"dir={tmp_path / 'none'}"])
+    with pytest.raises(SystemExit) as exc:
+        run_app(aggregate.run)(cfg)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: dir:") and "none" in err[0]

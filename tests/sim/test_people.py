@@ -230,8 +230,8 @@ def test_crowd_tracks_from_occluded_scans_alone(room):
 
 
 def test_tracker_with_a_map_built_from_the_same_scans(room):
-    """As in the simulator: the chair's mapper inserts each scan (marking the person's cells
-    occupied at once) before the tracker sees it; only long-occupied cells are background."""
+    """As in the simulator: the chair's mapper inserts each scan (it may mark the person's cells
+    occupied) before the tracker sees it with the mapper's map as background."""
     from jaxwheel.maps.mapper import OccupancyMapper
 
     mapper = OccupancyMapper(room, angles=ANGLES)
@@ -250,3 +250,18 @@ def test_tracker_with_a_map_built_from_the_same_scans(room):
     np.testing.assert_allclose(moving[0].velocity, vel[0], atol=0.2)
     # Walls first seen in this run became background after static_age_s: no tracks on them.
     assert len(tracks) == 1
+
+
+def test_background_needs_cells_occupied_for_static_age():
+    tracker = people.PeopleTracker(people.TrackerConfig(static_age_s=1.0))
+    data = np.zeros((20, 20), np.int8)
+    data[0] = OCCUPIED  # occupied when the map is first seen: background at once
+    grid = OccupancyGrid(data.copy(), 0.05)
+    assert tracker.background(0.0, grid)[0].all()
+    data[10, 10] = OCCUPIED  # newly occupied at t = 0.5
+    for t, expect in ((0.5, False), (1.2, False), (1.6, True)):
+        assert tracker.background(t, OccupancyGrid(data.copy(), 0.05))[10, 10] == expect
+    data[10, 10] = 0  # freed, then occupied again: the age restarts
+    tracker.background(1.7, OccupancyGrid(data.copy(), 0.05))
+    data[10, 10] = OCCUPIED
+    assert not tracker.background(2.0, OccupancyGrid(data.copy(), 0.05))[10, 10]

@@ -1,0 +1,159 @@
+"""Mapping + A* replanning in a child process, so its Python and C work never holds the control
+process's GIL (a planner thread preempted while holding it would stall the control loop).
+
+The bridge sends ``PlanRequest`` objects over a pipe and receives ``PlanReply`` objects; the
+child owns the occupancy mapper. Plain numpy arrays cross the pipe (pickled, ~0.2 MB per reply
+for a 240 x 240 map at 2 Hz).
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import time
+import traceback
+from typing import NamedTuple
+
+import numpy as np
+
+
+class PlanRequest(NamedTuple):
+    seq: int  # goal sequence number (echoed)
+    goal: np.ndarray | None  # (3,) or None: map only
+    pose: np.ndarray  # (3,) current odometry pose
+    scans: list  # [(ranges (B,), angles (B,), range_min, range_max, sensor_pose (3,))]
+    plan_first: bool  # a new goal: plan on the current map before inserting the scans
+
+
+class PlanReply(NamedTuple):
+    seq: int
+    path: np.ndarray | None  # (M, 3) or None
+    sdf_values: np.ndarray  # (H, W) float32 metres
+    error: str  # "" or why there is no path
+    plan_ms: float
+
+
+def _worker(conn, geometry, prior_yaml, planner_node, xla_threads: int) -> None:
+    from jaxwheel.config import set_thread_env
+
+    set_thread_env(xla_threads)
+    from jaxwheel.config import to_object
+    from jaxwheel.maps.config import MapperConfig
+    from jaxwheel.maps.costmap import inflate_costmap
+    from jaxwheel.maps.grid import OccupancyGrid
+    from jaxwheel.maps.mapper import OccupancyMapper
+    from jaxwheel.maps.sdf import signed_distance_field
+    from jaxwheel.planning import NoPathError, plan
+    from jaxwheel.planning.config import PlannerConfig
+    from jaxwheel.robot import WheelchairParams
+
+    robot_node, planner_cfg_node = planner_node
+    robot = to_object(robot_node, "robot") if robot_node else WheelchairParams()
+    planner_cfg = to_object(planner_cfg_node, "planner") if planner_cfg_node else PlannerConfig()
+    mapper = OccupancyMapper(geometry, MapperConfig())
+    prior_data = None
+    if prior_yaml:
+        from jaxwheel.maps.io import load_map
+
+        try:
+            prior = load_map(prior_yaml)
+        except Exception as exc:  # noqa: BLE001 - MapError and friends: tell the parent
+            conn.send(f"error: {exc}")
+            return
+        if prior.shape != tuple(geometry.shape):
+            conn.send(f"error: map.prior_map_yaml {prior_yaml}: {prior.shape} cells, the bridge "
+                      f"map is {tuple(geometry.shape)} (map.width_m / height_m / resolution)")
+            return
+        prior_data = prior.data
+
+    def current_grid():
+        grid = mapper.grid()
+        if prior_data is not None:
+            data = np.where(grid.data < 0, prior_data, np.maximum(grid.data, prior_data))
+            grid = OccupancyGrid(data, grid.resolution, grid.origin)
+        return grid
+
+    def insert(scans):
+        for ranges, angles, rmin, rmax, sensor in scans:
+            mapper.range_min, mapper.range_max = float(rmin), float(rmax)
+            mapper.update(ranges, sensor, angles)
+
+    conn.send("ready")
+    while True:
+        try:
+            req = conn.recv()
+        except EOFError:
+            return
+        if req is None:
+            return
+        start = time.perf_counter()
+        try:
+            if not req.plan_first:
+                insert(req.scans)
+            grid = current_grid()
+            path, error = None, ""
+            if req.goal is not None:
+                try:
+                    costmap = inflate_costmap(grid, robot, planner_cfg.costmap)
+                    path = plan(costmap, req.pose, req.goal, planner_cfg).poses
+                except NoPathError as exc:
+                    error = str(exc)
+            sdf = signed_distance_field(grid)
+            if req.plan_first:
+                insert(req.scans)
+            conn.send(PlanReply(req.seq, path, np.asarray(sdf.values, np.float32), error,
+                                1e3 * (time.perf_counter() - start)))
+        except Exception:  # noqa: BLE001 - report, keep serving
+            conn.send(PlanReply(req.seq, None, np.zeros(geometry.shape, np.float32),
+                                "planner crashed: " + traceback.format_exc(limit=3), math.nan))
+
+
+class PlannerProcess:
+    """The child process and its pipe; :meth:`request` sends one request and waits for the reply."""
+
+    def __init__(self, geometry, prior_yaml, robot_node, planner_node, xla_threads: int) -> None:
+        ctx = mp.get_context("spawn")  # no fork of a process with threads and JAX
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_worker, name="jaxwheel-planner", daemon=True,
+                                args=(child, geometry, prior_yaml, (robot_node, planner_node),
+                                      xla_threads))
+        self.proc.start()
+        child.close()
+        self.ready = False
+
+        self.pending = False
+
+    def wait_ready(self, timeout: float) -> str:
+        """"" when ready, else the reason (an error from the child, or "starting")."""
+        if not self.ready:
+            try:
+                if not self.conn.poll(timeout):
+                    return "starting"
+                msg = self.conn.recv()
+            except (EOFError, OSError):
+                return "planner process died"
+            if msg != "ready":
+                return str(msg)
+            self.ready = True
+        return ""
+
+    def send(self, req: PlanRequest) -> None:
+        self.conn.send(req)
+        self.pending = True
+
+    def poll_reply(self, timeout: float) -> PlanReply | None:
+        """The reply to the last request, or None if not there yet; raises EOFError if dead."""
+        if not self.conn.poll(timeout):
+            return None
+        self.pending = False
+        return self.conn.recv()
+
+    def close(self) -> None:
+        try:
+            self.conn.send(None)
+        except (BrokenPipeError, OSError):
+            pass
+        self.proc.join(timeout=3)
+        if self.proc.is_alive():
+            self.proc.kill()
+            self.proc.join(timeout=3)
