@@ -8,7 +8,7 @@ its ``.hydra/overrides.yaml`` (written by Hydra) says which configuration it ran
 overrides differ only in ignored keys (``seed`` ...) are pooled into one configuration. Episodes
 are grouped by their ``seed``; a metric is first averaged over a seed's episodes (the suite),
 then its mean and Student-t confidence interval are taken across seeds (n seeds -> n - 1 degrees
-of freedom; one seed gives no interval). Metrics, per episode:
+of freedom; one seed gives no interval; bounds clipped to the metric's range, rates to [0, 1]). Metrics, per episode:
 
 - ``success``: outcome ``reached`` (1/0); ``collision``: outcome ``collision`` (1/0);
 - ``time_to_goal_s``, ``path_length_m``, ``goal_heading_error_rad``: over reached episodes only
@@ -49,6 +49,11 @@ METRICS: dict[str, tuple[str, str]] = {
     "solve_ms": ("solve time [ms]", "{:.1f}"),
     "barn_score": ("BARN score", "{:.3f}"),
 }
+# The range of each metric: interval bounds are clipped to it (a t interval of a rate over few
+# seeds can reach past 0 or 1).
+BOUNDS: dict[str, tuple[float, float]] = {
+    "success": (0.0, 1.0), "collision": (0.0, 1.0), "barn_score": (0.0, 0.5),
+}
 OUTCOME_KEYS = ("reached", "collision", "safe_stop", "timeout", "error")
 
 
@@ -79,7 +84,8 @@ class GroupStats:
 
     def label(self, varying: list[str]) -> str:
         items = dict(self.key)
-        shown = [f"{k}={items[k]}" for k in varying if k in items]
+        keys = varying or list(items)  # one configuration: name it by all its overrides
+        shown = [f"{k}={items[k]}" for k in keys if k in items]
         return ", ".join(shown) if shown else "(all)"
 
 
@@ -221,7 +227,11 @@ def group_runs(
             for rows in by_seed.values():
                 vals = [r[name] for r in rows if math.isfinite(r[name])]
                 per_seed.append(float(np.mean(vals)) if vals else float("nan"))
-            metrics[name] = mean_ci(per_seed, confidence)
+            mean, lo, hi, n = mean_ci(per_seed, confidence)
+            low, high = BOUNDS.get(name, (0.0, math.inf))
+            if n >= 2:
+                lo, hi = max(lo, low), min(hi, high)
+            metrics[name] = (mean, lo, hi, n)
         out.append(GroupStats(key, len(members), n_episodes, sorted(by_seed), outcomes, metrics))
     return out
 
@@ -307,7 +317,9 @@ def _cell(stats: tuple[float, float, float, int], fmt: str) -> str:
         return "-"
     if not math.isfinite(lo):
         return fmt.format(mean)
-    return f"{fmt.format(mean)} ± {fmt.format((hi - lo) / 2)}"
+    if math.isclose(hi - mean, mean - lo, rel_tol=1e-6, abs_tol=1e-12):
+        return f"{fmt.format(mean)} ± {fmt.format(hi - mean)}"
+    return f"{fmt.format(mean)} [{fmt.format(lo)}, {fmt.format(hi)}]"  # clipped to the range
 
 
 def format_markdown(
@@ -324,8 +336,9 @@ def format_markdown(
     pct = f"{100 * confidence:g}%"
     lines.append("")
     lines.append(f"Mean ± half-width of the {pct} Student-t confidence interval across seeds (each "
-                 "seed's value averaged over the suite); time, path and heading over reached "
-                 "episodes only.")
+                 "seed's value averaged over the suite); [low, high] where the interval was "
+                 "clipped to the metric's range (rates in [0, 1], all metrics >= 0); time, path "
+                 "and heading over reached episodes only.")
     return "\n".join(lines)
 
 

@@ -38,7 +38,8 @@ SHARED = {
     # Too narrow to turn around: start and goal face roughly along the way (+-30 deg); its open
     # bands are ~0.9 m wide, so aligned poses have at most ~0.17 m clearance.
     "turtlebot3_world": {"dist": (1.5, 2.5), "headings": 72, "detour": 1.2,
-                         "align": math.radians(30.0), "min_clearance": 0.1},
+                         "align": math.radians(30.0), "min_clearance": 0.1,
+                         "start_clearance": 0.15},
 }
 
 
@@ -65,7 +66,8 @@ def geodesic_from(cs: ConfigSpace, component: int, start_rc: tuple[int, int]) ->
 
 def sample_pairs(grid, n: int, rng: np.random.Generator, dist: tuple[float, float],
                  n_headings: int, min_clearance: float, max_detour: float,
-                 align: float = math.pi, attempts: int = 4000) -> list[dict]:
+                 align: float = math.pi, start_clearance: float | None = None,
+                 attempts: int = 4000) -> list[dict]:
     """``n`` feasible pairs; ``align`` bounds both headings' deviation from the start->goal
     bearing."""
     cs = config_space_components(grid, n_headings=n_headings)
@@ -84,7 +86,7 @@ def sample_pairs(grid, n: int, rng: np.random.Generator, dist: tuple[float, floa
         if len(pairs) == n:
             break
         start = pose_of(voxels[rng.integers(len(voxels))])
-        if footprint_clearance(grid, start) < min_clearance:
+        if footprint_clearance(grid, start) < max(min_clearance, start_clearance or 0.0):
             continue
         geo = None
         for _ in range(60):
@@ -141,7 +143,7 @@ def main(argv: list[str] | None = None) -> None:
         pairs = sample_pairs(grid, args.per_map, rng, opts["dist"], opts["headings"],
                              min(opts.get("min_clearance", 1.0), args.min_clearance),
                              min(opts["detour"], args.max_detour),
-                             opts["align"])
+                             opts["align"], opts.get("start_clearance"))
         for i, p in enumerate(pairs):
             episodes.append({"name": f"{name}_{i}", "map": os.path.relpath(yaml_path, suite_dir),
                              "start": p["start"], "goal": p["goal"],

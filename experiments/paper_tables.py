@@ -216,10 +216,6 @@ def write_figures(out: Path, records: dict[str, list], grid, spec, cfg: DictConf
 
     written = []
     case1, case2 = int(cfg.figures.case1_test), int(cfg.figures.case2_test)
-    n = min(len(r) for r in records.values())
-    for case in (case1, case2):
-        if not 1 <= case <= n:
-            raise ConfigError(f"figures: test {case} does not exist (trials = {n})")
 
     def runs(test):
         return [run_from_record(recs[test - 1], label=f"{name} (test {test})")
@@ -279,6 +275,13 @@ def run(cfg: DictConfig, out_dir: str | None = None) -> dict[str, Any]:
         raise ConfigError("controllers: give at least one, e.g. controllers=[slerp_mpc,teb]")
     if int(cfg.trials) < 1:
         raise ConfigError(f"trials: must be >= 1, got {cfg.trials}")
+    if len(set(controllers)) != len(controllers):
+        raise ConfigError(f"controllers: each at most once, got {controllers}")
+    if cfg.figures.enabled:
+        for key in ("case1_test", "case2_test"):
+            if not 1 <= int(cfg.figures[key]) <= int(cfg.trials):
+                raise ConfigError(f"figures.{key}: test {cfg.figures[key]} does not exist "
+                                  f"(trials = {cfg.trials})")
     extra = OmegaConf.to_container(cfg.controller_overrides, resolve=True) or {}
     unknown = sorted(set(extra) - set(controllers))
     if unknown:
@@ -298,12 +301,10 @@ def run(cfg: DictConfig, out_dir: str | None = None) -> dict[str, Any]:
     for name in controllers:
         print(f"{name}: {cfg.trials} trials on {spec.name}", flush=True)
         controller_cfg = controller_config(name, extra.get(name))
-        label, trials, recs = run_trials(cfg, controller_cfg, grid, spec, starts, planned)
-        if label in results:
-            label = name
-        results[label] = trials
-        records[label] = recs
-        write_results(out, label, trials)
+        _, trials, recs = run_trials(cfg, controller_cfg, grid, spec, starts, planned)
+        results[name] = trials  # named as listed (mpc_no_via runs the slerp_mpc controller)
+        records[name] = recs
+        write_results(out, name, trials)
     threshold = float(cfg.significant_rotation_rad)
     shown = OmegaConf.to_yaml(OmegaConf.masked_copy(
         cfg, ["controllers", "trials", "base_seed", "initial_pose_noise", "controller_overrides"]))

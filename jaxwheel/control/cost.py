@@ -140,14 +140,19 @@ def pack_sdf(sdf: SignedDistanceField, dtype=jnp.float32) -> ObstacleField:
 
 
 def field_distance(field: ObstacleField, points: jax.Array) -> jax.Array:
-    """Signed distance (m) at world points (..., 2): bilinear, same values as ``sdf_query``.
+    """Signed distance (m) at world points (..., 2): bilinear, same values as ``sdf_query``."""
+    return field_distance_xy(field, points[..., 0], points[..., 1])
+
+
+def field_distance_xy(field: ObstacleField, px: jax.Array, py: jax.Array) -> jax.Array:
+    """:func:`field_distance` at points given as separate x and y arrays.
 
     Four scalar gathers from the flattened grid (on XLA:CPU several times faster than one
     4-wide gather from a packed corner array).
     """
     dtype = field.values.dtype
     ox, oy, yaw = field.origin[0], field.origin[1], field.origin[2]
-    dx, dy = points[..., 0] - ox, points[..., 1] - oy
+    dx, dy = px - ox, py - oy
     c, s = jnp.cos(yaw), jnp.sin(yaw)
     gx, gy = c * dx + s * dy, -s * dx + c * dy
     h, w = field.values.shape
@@ -251,7 +256,11 @@ def predict_states(x0: jax.Array, controls: jax.Array, dt: float) -> jax.Array:
 
 
 def _circle_xy(x, y, c, s, settings: CostSettings):
-    """World (x, y) of each footprint circle: lists of K arrays shaped like x."""
+    """World (x, y) of each footprint circle: a list of K pairs of arrays shaped like x.
+
+    A Python loop over the few circles: measured ~3x faster on XLA:CPU than one array with the
+    circles on a leading axis.
+    """
     return [
         (x + c * ox - s * oy, y + s * ox + c * oy) for ox, oy in settings.circle_offsets
     ]
@@ -282,10 +291,6 @@ def _hinge2(x):
     return jnp.square(jnp.maximum(x, 0.0))
 
 
-def _point_distance(field: ObstacleField, x: jax.Array, y: jax.Array) -> jax.Array:
-    return field_distance(field, jnp.stack([x, y], axis=-1))
-
-
 def cost_terms(
     controls: jax.Array, problem: MPCProblem, weights: CostWeights, settings: CostSettings
 ) -> dict[str, jax.Array]:
@@ -306,9 +311,10 @@ def cost_terms(
     via_pos = jnp.square(r.x[..., idx] - vp[:, 0]) + jnp.square(r.y[..., idx] - vp[:, 1])
     via_head = 2.0 * (1.0 - (r.cos[..., idx] * jnp.cos(vp[:, 2]) + r.sin[..., idx] * jnp.sin(vp[:, 2])))
 
+    circles = _circle_xy(r.x, r.y, r.cos, r.sin, settings)
     obstacle = 0.0
-    for cx, cy in _circle_xy(r.x, r.y, r.cos, r.sin, settings):
-        clearance = _point_distance(problem.field, cx, cy) - settings.circle_radius
+    for cx, cy in circles:
+        clearance = field_distance_xy(problem.field, cx, cy) - settings.circle_radius
         obstacle = obstacle + _hinge2(settings.obstacle_margin - clearance)
     lo = problem.state_lo + settings.bounds_margin
     hi = problem.state_hi - settings.bounds_margin
@@ -318,7 +324,7 @@ def cost_terms(
     def moving_cost(r):
         centres = problem.moving.centres[:, 1:]  # (Km, N, 2)
         total = 0.0
-        for cx, cy in _circle_xy(r.x, r.y, r.cos, r.sin, settings):
+        for cx, cy in circles:
             dx = cx[..., None, :] - centres[:, :, 0]  # (..., Km, N)
             dy = cy[..., None, :] - centres[:, :, 1]
             clear = jnp.sqrt(dx * dx + dy * dy + 1e-12) - settings.circle_radius

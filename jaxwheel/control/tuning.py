@@ -310,17 +310,17 @@ _EPS_ROOT = 1e-12  # Adam's sqrt(nu + eps_root): differentiable at nu = 0 (as in
 def refine_solve(problem: MPCProblem, state: MPCState, settings: MPCSettings):
     """The cheap-to-differentiate solver of ``solver="refine"``: (command (2,), MPCState, cost).
 
-    The cheaper of the warm start (the previous solution shifted one step) and the reference
-    follower, then ``settings.n_iters`` unrolled Adam iterations in :func:`mpc.decode`'s bounded
-    parametrisation; the last iterate is the solution (no sampling, no best-iterate switch).
+    From the warm start (the previous solution shifted one step; the reference follower on the
+    first period), ``settings.n_iters`` unrolled Adam iterations in :func:`mpc.decode`'s bounded
+    parametrisation; the last iterate is the solution. No sampling and no discrete choice among
+    candidates: a switch between candidates makes the closed loop jump under tiny weight changes
+    (measured: a ~1e-7 relative change of the weights moved the jerk metric by up to 40 %).
     """
     dtype = problem.x0.dtype
     follow = reference_controls(problem.reference, settings.cost.dt).astype(dtype)
     shifted = jnp.concatenate([state.controls[1:], state.controls[-1:]], axis=0)
-    starts = project(jnp.stack([jnp.where(state.valid, shifted, follow), follow]),
-                     problem.u_prev, settings)
-    costs = total_cost(starts, problem, problem.weights, settings.cost)
-    z = encode(starts[jnp.argmin(costs)], problem.u_prev, settings)
+    start = project(jnp.where(state.valid, shifted, follow), problem.u_prev, settings)
+    z = encode(start, problem.u_prev, settings)
     optimizer = optax.adam(settings.learning_rate, eps_root=_EPS_ROOT)
 
     def cost(z):

@@ -114,6 +114,11 @@ def pad_grid(grid: OccupancyGrid, bucket: int) -> OccupancyGrid:
     return OccupancyGrid(data, grid.resolution, grid.origin)
 
 
+# Compiled functions shared by every Navigator in the process (keyed by their static numbers).
+_SCAN_FNS: dict[tuple, Any] = {}
+_PHYSICS_FNS: dict[tuple, Any] = {}
+
+
 class _Scanner:
     """Simulated LiDAR on the true map: ray casting + range noise in one jitted call."""
 
@@ -126,7 +131,6 @@ class _Scanner:
         # mount_* fields describe the same WHILL mount for the maps layer's own use.
         self.mount = (float(robot.lidar_x), float(robot.lidar_y), float(robot.lidar_yaw))
         self.angles = np.asarray(lidar.beam_angles(self.cfg))
-        self._fns: dict[float, Any] = {}
 
     def bind(self, grid: OccupancyGrid) -> None:
         import jax.numpy as jnp
@@ -134,8 +138,11 @@ class _Scanner:
         self.occ = jnp.asarray(grid.occupied_mask())
         self.origin = jnp.asarray(grid.origin, jnp.float32)
         res = float(grid.resolution)
-        if res not in self._fns:
-            lidar, cfg = self._lidar, self.cfg
+        cfg = self.cfg
+        key = (res, cfg.n_beams, cfg.fov_deg, cfg.angle_min_deg, cfg.range_min, cfg.range_max,
+               cfg.noise_std)
+        if key not in _SCAN_FNS:
+            lidar = self._lidar
             angles = jnp.asarray(self.angles)
 
             def scan(base_key, step, occ, origin, sensor_pose):
@@ -145,8 +152,8 @@ class _Scanner:
                     r = lidar.add_range_noise(key, r, cfg.noise_std, cfg.range_min, cfg.range_max)
                 return r
 
-            self._fns[res] = jax.jit(scan)
-        self._scan = self._fns[res]
+            _SCAN_FNS[key] = jax.jit(scan)
+        self._scan = _SCAN_FNS[key]
 
     def sensor_pose(self, pose) -> np.ndarray:
         """World pose of the sensor (numpy; same composition as jaxwheel.maps.lidar.lidar_pose)."""
@@ -248,7 +255,6 @@ class Navigator:
             controller = make_controller(controller_cfg, robot, dt=sim.dt)
         self.controller = controller
         self.controller_name = str(getattr(controller, "name", getattr(controller_cfg, "name", "?")))
-        self._physics_fns: dict[tuple, Any] = {}
         self.scanner = _Scanner(sim, robot)
         self.known = _KnownMap(sim)
         self.rect = chassis_rectangle(robot)
@@ -257,10 +263,10 @@ class Navigator:
     def _physics(self, checker: CollisionChecker):
         """One jitted call per control step: chair dynamics, then collision of the new pose."""
         sim = self.sim
-        key = (checker.half, checker.window_m, tuple(checker.rect))
-        if key not in self._physics_fns:
-            rect, half, window = checker.rect, checker.half, checker.window_m
-            dt, sub, loc = sim.dt, sim.chair.substeps, sim.chair.localization
+        rect, half, window = checker.rect, checker.half, checker.window_m
+        dt, sub, loc = sim.dt, sim.chair.substeps, sim.chair.localization
+        key = (half, window, tuple(rect), dt, sub, loc)
+        if key not in _PHYSICS_FNS:
 
             def physics(params, state, command, base_key, step, cgrid):
                 k = jax.random.fold_in(base_key, step)
@@ -268,8 +274,8 @@ class Navigator:
                 collides, clearance = footprint_clearance(cgrid, state.pose, rect, half, window)
                 return state, info, collides, clearance
 
-            self._physics_fns[key] = jax.jit(physics)
-        return self._physics_fns[key]
+            _PHYSICS_FNS[key] = jax.jit(physics)
+        return _PHYSICS_FNS[key]
 
     # ------------------------------------------------------------------ planning
     def _plan(self, grid: OccupancyGrid, pose: np.ndarray, goal: np.ndarray):
@@ -299,6 +305,7 @@ class Navigator:
         keep_scans: bool = True,
     ) -> EpisodeRecord:
         wall0 = time.perf_counter()
+        cpu0 = time.process_time()
         sim = self.sim
         robot = self.robot
         tol = goal_tolerance or sim.goal_tolerance
@@ -366,7 +373,7 @@ class Navigator:
         command = np.zeros(2)
         status = "ok"
         out = None
-        first_step_wall = 0.0
+        first_step_wall = first_step_cpu = 0.0
 
         while True:
             t = step * dt
@@ -551,10 +558,12 @@ class Navigator:
             pose_est = np.asarray(info.pose_estimate, dtype=float)
             if step == 0:
                 first_step_wall = time.perf_counter() - wall0
+                first_step_cpu = time.process_time() - cpu0
             step += 1
 
         wall = time.perf_counter() - wall0
         steady = wall - first_step_wall
+        steady_cpu = time.process_time() - cpu0 - first_step_cpu
         record = self._make_record(
             name, seed, start, goals, log, scans_t, scans_r, scans_p, plans, events, grid,
             crowd)
@@ -580,6 +589,7 @@ class Navigator:
             goals_total=int(len(goals)),
             realtime_factor=float((t - dt) / steady) if step > 1 and steady > 0 else float("nan"),
             first_step_wall_s=float(first_step_wall),
+            realtime_factor_cpu=float((t - dt) / steady_cpu) if step > 1 and steady_cpu > 0 else float("nan"),
             replans=int(replans),
             rms_jerk=rms_jerk(record.velocity_true[:, 0], dt),
         )

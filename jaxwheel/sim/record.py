@@ -141,6 +141,9 @@ class EpisodeSummary:
     # on a fresh process: first_step_wall_s).
     realtime_factor: float = float("nan")
     first_step_wall_s: float = 0.0
+    # The same ratio with this process's CPU time (all threads) instead of wall time: on a shared
+    # machine it says what the loop would do with the CPU to itself.
+    realtime_factor_cpu: float = float("nan")
     replans: int = 0
     rms_jerk: float = float("nan")  # comfort: RMS of d(accel)/dt of the true forward velocity
 

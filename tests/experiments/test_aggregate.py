@@ -83,7 +83,8 @@ def test_confidence_interval_matches_scipy(sweep, tmp_path):
         if np.std(per_seed) > 0:
             lo, hi = stats.t.interval(0.95, len(per_seed) - 1, loc=np.mean(per_seed),
                                       scale=stats.sem(per_seed))
-            assert (m["ci_low"], m["ci_high"]) == pytest.approx((lo, hi))
+            # Rates: the interval is clipped to [0, 1].
+            assert (m["ci_low"], m["ci_high"]) == pytest.approx((max(lo, 0.0), min(hi, 1.0)))
         # Time to goal averages reached episodes only.
         per_seed_t = [np.mean([e["sim_time_s"] for e in truth[(gamma, s)]
                                if e["outcome"] == "reached"] or [np.nan]) for s in SEEDS]
@@ -98,6 +99,17 @@ def test_mean_ci_edge_cases():
     assert aggregate.mean_ci([float("nan")])[3] == 0
     mean, lo, hi, n = aggregate.mean_ci([1.0, 1.0, 1.0])
     assert (mean, lo, hi, n) == (1.0, 1.0, 1.0, 3)
+
+
+def test_rate_interval_is_clipped_to_0_1(tmp_path):
+    # Two seeds, success 1/2 and 2/2: the t interval (1 dof: quantile 12.7) spans far past 1.
+    eps = [{"name": n, "seed": 0, "outcome": o} for n, o in (("a", "reached"), ("b", "timeout"))]
+    eps += [{"name": n, "seed": 1, "outcome": "reached"} for n in ("a", "b")]
+    _write_run(tmp_path / "s" / "0", ["controller=x"], eps)
+    result = aggregate.aggregate_dir(tmp_path / "s", plots=False)
+    m = result["groups"][0]["metrics"]["success"]
+    assert m["mean"] == 0.75 and m["ci_low"] == 0.0 and m["ci_high"] == 1.0
+    assert "0.75 [0.00, 1.00]" in result["table"]
 
 
 def test_seeds_inside_one_job_are_samples_too(tmp_path):
@@ -143,7 +155,7 @@ def test_barn_suite_gets_scores(tmp_path):
     # t_opt = 5 s: 20 s -> 5/20, 30 s -> 5/30, 60 s clipped to 40 s -> 5/40, collision -> 0.
     assert m["mean"] == pytest.approx(np.mean([0.25, 5 / 30, 0.125, 0.0]))
     barn_rows = [ln for ln in result["table"].splitlines() if ln.startswith("| controller=dwa | 4 |")]
-    assert barn_rows and "| 0.750 | 0.250 | 0.000 |" in barn_rows[0]
+    assert barn_rows and "| 0.750 | 0.250 | 0.000 |" in barn_rows[-1]
     assert "published move_base DWA" in result["table"] and "kinematic" in result["table"]
 
 

@@ -136,3 +136,20 @@ def test_results_feed_aggregate(tiny_run, tmp_path):
         g = labels[f"controller={name}"]
         assert g["metrics"]["success"]["mean"] == pytest.approx(
             r["outcomes"].count("reached") / 2)
+
+
+@pytest.mark.parametrize("overrides, needle", [
+    (["trials=2"], "figures.case2_test"),  # the default Fig. 11 test 4 does not exist
+    (["controllers=[]"], "controllers"),
+    (["controllers=[teb,teb]"], "controllers"),
+    (["+controller_overrides.dwa.max_vel_x=1.0"], "controller_overrides"),
+])
+def test_bad_settings_fail_before_running(capsys, tmp_path, overrides, needle):
+    from jaxwheel.config import run_app
+
+    cfg = compose_app("paper_tables", overrides)
+    with pytest.raises(SystemExit) as exc:
+        run_app(lambda c: paper_tables.run(c, str(tmp_path)))(cfg)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err

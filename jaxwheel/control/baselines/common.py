@@ -284,7 +284,8 @@ class BaselineController:
         heading_err = abs(float(wrap(goal[2] - pose[2])))
         # Enter "in position" a margin inside the tolerance (stopping distance and pose estimate
         # errors would otherwise leave the chair on the tolerance's edge); leave it beyond it.
-        if dist_goal <= max(cfg.goal_position_tol - cfg.goal_entry_margin, 0.5 * cfg.goal_position_tol):
+        entry = max(cfg.goal_position_tol - cfg.goal_entry_margin, 0.5 * cfg.goal_position_tol)
+        if dist_goal <= entry:
             self.in_position = True
         elif dist_goal > cfg.goal_position_tol:
             self.in_position = False

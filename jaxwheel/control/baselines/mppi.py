@@ -3,22 +3,23 @@
 One cycle (:func:`mppi_step`, one jit call), repeated ``iteration_count`` times inside:
 
 1. ``batch_size`` noised copies of the warm-start control sequence U (``time_steps`` x 2):
-   V = U + eps, eps ~ N(0, diag(vx_std^2, wz_std^2)); clipped to the speed limits and, step by
-   step from the measured velocity, to the acceleration limits (Nav2's motion model);
-2. every sequence rolled out at once (exact unicycle arcs, cumulative sums, no scan);
+   V = U + eps, eps ~ N(0, diag(vx_std^2, wz_std^2)), clipped to the speed limits;
+2. every sequence rolled out at once (exact unicycle arcs, cumulative sums) with the velocities
+   that follow V under the acceleration limits from the measured velocity (Nav2's motion model);
 3. critics (see :class:`~jaxwheel.control.baselines.config.MppiConfig`) plus the control cost
    gamma * sum(U * eps / std^2) give each rollout a cost S;
 4. U <- sum_b softmax(-(S - min S) / temperature)_b V_b.
 
-The command is U[0]; the warm start for the next cycle is U shifted by one control period. A
-cycle in which every rollout collides is a failed cycle (Nav2: "optimizer failed"); the warm
-start is then reset to zero.
+The command is the first velocity of U's rollout; the warm start for the next cycle is U shifted
+by one control period. A cycle in which every rollout collides is a failed cycle (Nav2:
+"optimizer failed"); the warm start is then reset to zero.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from functools import partial
+from types import SimpleNamespace
 
 import jax
 import jax.numpy as jnp
@@ -37,6 +38,9 @@ from jaxwheel.control.controller import register_controller
 from jaxwheel.control.cost import predict_states
 from jaxwheel.robot import WheelchairParams
 
+# Config fields read by the critics (static: part of the compiled function's key).
+_CRITIC_PREFIXES = ("obstacles_", "goal_", "path_", "prefer_forward_", "twirling_",
+                    "collision_clearance")
 CRITICS = ("obstacles", "goal", "goal_angle", "path_align", "path_follow", "path_angle",
            "prefer_forward", "twirling", "control")
 
@@ -49,7 +53,6 @@ class MppiSettings:
     dt: float
     iterations: int
     shift: int
-    temperature: float
     gamma: float
     vx_std: float
     wz_std: float
@@ -59,31 +62,35 @@ class MppiSettings:
     w_hi: float
     a_max: float
     alpha_max: float
-    cfg: MppiConfig  # critic weights and thresholds (hashable: compared by value)
+    critics: tuple[tuple[str, float | int], ...]  # (field, value): critic weights, thresholds
 
     @classmethod
     def make(cls, cfg: MppiConfig, robot: WheelchairParams, period: float) -> MppiSettings:
         return cls(
             fp=Footprint.of(robot), batch=int(cfg.batch_size), steps=int(cfg.time_steps),
             dt=float(cfg.model_dt), iterations=int(cfg.iteration_count),
-            shift=max(1, int(round(period / cfg.model_dt))), temperature=cfg.temperature,
+            shift=max(1, int(round(period / cfg.model_dt))),
             gamma=cfg.gamma, vx_std=cfg.vx_std, wz_std=cfg.wz_std,
             v_lo=max(cfg.vx_min, robot.v_min), v_hi=min(cfg.vx_max, robot.v_max),
             w_lo=max(-cfg.wz_max, robot.w_min), w_hi=min(cfg.wz_max, robot.w_max),
-            a_max=float(robot.a_max), alpha_max=float(robot.alpha_max), cfg=cfg,
+            a_max=float(robot.a_max), alpha_max=float(robot.alpha_max),
+            critics=tuple((f.name, getattr(cfg, f.name)) for f in fields(cfg)
+                          if f.name.startswith(_CRITIC_PREFIXES)),
         )
 
-    def __hash__(self) -> int:
-        return hash((self.fp, self.batch, self.steps, self.dt, self.iterations, self.shift,
-                     repr(self.cfg)))
+
+def _bounds(controls, s: MppiSettings):
+    lo = jnp.asarray([s.v_lo, s.w_lo], controls.dtype)
+    hi = jnp.asarray([s.v_hi, s.w_hi], controls.dtype)
+    return jnp.clip(controls, lo, hi)
 
 
 def _motion_model(v0, controls, s: MppiSettings):
-    """Speed limits, then acceleration limits step by step from the measured velocity v0 (2,)."""
+    """Velocities under controls (..., T, 2): acceleration limits step by step from the measured
+    velocity v0 (2,) (Nav2's MotionModel::predict)."""
     lo = jnp.asarray([s.v_lo, s.w_lo], controls.dtype)
     hi = jnp.asarray([s.v_hi, s.w_hi], controls.dtype)
     step = jnp.asarray([s.a_max * s.dt, s.alpha_max * s.dt], controls.dtype)
-    controls = jnp.clip(controls, lo, hi)
 
     def body(prev, u):
         nxt = jnp.clip(u, prev - step, prev + step)
@@ -96,7 +103,7 @@ def _motion_model(v0, controls, s: MppiSettings):
 
 def critic_costs(traj, controls, eps, u, path, valid, goal, dist_goal, field, s: MppiSettings):
     """Costs (B,) of each critic for rollouts traj (B, T+1, 3) under controls (B, T, 2)."""
-    c = s.cfg
+    c = SimpleNamespace(**dict(s.critics))
     pts = traj[:, 1:]  # (B, T, 3)
     idx = jnp.arange(path.shape[0])
     mask = idx < valid
@@ -163,7 +170,8 @@ def critic_costs(traj, controls, eps, u, path, valid, goal, dist_goal, field, s:
 
 
 @partial(jax.jit, static_argnames=("s",))
-def mppi_step(pose, velocity, u, path, valid, goal, field, key, cycle, *, s: MppiSettings):
+def mppi_step(pose, velocity, u, path, valid, goal, field, key, cycle, temperature, *,
+              s: MppiSettings):
     """-> (command, ok, optimal rollout (T+1, 3), next warm start (T, 2), softmax-weighted critic
     costs (len(CRITICS),), effective sample size 1 / sum(weights^2) of the last iteration)."""
     dist_goal = jnp.hypot(goal[0] - pose[0], goal[1] - pose[1])
@@ -173,13 +181,16 @@ def mppi_step(pose, velocity, u, path, valid, goal, field, key, cycle, *, s: Mpp
     def iteration(i, carry):
         u, _, _ = carry
         noise = jax.random.normal(jax.random.fold_in(key, i), (s.batch, s.steps, 2), u.dtype)
-        controls = _motion_model(velocity, u + noise * std, s)
+        # Nav2: the noised controls are clipped to the speed limits; the rollouts follow them
+        # under the acceleration limits; the update averages the (unlimited-rate) controls.
+        controls = _bounds(u + noise * std, s)
         eps = controls - u
-        traj = predict_states(pose, controls, s.dt)
-        terms, collide = critic_costs(traj, controls, eps, u, path, valid, goal, dist_goal,
+        velocities = _motion_model(velocity, controls, s)
+        traj = predict_states(pose, velocities, s.dt)
+        terms, collide = critic_costs(traj, velocities, eps, u, path, valid, goal, dist_goal,
                                       field, s)
         cost = sum(terms.values())
-        weights = jax.nn.softmax(-(cost - jnp.min(cost)) / s.temperature)
+        weights = jax.nn.softmax(-(cost - jnp.min(cost)) / temperature)
         u_new = jnp.einsum("b,btk->tk", weights, controls)
         expected = jnp.stack([jnp.sum(weights * terms[k]) for k in CRITICS])
         ess = 1.0 / jnp.sum(weights * weights)
@@ -188,12 +199,13 @@ def mppi_step(pose, velocity, u, path, valid, goal, field, key, cycle, *, s: Mpp
     init = (u, jnp.asarray(True), jnp.zeros(len(CRITICS), u.dtype), jnp.zeros((), u.dtype))
     u_opt, ok, expected, ess = jax.lax.fori_loop(
         0, s.iterations, lambda i, c: iteration(i, c[:3]), init)
-    u_opt = _motion_model(velocity, u_opt, s)
-    prediction = predict_states(pose, u_opt, s.dt)
+    velocities = _motion_model(velocity, u_opt, s)
+    prediction = predict_states(pose, velocities, s.dt)
     shifted = jnp.concatenate([u_opt[s.shift:], jnp.repeat(u_opt[-1:], min(s.shift, s.steps), 0)])
     shifted = shifted[: s.steps]
     nxt = jnp.where(ok, shifted, jnp.zeros_like(u))
-    return u_opt[0], ok, prediction, nxt, expected, ess
+    # The command: the first velocity of the optimal rollout (acceleration-limited from now).
+    return velocities[0], ok, prediction, nxt, expected, ess
 
 
 class MppiController(BaselineController):
@@ -214,7 +226,7 @@ class MppiController(BaselineController):
         command, ok, prediction, self.u, expected, ess = mppi_step(
             pose.astype(f32), velocity.astype(f32), self.u, window.poses.astype(f32),
             np.int32(window.valid), goal.astype(f32), field,
-            self.key, np.int32(self.cycle), s=self.settings,
+            self.key, np.int32(self.cycle), np.float32(self.cfg.temperature), s=self.settings,
         )
         command, ok, prediction, expected, ess = jax.device_get(
             (command, ok, prediction, expected, ess))

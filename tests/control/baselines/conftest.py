@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import jax
 import numpy as np
 import pytest
 
 from jaxwheel.control.baselines.config import DwaConfig, MppiConfig, RppConfig, TebConfig
 from jaxwheel.maps.grid import OccupancyGrid
 from jaxwheel.maps.sdf import sdf_query, signed_distance_field
-from jaxwheel.robot import WheelchairParams, footprint_circles
+from jaxwheel.robot import WheelchairParams, footprint_circles, unicycle_step
 
 RESOLUTION = 0.05
 SHAPE = (40, 120)  # 2 m x 6 m; every test map has this shape so each step compiles once
@@ -50,19 +51,24 @@ def corridor_sdf():
     return grid_sdf(WALLS)
 
 
-def footprint_min_clearance(sdf, pose, robot) -> float:
-    """Clearance of the footprint circles at a pose with the reference sdf_query (not the packed
-    field the controllers use)."""
+_sdf_query = jax.jit(sdf_query)
+_step = jax.jit(unicycle_step)
+
+
+def footprint_min_clearance(sdf, poses, robot) -> float:
+    """Smallest clearance of the footprint circles over poses (..., 3), with the reference
+    sdf_query (not the packed field the controllers use)."""
+    poses = np.asarray(poses, float).reshape(-1, 3)
     centres, radius = footprint_circles(robot)
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    world = pose[:2] + centres @ np.array([[c, s], [-s, c]])
-    return float(np.min(np.asarray(sdf_query(sdf, world))) - radius)
+    c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
+    world = np.stack([poses[:, 0:1] + c * centres[:, 0] - s * centres[:, 1],
+                      poses[:, 1:2] + s * centres[:, 0] + c * centres[:, 1]], -1)
+    return float(np.min(np.asarray(_sdf_query(sdf, world))) - radius)
 
 
 def drive(ctl, sdf, pose, goal, path, steps, robot=None):
     """Closed loop on the exact unicycle; returns (poses, commands, statuses)."""
     from jaxwheel.control.interface import ControlInput
-    from jaxwheel.robot import unicycle_step
 
     pose = np.asarray(pose, float)
     velocity = np.zeros(2)
@@ -74,7 +80,7 @@ def drive(ctl, sdf, pose, goal, path, steps, robot=None):
         statuses.append(out.status)
         if out.status == "arrived":
             break
-        pose = np.asarray(unicycle_step(pose, out.command, PERIOD), float)
+        pose = np.asarray(_step(pose, out.command, PERIOD), float)
         velocity = np.asarray(out.command, float)
         poses.append(pose.copy())
     return np.array(poses), np.array(commands), statuses

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -29,16 +30,19 @@ from jaxwheel.control.cost import pack_sdf
 from jaxwheel.control.interface import STATUS_STOPPED, ControlInput
 from jaxwheel.robot import rollout
 
+_arcs = jax.jit(arc_poses)
+_rollout = jax.jit(rollout, static_argnums=2)
+
 
 @given(
     v=st.floats(-0.5, 0.5), w=st.floats(-2.0, 2.0), theta=st.floats(-3.1, 3.1),
 )
 def test_arc_poses_match_the_unicycle_rollout(v, w, theta):
     """Constant-(v, w) arcs equal robot.rollout (the exact unicycle step, scanned)."""
-    pose = jnp.array([0.3, -0.2, theta])
-    times = 0.1 * jnp.arange(18)
-    ours = np.asarray(arc_poses(pose, jnp.float32(v), jnp.float32(w), times))
-    ref = np.asarray(rollout(pose, jnp.tile(jnp.array([v, w]), (17, 1)), 0.1))
+    pose = jnp.array([0.3, -0.2, theta], jnp.float32)
+    times = 0.1 * jnp.arange(18, dtype=jnp.float32)
+    ours = np.asarray(_arcs(pose, np.float32(v), np.float32(w), times))
+    ref = np.asarray(_rollout(pose, jnp.tile(jnp.array([v, w], jnp.float32), (17, 1)), 0.1))
     np.testing.assert_allclose(ours[:, :2], ref[:, :2], atol=2e-5)
     err = np.angle(np.exp(1j * (ours[:, 2] - ref[:, 2])))
     np.testing.assert_allclose(err, 0.0, atol=2e-5)
@@ -82,7 +86,7 @@ def test_rpp_stops_before_a_wall_across_the_corridor(robot):
                                straight_path(1.0, 4.5, 1.0), steps=80)
     assert STATUS_STOPPED in statuses
     assert "infeasible" in statuses[: statuses.index(STATUS_STOPPED)]
-    assert min(footprint_min_clearance(sdf, p, robot) for p in poses) > 0.0
+    assert footprint_min_clearance(sdf, poses, robot) > 0.0
 
 
 def test_dwa_samples_stay_in_the_dynamic_window(robot, corridor_sdf):
@@ -91,8 +95,8 @@ def test_dwa_samples_stay_in_the_dynamic_window(robot, corridor_sdf):
     path = straight_path(1.0, 5.95, 1.0)[:100]
     velocity = np.array([0.2, 0.05], np.float32)
     command, ok, traj, _, n_ok = dwa_step(
-        jnp.array([1.0, 1.0, 0.0]), velocity, jnp.asarray(path, jnp.float32), 100,
-        jnp.float32(4.9), field, s=settings)
+        np.array([1.0, 1.0, 0.0], np.float32), velocity, path.astype(np.float32), np.int32(100),
+        np.float32(4.9), field, s=settings)
     assert bool(ok) and int(n_ok) == settings.vx_samples * settings.vth_samples
     assert abs(float(command[0]) - 0.2) <= robot.a_max * PERIOD + 1e-6
     assert abs(float(command[1]) - 0.05) <= robot.alpha_max * PERIOD + 1e-6
@@ -101,9 +105,9 @@ def test_dwa_samples_stay_in_the_dynamic_window(robot, corridor_sdf):
     assert traj.shape == (settings.sim_steps + 1, 3)
 
 
-@pytest.mark.parametrize(("batch", "steps"), [(64, 10), (200, 24)])
+@pytest.mark.parametrize(("batch", "steps"), [(64, 10), (400, 56)])
 def test_mppi_batch_shape_is_configurable(batch, steps, robot, corridor_sdf):
-    cfg = MppiConfig(batch_size=batch, time_steps=steps)
+    cfg = MppiConfig(batch_size=batch, time_steps=steps)  # (400, 56) = the closed-loop tests
     ctl = make_controller(cfg, robot, PERIOD)
     assert isinstance(ctl, MppiController) and ctl.u.shape == (steps, 2)
     out = ctl.compute(ControlInput(pose=np.array([1.0, 1.0, 0.0]), velocity=np.zeros(2),
@@ -128,14 +132,24 @@ def test_mppi_temperature_sets_the_softmax_sharpness(robot, corridor_sdf):
     assert ess[1e-4] < 1.5
 
 
+def _teb_args(settings, sdf, band=None, dts=None):
+    """teb_step's arguments with the dtypes TebController passes (one compiled function)."""
+    f32 = np.float32
+    warm = band is not None
+    band = np.zeros((settings.n, 3), f32) if band is None else band
+    dts = np.full(settings.n - 1, 0.3, f32) if dts is None else dts
+    field = pack_sdf(sdf._replace(values=jnp.asarray(sdf.values, jnp.float32),
+                                  origin=jnp.asarray(sdf.origin, jnp.float32),
+                                  resolution=jnp.asarray(sdf.resolution, jnp.float32)))
+    return (np.array([1.0, 1.0, 0.0], f32), np.array([0.3, 0.0], f32),
+            straight_path(1.0, 5.95, 1.0)[:100].astype(f32), np.int32(100), f32(4.95),
+            band, dts, np.bool_(warm), field)
+
+
 @pytest.fixture(scope="module")
 def teb_band(robot, corridor_sdf):
     settings = TebSettings.make(FAST_CONFIGS["teb"], robot)
-    path = jnp.asarray(straight_path(1.0, 5.95, 1.0)[:100], jnp.float32)
-    args = dict(path=path, valid=100, remaining=jnp.float32(4.95),
-                prev_band=jnp.zeros((settings.n, 3)), prev_dts=jnp.ones(settings.n - 1) * 0.3,
-                use_warm=False, field=pack_sdf(corridor_sdf))
-    out = teb_step(jnp.array([1.0, 1.0, 0.0]), jnp.array([0.3, 0.0]), **args, s=settings)
+    out = teb_step(*_teb_args(settings, corridor_sdf), s=settings)
     return settings, out
 
 
@@ -174,9 +188,8 @@ def test_teb_band_is_kinematically_feasible_and_time_optimal(teb_band):
 def test_teb_warm_start_reproduces_the_band(robot, corridor_sdf, teb_band):
     """Re-anchoring the optimised band at the same pose and re-optimising keeps it."""
     settings, (command, _, band, dts, _) = teb_band
-    path = jnp.asarray(straight_path(1.0, 5.95, 1.0)[:100], jnp.float32)
-    again = teb_step(jnp.array([1.0, 1.0, 0.0]), jnp.array([0.3, 0.0]), path, 100,
-                     jnp.float32(4.95), band, dts, True, pack_sdf(corridor_sdf), s=settings)
+    again = teb_step(*_teb_args(settings, corridor_sdf, np.asarray(band), np.asarray(dts)),
+                     s=settings)
     np.testing.assert_allclose(np.asarray(again[2])[:, :2], np.asarray(band)[:, :2], atol=0.02)
     np.testing.assert_allclose(np.asarray(again[0]), np.asarray(command), atol=0.02)
 
@@ -185,12 +198,7 @@ def test_teb_band_bends_around_an_obstacle(robot):
     """A box narrowing the corridor from below: the band's footprint keeps clear of it."""
     sdf = grid_sdf((*WALLS, (2.2, 2.8, 0.2, 0.75)))
     settings = TebSettings.make(FAST_CONFIGS["teb"], robot)
-    path = jnp.asarray(straight_path(1.0, 5.95, 1.0)[:100], jnp.float32)
-    _, feasible, band, _, _ = teb_step(
-        jnp.array([1.0, 1.0, 0.0]), jnp.array([0.3, 0.0]), path, 100, jnp.float32(4.95),
-        jnp.zeros((settings.n, 3)), jnp.ones(settings.n - 1) * 0.3, False, pack_sdf(sdf),
-        s=settings)
+    _, feasible, band, _, _ = teb_step(*_teb_args(settings, sdf), s=settings)
     band = np.asarray(band)
-    clear = [footprint_min_clearance(sdf, p, robot) for p in band]
-    assert bool(feasible) and min(clear) > 0.0
+    assert bool(feasible) and footprint_min_clearance(sdf, band, robot) > 0.0
     assert np.max(band[:, 1]) > 1.05  # it moved up, away from the box

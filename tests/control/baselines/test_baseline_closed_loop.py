@@ -39,8 +39,7 @@ def test_corridor_progress_without_collision(name, runs, robot, corridor_sdf):
     poses, _, statuses = runs[name]
     assert poses[-1, 0] - poses[0, 0] > 0.6, f"{name} moved only to {poses[-1]}"
     assert abs(poses[-1, 1] - 1.0) < 0.3
-    clear = [footprint_min_clearance(corridor_sdf, p, robot) for p in poses]
-    assert min(clear) > 0.0
+    assert footprint_min_clearance(corridor_sdf, poses, robot) > 0.0
     assert set(statuses) <= {"ok"}
 
 
