@@ -25,21 +25,31 @@ from scipy.sparse.csgraph import dijkstra
 
 from jaxwheel.maps.io import load_map
 from jaxwheel.sim import worlds
-from jaxwheel.sim.worlds import ConfigSpace, config_space_components, footprint_clearance
+from jaxwheel.sim.worlds import (
+    ConfigSpace,
+    circle_clearance,
+    config_space_components,
+    footprint_clearance,
+    obstacle_distance,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED_MAPS = REPO.parent / "shared" / "maps"
 # Per map: straight start-goal distance range [m], headings of the configuration space (the
 # 0.03 m warehouse is large), allowed detour. The TurtleBot3 world is barely wider than the chair
 # (0.75 m gaps between its pillars): pairs stay within one of its open bands.
+# Start and goal keep the footprint's covering circles --circle-clearance from obstacles (the
+# MPC's 0.15 m obstacle margin plus 5 cm), except in the TurtleBot3 world where that is impossible.
 SHARED = {
-    "nav2_depot": {"dist": (3.0, 12.0), "headings": 72, "detour": 1.5, "align": math.pi},
-    "nav2_warehouse": {"dist": (3.0, 12.0), "headings": 36, "detour": 1.5, "align": math.pi},
+    "nav2_depot": {"dist": (3.0, 12.0), "headings": 72, "detour": 1.5, "align": math.pi,
+                   "count": 4},
+    "nav2_warehouse": {"dist": (3.0, 12.0), "headings": 36, "detour": 1.5, "align": math.pi,
+                       "count": 4},
     # Too narrow to turn around: start and goal face roughly along the way (+-30 deg); its open
     # bands are ~0.9 m wide, so aligned poses have at most ~0.17 m clearance.
     "turtlebot3_world": {"dist": (1.5, 2.5), "headings": 72, "detour": 1.2,
                          "align": math.radians(30.0), "min_clearance": 0.1,
-                         "start_clearance": 0.15},
+                         "start_clearance": 0.15, "circle_clearance": -1.0, "count": 1},
 }
 
 
@@ -67,13 +77,14 @@ def geodesic_from(cs: ConfigSpace, component: int, start_rc: tuple[int, int]) ->
 def sample_pairs(grid, n: int, rng: np.random.Generator, dist: tuple[float, float],
                  n_headings: int, min_clearance: float, max_detour: float,
                  align: float = math.pi, start_clearance: float | None = None,
-                 attempts: int = 4000) -> list[dict]:
+                 min_circle_clearance: float = -1.0, attempts: int = 4000) -> list[dict]:
     """``n`` feasible pairs; ``align`` bounds both headings' deviation from the start->goal
     bearing."""
     cs = config_space_components(grid, n_headings=n_headings)
     labels, counts = np.unique(cs.labels[cs.labels > 0], return_counts=True)
     component = int(labels[np.argmax(counts)])
     voxels = np.argwhere(cs.labels == component)
+    distance = obstacle_distance(grid)
     pairs: list[dict] = []
 
     def pose_of(v) -> tuple[float, float, float]:
@@ -87,6 +98,8 @@ def sample_pairs(grid, n: int, rng: np.random.Generator, dist: tuple[float, floa
             break
         start = pose_of(voxels[rng.integers(len(voxels))])
         if footprint_clearance(grid, start) < max(min_clearance, start_clearance or 0.0):
+            continue
+        if circle_clearance(grid, start, distance=distance) < min_circle_clearance:
             continue
         geo = None
         for _ in range(60):
@@ -107,6 +120,8 @@ def sample_pairs(grid, n: int, rng: np.random.Generator, dist: tuple[float, floa
                 k = int(ks[np.argmin(dev)])
             goal = pose_of((k, r, c))
             if footprint_clearance(grid, goal) < min_clearance:
+                continue
+            if circle_clearance(grid, goal, distance=distance) < min_circle_clearance:
                 continue
             if not cs.connected(start, goal):
                 continue
@@ -129,7 +144,10 @@ def time_limit(geodesic_m: float) -> float:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--per-map", type=int, default=3, help="random pairs per shared map")
+    parser.add_argument("--per-map", type=int, default=None,
+                        help="random pairs per shared map (default: 4 depot, 4 warehouse, 1 TB3)")
+    parser.add_argument("--circle-clearance", type=float, default=0.2,
+                        help="m, covering-circle clearance of start and goal")
     parser.add_argument("--min-clearance", type=float, default=0.15, help="m, start and goal")
     parser.add_argument("--max-detour", type=float, default=1.5)
     parser.add_argument("--out", type=Path, default=REPO / "configs" / "suites" / "public.json")
@@ -140,10 +158,12 @@ def main(argv: list[str] | None = None) -> None:
     for name, opts in SHARED.items():
         yaml_path = SHARED_MAPS / f"{name}.yaml"
         grid = load_map(yaml_path)
-        pairs = sample_pairs(grid, args.per_map, rng, opts["dist"], opts["headings"],
+        count = args.per_map or opts["count"]
+        pairs = sample_pairs(grid, count, rng, opts["dist"], opts["headings"],
                              min(opts.get("min_clearance", 1.0), args.min_clearance),
                              min(opts["detour"], args.max_detour),
-                             opts["align"], opts.get("start_clearance"))
+                             opts["align"], opts.get("start_clearance"),
+                             opts.get("circle_clearance", args.circle_clearance))
         for i, p in enumerate(pairs):
             episodes.append({"name": f"{name}_{i}", "map": os.path.relpath(yaml_path, suite_dir),
                              "start": p["start"], "goal": p["goal"],
@@ -155,8 +175,10 @@ def main(argv: list[str] | None = None) -> None:
         cs = config_space_components(grid)
         for which, pose in (("start", start), ("goal", goal)):
             clearance = footprint_clearance(grid, pose)
-            if clearance < args.min_clearance:
-                raise RuntimeError(f"{name}: {which} {pose} clearance {clearance:.3f} m")
+            circles = circle_clearance(grid, pose)
+            if clearance < args.min_clearance or circles < args.circle_clearance:
+                raise RuntimeError(f"{name}: {which} {pose} clearance {clearance:.3f} m, "
+                                   f"covering circles {circles:.3f} m")
         if not cs.connected(start, goal):
             raise RuntimeError(f"{name}: goal not reachable for the footprint")
         geo = geodesic_from(cs, cs.label(start), tuple(cs.index(start)[1:]))

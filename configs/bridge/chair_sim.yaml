@@ -33,3 +33,4 @@ lidar:
 seed: 0
 corrupt_probability: 0.0
 status_interval_s: 0.0
+realtime_priority: 0       # 1..99 = SCHED_FIFO (the real chair's controller is not starved either)

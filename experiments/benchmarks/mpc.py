@@ -36,7 +36,6 @@ from jaxwheel.control import (  # noqa: E402
     ControllerConfig,
     MovingObstacles,
     SlerpMPCController,
-    init_state,
     solve_mpc,
     total_cost,
 )
@@ -168,6 +167,9 @@ def bench_rollouts(robot, sdf, batch: int, steps: int, dt: float, repeats: int,
 
 
 def run(cfg: DictConfig) -> dict:
+    import os
+
+    load_before = os.getloadavg()[0]
     robot = WheelchairParams()
     sdf, path = bench_world()
     controller = ControllerConfig()
@@ -198,6 +200,9 @@ def run(cfg: DictConfig) -> dict:
           f"{rollouts:.2f} ms (target 4 ms); with 3 moving discs {rollouts_moving:.2f} ms",
           flush=True)
     solve_default = sweep.get(str(controller.n_samples), {})
+    load_after = os.getloadavg()[0]
+    print(f"(1-min load average {load_before:.1f} before, {load_after:.1f} after, on "
+          f"{os.cpu_count()} CPUs: figures on a shared machine are upper bounds)", flush=True)
     return {
         "mpc_step_ms": {"median": step["median"], "p99": step["p99"]},
         "mpc_solve_ms": {"median": solve_default.get("median_ms"),
@@ -208,6 +213,7 @@ def run(cfg: DictConfig) -> dict:
         "rollouts_2000x56_moving_ms": rollouts_moving,
         "compile_s": float(first_s),
         "mpc_closed_loop_statuses": {s: statuses.count(s) for s in set(statuses)},
+        "mpc_load_average": [load_before, load_after],
     }
 
 

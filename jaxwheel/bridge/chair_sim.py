@@ -377,6 +377,11 @@ class ChairSimulator:
     # ---- main loop
     def run(self) -> None:
         cfg = self.cfg
+        if cfg.realtime_priority > 0:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(cfg.realtime_priority))
+            except (OSError, AttributeError) as exc:
+                print(f"chair-sim: realtime priority not granted ({exc})", file=sys.stderr)
         self.open_pty()
         self.out.write(self.slave_path + "\n")
         self.emit({"event": "ready", "pty": self.slave_path, "link": cfg.link_path,

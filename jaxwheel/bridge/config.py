@@ -111,8 +111,11 @@ class ChairSimConfig:
     seed: int = 0
     corrupt_probability: float = 0.0  # fraction of data frames corrupted (fault injection)
     status_interval_s: float = 0.0  # > 0: print a truth line on stdout this often
+    realtime_priority: int = 0  # 1..99: SCHED_FIFO like the chair's own controller; 0 = off
 
     def __post_init__(self) -> None:
+        require(0 <= self.realtime_priority <= 99, "realtime_priority",
+                f"must be 0 (off) or 1..99, got {self.realtime_priority}")
         for name in ("empty_world_m", "empty_world_resolution", "wheel_radius", "tread",
                      "physics_rate_hz", "command_timeout_s", "scan_rate_hz"):
             _positive(name, getattr(self, name))
@@ -189,7 +192,8 @@ class BridgeConfig:
     status_interval_s: float = 0.0  # > 0: print a JSON status line on stdout this often
     switch_interval_s: float = 0.0005  # sys.setswitchinterval: the control thread waits less
     xla_threads: int = 1  # XLA CPU threads: 1 = the controller runs on the control thread
-    realtime_priority: int = 0  # 1..99: SCHED_FIFO for the control thread (CAP_SYS_NICE); 0 = off
+    realtime_priority: int = 0  # 1..99: SCHED_FIFO for the bridge threads (CAP_SYS_NICE); 0 = off
+    cpu_async_dispatch: bool = False  # False: XLA runs the step on the (prioritised) control thread
     startup_timeout_s: float = 30.0  # give up if the chair has not answered by then
 
     def __post_init__(self) -> None:

@@ -525,6 +525,9 @@ def main(argv: list[str] | None = None) -> int:
 
         set_thread_env(cfg.xla_threads)  # before JAX starts its CPU client
         planner = start_planner(cfg)  # starts while the artifact loads
+        import jax
+
+        jax.config.update("jax_cpu_enable_async_dispatch", cfg.cpu_async_dispatch)
         from jaxwheel.bridge.export import load_artifact
 
         artifact = load_artifact(cfg.artifact, control_rate_hz=cfg.control_rate_hz,

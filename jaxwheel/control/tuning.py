@@ -114,6 +114,7 @@ class RolloutSettings:
     near_goal_m: float = 0.5
     jerk_length: float = 0.5  # m per rad in the jerk metric
     solver: str = "refine"  # "refine" (warm start + unrolled Adam) or "full" (solve_mpc)
+    adam_eps: float = 0.1  # Adam's eps in the refine solver (smooth steps, see refine_solve)
 
     def __post_init__(self) -> None:
         if self.solver not in SOLVERS:
@@ -307,7 +308,8 @@ def _drive(pose, velocity, command, settings: RolloutSettings):
 _EPS_ROOT = 1e-12  # Adam's sqrt(nu + eps_root): differentiable at nu = 0 (as in mpc.py)
 
 
-def refine_solve(problem: MPCProblem, state: MPCState, settings: MPCSettings):
+def refine_solve(problem: MPCProblem, state: MPCState, settings: MPCSettings,
+                 adam_eps: float = 0.1):
     """The cheap-to-differentiate solver of ``solver="refine"``: (command (2,), MPCState, cost).
 
     From the warm start (the previous solution shifted one step; the reference follower on the
@@ -315,13 +317,16 @@ def refine_solve(problem: MPCProblem, state: MPCState, settings: MPCSettings):
     parametrisation; the last iterate is the solution. No sampling and no discrete choice among
     candidates: a switch between candidates makes the closed loop jump under tiny weight changes
     (measured: a ~1e-7 relative change of the weights moved the jerk metric by up to 40 %).
+    For the same reason Adam's ``eps`` is ``adam_eps`` (the controller's is ~0): Adam's first
+    steps are lr * g / |g|, a sign function of each gradient component, which flips for
+    components near zero; with eps the step is smooth, ~lr * g / eps, for |g| << eps.
     """
     dtype = problem.x0.dtype
     follow = reference_controls(problem.reference, settings.cost.dt).astype(dtype)
     shifted = jnp.concatenate([state.controls[1:], state.controls[-1:]], axis=0)
     start = project(jnp.where(state.valid, shifted, follow), problem.u_prev, settings)
     z = encode(start, problem.u_prev, settings)
-    optimizer = optax.adam(settings.learning_rate, eps_root=_EPS_ROOT)
+    optimizer = optax.adam(settings.learning_rate, eps=adam_eps, eps_root=_EPS_ROOT)
 
     def cost(z):
         return total_cost(decode(z, problem.u_prev, settings), problem, problem.weights,
@@ -384,7 +389,7 @@ def rollout(weights: CostWeights, scenario: TuningScenarios, key: jax.Array,
             result, mpc_state = solve_mpc(problem, mpc_state, k, mpc)
             command, status = result.command, result.status
         else:
-            command, mpc_state, _ = refine_solve(problem, mpc_state, mpc)
+            command, mpc_state, _ = refine_solve(problem, mpc_state, mpc, settings.adam_eps)
             status = jnp.where(mpc_state.valid, 0, 2).astype(jnp.int32)
         new_pose, new_velocity = _drive(pose, velocity, command, settings)
         out = (pose, velocity, command, remaining, lateral2, clearance, status)
@@ -533,6 +538,7 @@ class TuningRolloutConfig:
     n_samples: int = 0  # sampled candidates of the full solver (0 = fixed candidates only)
     n_refine: int = 2  # refined candidates of the full solver
     n_iters: int = 6  # unrolled Adam iterations per period
+    adam_eps: float = 0.1  # refine solver: Adam's eps (gradient units; smooth small steps)
     collision_margin: float = 0.05  # m above contact where the collision surrogate starts
     near_goal_m: float = 0.5  # length scale of the goal-heading metric's proximity weight
     jerk_length: float = 0.5  # m per rad in the jerk metric
@@ -549,6 +555,7 @@ class TuningRolloutConfig:
             value = getattr(self, name)
             require(value >= 0, name, f"must be >= 0, got {value}")
         require(self.near_goal_m > 0, "near_goal_m", f"must be > 0, got {self.near_goal_m}")
+        require(self.adam_eps > 0, "adam_eps", f"must be > 0, got {self.adam_eps}")
         require(self.solver in SOLVERS, "solver",
                 f"must be one of {list(SOLVERS)}, got {self.solver!r}")
 

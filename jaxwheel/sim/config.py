@@ -159,9 +159,10 @@ class SimConfig:
     # Must cover the MPC's horizon reach (0.4 m/s x 3 s = 1.2 m) plus the footprint (0.8 m)
     # from anywhere within sdf_recentre_m of the window's centre: 6 m leaves >= 2.25 m.
     local_window_m: float = 6.0
-    # The MPC gets the SDF of the known map in that window; it is recomputed when the window's
-    # obstacles change or the chair is farther than sdf_recentre_m from the window's centre (so
-    # >= local_window_m / 2 - sdf_recentre_m of map around the chair in every direction).
+    # The MPC gets the SDF of the known map in that window; it is recomputed when the chair is
+    # farther than sdf_recentre_m from the window's centre (so >= local_window_m / 2 -
+    # sdf_recentre_m of map around the chair in every direction) or obstacles changed within
+    # that distance of the chair.
     sdf_recentre_m: float = 0.75
     # Safe-stop rules. The controller's own STATUS_STOPPED ends the episode at once; the loop also
     # stops safely when no global path exists for no_path_timeout_s, or when the chair made less

@@ -604,7 +604,14 @@ class Navigator:
             near_edge = np.hypot(*(pose[:2] - centre)) > self.sim.sdf_recentre_m
             if not near_edge:
                 current = crop_window(known, centre, win)
-                if np.array_equal(current.occupied_mask(), window.occupied_mask()):
+                changed = current.occupied_mask() != window.occupied_mask()
+                if not changed.any():
+                    return sdf, values, window
+                # Obstacle changes beyond the MPC's reach (half the window minus the re-centring
+                # distance) wait for the next recompute: mapping noise far away is frequent.
+                reach = 0.5 * self.sim.local_window_m - self.sim.sdf_recentre_m
+                xy = window.cell_to_world(np.argwhere(changed))
+                if np.min(np.hypot(xy[:, 0] - pose[0], xy[:, 1] - pose[1])) > reach:
                     return sdf, values, window
         centre = np.asarray(pose[:2], dtype=float).copy()
         sdf, values, window = local_sdf(known, centre, win)

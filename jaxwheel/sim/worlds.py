@@ -458,7 +458,7 @@ def config_space_components(grid: OccupancyGrid, n_headings: int = 72,
 
 OFFICE_SIZE = (10.0, 7.0)
 OFFICE_START = (1.0, 1.0, 0.0)
-OFFICE_GOAL = (9.0, 6.0, 0.0)
+OFFICE_GOAL = (8.8, 5.8, 0.0)
 OFFICE_SEEDS = (1, 2, 3)
 
 
@@ -480,12 +480,45 @@ def generated_worlds() -> dict[str, OccupancyGrid]:
     return worlds
 
 
-# Start/goal poses of the generated suite worlds (experiments/make_suite.py; all checked feasible).
+# Start/goal poses of the generated suite worlds (experiments/make_suite.py; all checked feasible
+# and >= 0.2 m covering-circle clearance, so the MPC's 0.15 m obstacle margin allows arriving).
 SUITE_POSES: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
-    "corridor_straight": ((-1.0, 0.0, 0.0), (9.0, 0.0, 0.0)),
-    "corridor_bend": ((-1.0, 0.0, 0.0), (8.0, 5.75, float(np.pi / 2))),
+    "corridor_straight": ((-1.0, 0.0, 0.0), (8.85, 0.0, 0.0)),
+    "corridor_bend": ((-1.0, 0.0, 0.0), (8.0, 5.6, float(np.pi / 2))),
     "doorway_085": ((-2.5, -0.3, 0.0), (2.5, 0.3, 0.0)),
     "doorway_090": ((-2.5, 0.5, -0.2), (2.5, -0.4, 0.0)),
-    "doorway_100": ((-2.5, 0.0, 0.0), (2.8, 1.0, float(np.pi / 2))),
+    "doorway_100": ((-2.5, 0.0, 0.0), (2.8, 0.8, float(np.pi / 2))),
     **{f"office_{s}": (OFFICE_START, OFFICE_GOAL) for s in OFFICE_SEEDS},
 }
+
+
+def circle_clearance(grid: OccupancyGrid, pose, robot: WheelchairParams | None = None,
+                     distance: np.ndarray | None = None) -> float:
+    """Smallest clearance [m] of the footprint's covering circles (the MPC's obstacle model).
+
+    ``distance``: optional precomputed :func:`obstacle_distance` of ``grid`` (reuse it for many
+    poses on one map).
+    """
+    from jaxwheel.robot.footprint import footprint_circles
+
+    robot = robot or WheelchairParams()
+    if distance is None:
+        distance = obstacle_distance(grid)
+    centres, radius = footprint_circles(robot)
+    x, y, th = (float(v) for v in pose)
+    c, s = np.cos(th), np.sin(th)
+    world = np.stack([x + c * centres[:, 0] - s * centres[:, 1],
+                      y + s * centres[:, 0] + c * centres[:, 1]], -1)
+    rc = grid.world_to_cell(world)
+    inside = grid.geometry.in_bounds(rc)
+    if not inside.all():
+        return 0.0
+    return float(np.min(distance[rc[:, 0], rc[:, 1]]) - radius)
+
+
+def obstacle_distance(grid: OccupancyGrid) -> np.ndarray:
+    """Per cell: distance [m] from its centre to the nearest obstacle (or unknown) cell's edge."""
+    occ = _obstacle_mask(grid, True)
+    if not occ.any():
+        return np.full(occ.shape, np.inf)
+    return np.maximum(ndimage.distance_transform_edt(~occ) - 0.5, 0.0) * grid.resolution

@@ -172,8 +172,8 @@ def _to64(tree):
         else a, tree)
 
 
-@pytest.mark.parametrize("output", ["cost", "command"])
-def test_gradient_wrt_weights_matches_finite_differences(ctl, sdf, output):
+def test_gradient_wrt_weights_matches_finite_differences(ctl, sdf):
+    """d(solved cost)/d(weights) and d(first command)/d(weights) through the unrolled solve."""
     settings = dataclasses.replace(ctl.settings, n_samples=8, n_iters=10)
     problem = problem_at(ctl, sdf, [1.5, 1.1, 0.1], straight_path(0.0, 10.0, 1.0), (0.2, 0.05))
     with jax.enable_x64(True):
@@ -183,13 +183,15 @@ def test_gradient_wrt_weights_matches_finite_differences(ctl, sdf, output):
 
         def f(weights):
             result, _ = solve_mpc(problem._replace(weights=weights), state, key, settings)
-            return result.cost if output == "cost" else result.command[0] + result.command[1]
+            return jnp.stack([result.cost, result.command[0], result.command[1]])
 
-        grad = jax.grad(f)(problem.weights)
+        jac = jax.jacrev(f)(problem.weights)
         for name in ("lambda_", "beta", "gamma", "terminal", "obstacle"):
             w = getattr(problem.weights, name)
             eps = 1e-4 * float(w)
-            hi = f(problem.weights._replace(**{name: w + eps}))
-            lo = f(problem.weights._replace(**{name: w - eps}))
-            fd = (float(hi) - float(lo)) / (2 * eps)
-            assert float(getattr(grad, name)) == pytest.approx(fd, rel=2e-3, abs=1e-7), name
+            hi = np.asarray(f(problem.weights._replace(**{name: w + eps})))
+            lo = np.asarray(f(problem.weights._replace(**{name: w - eps})))
+            fd = (hi - lo) / (2 * eps)
+            np.testing.assert_allclose(np.asarray(getattr(jac, name)), fd, rtol=2e-3, atol=1e-7,
+                                       err_msg=name)
+        assert abs(float(jac.lambda_[0])) > 0  # the cost does depend on the weights

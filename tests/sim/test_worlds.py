@@ -181,9 +181,14 @@ def test_public_suite_entries_are_well_formed_and_collision_free():
             pytest.skip(f"shared maps not found at {map_path}")
         assert not Path(e["map"]).is_absolute()
         grid = load_map(map_path)
+        distance = worlds.obstacle_distance(grid)
         for key in ("start", "goal"):
             assert len(e[key]) == 3 and all(math.isfinite(v) for v in e[key])
             assert worlds.footprint_clearance(grid, e[key], ROBOT) >= 0.1, (e["name"], key)
+            if not e["name"].startswith("turtlebot3"):  # too narrow for it (make_suite.py)
+                # The MPC's covering circles keep its 0.15 m obstacle margin at start and goal.
+                assert worlds.circle_clearance(grid, e[key], ROBOT, distance) >= 0.2 - 1e-9, (
+                    e["name"], key)
         assert e["time_limit_s"] > 0
 
 
@@ -214,3 +219,23 @@ def test_public_suite_shared_maps_are_connected():
             cache[map_path] = worlds.config_space_components(grid, n_headings=headings,
                                                              robot=ROBOT)
         assert cache[map_path].connected(e["start"], e["goal"]), e["name"]
+
+
+def test_circle_clearance_against_brute_force():
+    grid = worlds.doorway(0.9)
+    rng = np.random.default_rng(2)
+    cells = grid.cell_to_world(np.argwhere(grid.occupied_mask()))
+    from jaxwheel.robot.footprint import footprint_circles
+
+    centres, radius = footprint_circles(ROBOT)
+    for _ in range(20):
+        pose = (rng.uniform(-3, 3), rng.uniform(-1.5, 1.5), rng.uniform(-3, 3))
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        world = pose[:2] + centres @ np.array([[c, s], [-s, c]])
+        # Distance from each circle centre to the nearest cell square (exact for squares).
+        d = np.abs(world[:, None, :] - cells[None]) - grid.resolution / 2
+        dist = np.hypot(*np.maximum(d, 0.0).transpose(2, 0, 1)).min(axis=1)
+        ref = float(dist.min() - radius)
+        got = worlds.circle_clearance(grid, pose, ROBOT)
+        # The EDT works from the centre of the cell holding each circle centre: +- half a cell.
+        assert abs(got - ref) <= grid.resolution * 0.75, (pose, got, ref)
