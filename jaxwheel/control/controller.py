@@ -450,7 +450,8 @@ class SlerpMPCController:
         self.mpc_state = new_state
 
         if status == STATUS_CODES["ok"] and not stuck:
-            command = np.asarray(result.command, dtype=float)
+            # float32 bounds can differ from the float64 ones in the last bit: clip.
+            command = np.clip(np.asarray(result.command, dtype=float), self._lo, self._hi)
             if recovering:
                 self.recovery_left -= 1
                 if self.recovery_left == 0:
@@ -474,7 +475,8 @@ class SlerpMPCController:
             return self._stop(STATUS_STOPPED, self.stop_reason, request_replan=True, **common)
         last = self.last_command if self.last_command is not None else np.zeros(2)
         if status == STATUS_CODES["ok"]:  # stuck but safe: keep the solver's (safe) motion
-            command, out_status = np.asarray(result.command, dtype=float), STATUS_RECOVERING
+            command = np.clip(np.asarray(result.command, dtype=float), self._lo, self._hi)
+            out_status = STATUS_RECOVERING
             message = f"recovering: {reason}"
         elif abs(last[0]) <= _STOPPED_SPEED and self.failed_cycles > 1 and np.any(
             result.fallback_safe[1:]
@@ -483,12 +485,14 @@ class SlerpMPCController:
             towards = float(wrap(ref.poses[-1, 2] - pose[2]))
             order = (1, 2) if towards >= 0 else (2, 1)
             pick = next(i for i in order if result.fallback_safe[i])
-            command = np.asarray(result.fallback_commands[pick], dtype=float)
+            command = np.clip(np.asarray(result.fallback_commands[pick], dtype=float), self._lo,
+                              self._hi)
             out_status, message = STATUS_RECOVERING, f"recovering: rotating in place ({reason})"
             common["prediction"] = None
         else:
             command = brake_command(last, self.robot.a_max, self.robot.alpha_max, self.period)
             out_status, message = STATUS_INFEASIBLE, f"braking: {reason}"
+            common["prediction"] = None  # the solver's prediction was unsafe: not the plan
             self.mpc_state = init_state(cfg.horizon)
         self.last_command = command
         return ControlOutput(

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from jaxwheel.control.config import ControllerConfig
 from jaxwheel.control.controller import SlerpMPCController
+from jaxwheel.control.cost import total_cost
 from jaxwheel.control.mpc import (
     STATUS_CODES,
     decode,
@@ -156,14 +157,18 @@ def test_nan_problem_gives_status_nan_and_zero_command(ctl, sdf):
     assert not bool(state.valid)
 
 
-def test_warm_start_is_used(ctl, free_sdf):
+def test_solution_is_no_worse_than_the_shifted_warm_start(ctl, sdf):
+    """The warm start (previous solution shifted one step) is a candidate: never worse."""
     path = straight_path(0.0, 10.0, 1.0)
-    problem = problem_at(ctl, free_sdf, [1.0, 1.0, 0.0], path, u_prev=(0.3, 0.0))
-    settings = dataclasses.replace(ctl.settings, n_samples=0, n_iters=0)
-    cold, state = solve_mpc(problem, init_state(N), jax.random.PRNGKey(0), settings)
-    warm, _ = solve_mpc(problem, state, jax.random.PRNGKey(0), settings)
-    # With no sampling and no iterations the warm start (shifted solution) is a candidate.
-    assert float(warm.cost) <= float(cold.cost) + 1e-4 or bool(state.valid)
+    problem = problem_at(ctl, sdf, [1.0, 1.0, 0.0], path, u_prev=(0.3, 0.0))
+    rng = np.random.default_rng(5)
+    previous = jnp.asarray(rng.uniform([0.0, -0.1], [0.4, 0.1], size=(N, 2)), jnp.float32)
+    state = init_state(N)._replace(controls=previous, valid=jnp.asarray(True))
+    result, _ = solve_mpc(problem, state, jax.random.PRNGKey(0), ctl.settings)
+    shifted = project(jnp.concatenate([previous[1:], previous[-1:]]), problem.u_prev,
+                      ctl.settings)
+    warm_cost = total_cost(shifted, problem, problem.weights, ctl.settings.cost)
+    assert float(result.cost) <= float(warm_cost) * (1 + 1e-5)
 
 
 def _to64(tree):
