@@ -112,7 +112,6 @@ def tune(cfg: DictConfig, verbose: bool = True) -> dict:
     ones = {k: 1.0 for k in METRIC_NAMES}
     base_train = evaluate(base, train, key, settings, mw, ones)
     scales = {k: max(base_train[k], float(getattr(tcfg.metric_floors, k))) for k in METRIC_NAMES}
-    mw_t, sc_t = tuple(sorted(mw.items())), tuple(sorted(scales.items()))
 
     log0 = {k: jnp.log(getattr(base, k)) for k in tcfg.tune}
     for k, v in log0.items():
@@ -128,7 +127,7 @@ def tune(cfg: DictConfig, verbose: bool = True) -> dict:
     best = (np.inf, dict(log_w), -1)
     history = []
     for it in range(tcfg.iterations + 1):  # the last pass only evaluates
-        value, _, grad = loss_and_grad(log_w, base, train, key, settings, mw_t, sc_t)
+        value, _, grad = loss_and_grad(log_w, base, train, key, settings, mw, scales)
         value = float(value)
         grad_norm = float(optax.global_norm(grad))
         history.append({"iteration": it, "objective": value, "grad_norm": grad_norm,

@@ -39,4 +39,4 @@ switch_interval_s: 0.0005
 startup_timeout_s: 30.0
 xla_threads: 1             # XLA CPU threads (1: the controller runs on the control thread)
 realtime_priority: 0       # 1..99 = SCHED_FIFO for the control thread (needs CAP_SYS_NICE)
-cpu_async_dispatch: false  # false: XLA executes the step on the control thread (keeps its priority)
+cpu_async_dispatch: true   # JAX default (false: execute on the control thread; no gain measured here)

@@ -193,7 +193,7 @@ class BridgeConfig:
     switch_interval_s: float = 0.0005  # sys.setswitchinterval: the control thread waits less
     xla_threads: int = 1  # XLA CPU threads: 1 = the controller runs on the control thread
     realtime_priority: int = 0  # 1..99: SCHED_FIFO for the bridge threads (CAP_SYS_NICE); 0 = off
-    cpu_async_dispatch: bool = False  # False: XLA runs the step on the (prioritised) control thread
+    cpu_async_dispatch: bool = True  # JAX default; False runs XLA on the control thread itself
     startup_timeout_s: float = 30.0  # give up if the chair has not answered by then
 
     def __post_init__(self) -> None:

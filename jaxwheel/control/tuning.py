@@ -469,20 +469,19 @@ def batch_rollouts(weights: CostWeights, scenarios: TuningScenarios, key: jax.Ar
 def objective(metrics: dict, metric_weights: dict, metric_scales: dict) -> jax.Array:
     """The tuned metric: sum over metrics of weight * batch mean / scale."""
     return sum(
-        metric_weights[k] * jnp.mean(metrics[k]) / metric_scales[k]
-        for k in METRIC_NAMES if metric_weights.get(k, 0.0) != 0.0
+        metric_weights[k] * jnp.mean(metrics[k]) / metric_scales[k] for k in METRIC_NAMES
     )
 
 
-@partial(jax.jit, static_argnames=("settings", "metric_weights", "metric_scales"))
+@partial(jax.jit, static_argnames=("settings",))
 def loss_and_grad(log_weights: dict, base: CostWeights, scenarios: TuningScenarios,
                   key: jax.Array, settings: RolloutSettings,
-                  metric_weights: tuple, metric_scales: tuple):
+                  metric_weights: dict, metric_scales: dict):
     """(objective, metrics {name: (B,)}) and d objective / d log_weights.
 
-    ``metric_weights`` and ``metric_scales`` are tuples of (name, value) pairs (static).
+    ``metric_weights`` and ``metric_scales`` map every name of METRIC_NAMES to a number.
     """
-    mw, ms = dict(metric_weights), dict(metric_scales)
+    mw, ms = metric_weights, metric_scales
 
     def loss(lw):
         weights = weights_from_log(lw, base)

@@ -139,16 +139,24 @@ def test_corrupt_frames_ignored_and_counted(sim, link):
     lk, reader = link
     before = lk.parser.stats.corrupt_frames
     n = len(reader.samples)
-    sim.send("corrupt 0.4")
+    st0 = sim.status()
+    sim.send("corrupt 0.2")
     sim.read_json("corrupt")
     sim.send("garbage")
     sim.read_json("garbage")
-    time.sleep(0.8)
+    time.sleep(1.0)
     sim.send("corrupt 0")
-    sim.read_json("corrupt")
+    st1 = sim.read_json("corrupt")
+    time.sleep(0.2)  # the last frames in flight
     assert not reader.errors
     assert lk.parser.stats.corrupt_frames > before
-    assert len(reader.samples) > n + 5  # the good frames in between still arrive
+    # Every good frame arrives except those a corrupted one swallowed: a truncated or
+    # wrong-length frame can take the next frame with it (at most two per corruption here).
+    sent = st1["frames_sent"] - st0["frames_sent"]
+    corrupted = st1["frames_corrupted"] - st0["frames_corrupted"]
+    good = len(reader.samples) - n
+    assert corrupted > 0 and good >= sent - 3 * corrupted - 3, (sent, corrupted, good)
+    assert good > 0
 
 
 def test_integrate_motor_angles_on_a_circle():

@@ -152,15 +152,15 @@ def test_objective_gradient_matches_finite_differences(batch, settings):
     base = CostWeights.from_config(CTL.weights)
     names = ("lambda_", "rate_v", "obstacle")
     log_w = {k: jnp.log(getattr(base, k)) for k in names}
-    mw = tuple((k, 1.0) for k in METRIC_NAMES)
-    ms = tuple((k, 1.0) for k in METRIC_NAMES)
+    mw = {k: 1.0 for k in METRIC_NAMES}
+    ms = {k: 1.0 for k in METRIC_NAMES}
     key = jax.random.PRNGKey(0)
     value, _, grad = loss_and_grad(log_w, base, batch, key, settings, mw, ms)
     assert np.isfinite(float(value))
 
     def f(lw):
         smooth, _ = batch_metrics(weights_from_log(lw, base), batch, key, settings)
-        return float(tuning.objective(smooth, dict(mw), dict(ms)))
+        return float(tuning.objective(smooth, mw, ms))
 
     assert f(log_w) == pytest.approx(float(value), rel=1e-4)
     h = 1e-2
