@@ -114,6 +114,7 @@ class RolloutSettings:
     near_goal_m: float = 0.5
     jerk_length: float = 0.5  # m per rad in the jerk metric
     solver: str = "refine"  # "refine" (warm start + unrolled Adam) or "full" (solve_mpc)
+    warm_start_gradient: bool = True  # False: no gradient through the warm start chain
     adam_eps: float = 0.1  # Adam's eps in the refine solver (smooth steps, see refine_solve)
 
     def __post_init__(self) -> None:
@@ -383,6 +384,8 @@ def rollout(weights: CostWeights, scenario: TuningScenarios, key: jax.Array,
 
     def period(carry, k):
         pose, velocity, u_prev, mpc_state = carry
+        if not settings.warm_start_gradient:  # truncate the solution-to-solution chain
+            mpc_state = jax.lax.stop_gradient(mpc_state)
         problem, remaining, lateral2 = period_problem(pose, u_prev, weights, scenario, settings)
         clearance = footprint_clearance(scenario.field, pose, mpc.cost)
         if settings.solver == "full":
