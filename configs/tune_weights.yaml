@@ -29,6 +29,8 @@ tuning:
     n_samples: 0        # full solver only
     n_refine: 2         # full solver only
     n_iters: 6          # unrolled Adam iterations per period
+    adam_eps: 0.1       # refine solver: Adam's eps (smooth steps for small gradient components)
+    warm_start_gradient: true  # false: truncate the gradient along the warm-start chain
     collision_margin: 0.05
     near_goal_m: 0.5
     jerk_length: 0.5

@@ -19,6 +19,15 @@ small held-out suite for both. Writes into the Hydra run directory: tuning.json 
 metrics, weights) and configs/controller/tuned.yaml, usable as
 
     python experiments/navigate.py hydra.searchpath=[file://<run dir>/configs] controller=tuned
+
+Measured (default config, 8 train / 8 held-out scenarios, 30 Adam steps, ~8 min wall on the
+shared 2-core machine, most of it XLA compilation of the gradient): held-out tuned objective
+3.515 -> 3.268 (-7 %; tracking -12 %, goal heading -20 %, jerk -16 %, remaining +0.8 %, the
+collision surrogate +69 % of a tiny value); sim harness (3 sweep6 episodes) 3/3 -> 3/3 reached,
+time to goal 16.1 -> 15.7 s. But the gradient norms are 1e5-1e16 (the closed loop is very
+sensitive to the weights, see jaxwheel.control.tuning), so the clipped Adam steps act much like
+a random search and the kept iterate is the best of 31 noisy evaluations; on paper_corridor
+(seed 0) the tuned weights took 47.7 s vs 34.9 s for the defaults. Treat a gain as tentative.
 """
 
 import os
@@ -99,6 +108,7 @@ def tune(cfg: DictConfig, verbose: bool = True) -> dict:
         n_iters=r.n_iters, substeps=r.substeps, tau_v=r.tau_v, tau_w=r.tau_w,
         collision_margin=r.collision_margin, near_goal_m=r.near_goal_m,
         jerk_length=r.jerk_length, solver=r.solver,
+        adam_eps=r.adam_eps, warm_start_gradient=r.warm_start_gradient,
     )
     train = stack_scenarios(random_scenarios(tcfg.train.seed, tcfg.train.n, pcfg, robot),
                             tcfg.n_path_points)

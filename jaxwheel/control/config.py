@@ -74,12 +74,19 @@ class ControllerConfig:
     nominal_speed: float = 0.3  # m/s along the path (v_max 0.4 leaves room to catch up)
     goal_decel: float = 0.15  # m/s^2: reference speed sqrt(2 a d) near the goal (gentle stop)
     heading_blend_distance: float = 1.0  # m before the goal where headings blend to the goal's
+    # true: drive along the path's own heading and turn to the goal heading in place once within
+    # goal_tolerance_xy (a unicycle cannot remove the sideways offset that turning on the way
+    # leaves); false: blend the reference headings over heading_blend_distance (paper style).
+    turn_at_goal: bool = True
+    turn_release_distance: float = 0.3  # m: the final turn ends only this far from the goal
     # --- via points (jaxwheel.control.via_points) -------------------------------------------
     via_method: str = "sclerp"
     via_taus: list[float] = field(default_factory=lambda: [0.25, 0.5, 0.75])
     # --- cost ----------------------------------------------------------------------------
     weights: CostWeightsConfig = field(default_factory=CostWeightsConfig)
-    obstacle_margin: float = 0.15  # m: clearance below which the obstacle cost starts
+    # m: clearance below which the obstacle cost starts. The 4 covering circles reach 2.6 cm
+    # beyond the chair's sides, so in a 0.85 m door they have 0.122 m at best: keep below that.
+    obstacle_margin: float = 0.08
     moving_obstacle_margin: float = 0.3  # m: same for predicted moving discs (people)
     max_moving_obstacles: int = 8  # static K of the moving-obstacle hook (nearest kept)
     local_window_half_size: float = 3.0  # m: eq. 5 state bounds = pose +- this, within the map
@@ -102,8 +109,10 @@ class ControllerConfig:
     stuck_time_s: float = 8.0  # s without progress that count as blocked
     stuck_progress_m: float = 0.05  # m (remaining path + 0.5 m/rad heading error) per window
     # --- arrival --------------------------------------------------------------------------
-    goal_tolerance_xy: float = 0.10  # m
-    goal_tolerance_theta: float = 0.10  # rad
+    # Tighter than the judge's 0.10 m / 0.10 rad: the controller acts on the noisy pose
+    # estimate and the chair coasts a little after the zero command (actuator lag).
+    goal_tolerance_xy: float = 0.05  # m
+    goal_tolerance_theta: float = 0.05  # rad
     seed: int = 0  # PRNG seed of the sampled candidates
 
     def __post_init__(self) -> None:
@@ -120,6 +129,11 @@ class ControllerConfig:
             self.heading_blend_distance >= 0,
             "heading_blend_distance",
             f"must be >= 0, got {self.heading_blend_distance}",
+        )
+        require(
+            self.turn_release_distance >= 0,
+            "turn_release_distance",
+            f"must be >= 0, got {self.turn_release_distance}",
         )
         require(
             self.via_method in VIA_METHODS,

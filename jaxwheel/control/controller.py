@@ -9,7 +9,10 @@ One cycle of :class:`SlerpMPCController`:
 1. Non-finite numbers anywhere in the input -> zero command, status ``nan`` (never raises).
 2. After a safe stop the command stays zero until ``reset()`` (a new goal).
 3. Within the goal tolerances -> zero command, status ``arrived``.
-4. Reference (:mod:`reference`), via points (:mod:`via_points`), one ``solve_mpc``.
+4. Reference (:mod:`reference`), via points (:mod:`via_points`), one ``solve_mpc``. With
+   ``turn_at_goal`` the reference follows the path's own heading up to the goal; once within
+   ``goal_tolerance_xy`` the reference is the goal pose (turn in place to the goal heading) until
+   the chair is ``turn_release_distance`` away again (hysteresis against pose noise).
 5. Safety layer: a solution is used only if its prediction keeps the footprint clear by
    ``safety_margin`` over ``safety_horizon_s`` (:mod:`safety`). Otherwise the cycle *fails*: the
    command brakes within the acceleration limits (status ``infeasible``) and the next cycles
@@ -252,6 +255,7 @@ class SlerpMPCController:
         self.recovery_left = 0
         self.stopped = False
         self.stop_reason = ""
+        self.turning = False  # final turn at the goal (see turn_at_goal)
         self._best_progress = np.inf
         self._best_progress_time = 0.0
 
@@ -403,9 +407,14 @@ class SlerpMPCController:
 
         ref = build_reference(
             inp.path, pose, goal, cfg.horizon, cfg.dt, cfg.nominal_speed, cfg.goal_decel,
-            cfg.heading_blend_distance,
+            cfg.heading_blend_distance, goal_heading=not cfg.turn_at_goal,
         )
-        if dist_goal <= cfg.goal_tolerance_xy:  # in position: only turn to the goal heading
+        # In position: only turn to the goal heading (latched until turn_release_distance).
+        if dist_goal <= cfg.goal_tolerance_xy:
+            self.turning = True
+        elif dist_goal > max(cfg.turn_release_distance, cfg.goal_tolerance_xy):
+            self.turning = False
+        if self.turning:
             ref = ref._replace(poses=np.broadcast_to(goal, ref.poses.shape).copy())
 
         # Stuck detector: no progress (remaining path + heading error) for stuck_time_s.

@@ -5,7 +5,11 @@ tens of microseconds). The reference starts at the projection of the robot onto 
 along it at ``nominal_speed`` and slows down near the goal like a constant deceleration
 (speed = sqrt(2 a d) at remaining distance d, so it stops exactly at the goal). Headings follow the
 path and, within ``heading_blend_distance`` of the goal, blend into the goal heading so the chair
-arrives facing the way the user asked (the paper's "directional movement").
+arrives facing the way the user asked (the paper's "directional movement"). With
+``goal_heading=False`` the headings follow the path up to the goal (the last pose takes the
+heading of the path's last segment) and the controller turns to the goal heading in place once it
+is there (``ControllerConfig.turn_at_goal``): a unicycle that turns on the way in ends up beside
+the goal and cannot remove that sideways offset.
 """
 
 from __future__ import annotations
@@ -76,10 +80,20 @@ def build_reference(
     nominal_speed: float,
     goal_decel: float,
     heading_blend_distance: float,
+    goal_heading: bool = True,
 ) -> Reference:
-    """Reference poses (N + 1, 3) along ``path`` (M, 3) from the robot at ``pose`` to ``goal``."""
+    """Reference poses (N + 1, 3) along ``path`` (M, 3) from the robot at ``pose`` to ``goal``.
+
+    ``goal_heading=False``: path headings only (no blend into the goal heading).
+    """
     pose = np.asarray(pose, dtype=float)
     path = _clean_path(path, pose, goal)
+    if not goal_heading:
+        last = path[-1, :2] - path[-2, :2]
+        if np.hypot(*last) > 1e-3:
+            path[-1, 2] = np.arctan2(last[1], last[0])
+        else:
+            path[-1, 2] = path[-2, 2]
     seg, frac, lateral, arclength = project_onto_path(path[:, :2], pose[:2])
     total = arclength[-1]
     s0 = arclength[seg] + frac * (arclength[seg + 1] - arclength[seg])
@@ -90,7 +104,9 @@ def build_reference(
     x = np.interp(s, arclength, path[:, 0])
     y = np.interp(s, arclength, path[:, 1])
     path_heading = wrap(np.interp(s, arclength, np.unwrap(path[:, 2])))
-    if heading_blend_distance > 0:
+    if not goal_heading:
+        blend = np.zeros_like(remaining)
+    elif heading_blend_distance > 0:
         blend = np.clip(1.0 - remaining / heading_blend_distance, 0.0, 1.0)
     else:
         blend = (remaining <= 0.0).astype(float)

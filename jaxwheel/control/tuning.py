@@ -16,6 +16,13 @@ Used by ``experiments/tune_weights.py`` to tune the cost weights by gradient. On
 The safety layer, recovery and arrival logic of the controller are *not* modelled (they are
 discrete decisions); the surrogate penalises what they would react to instead.
 
+Known limitation (measured, see ``experiments/tune_weights.py``): over 30-50 periods the closed
+loop is very sensitive to the weights (the inner Adam steps are close to sign steps), so the
+exact gradient explodes (global norms 1e5-1e16 at the defaults, 50 periods, 8 scenarios) and
+does not match central differences at 2 % weight changes; stopping the gradient along the
+warm-start chain (``warm_start_gradient=False``) gives small gradients that do not match them
+either. Over a few periods the gradient matches finite differences (tested).
+
 Surrogate metrics of one rollout (all smooth or piecewise smooth, smaller is better):
 
 ==============  ================================================================================
@@ -114,6 +121,9 @@ class RolloutSettings:
     near_goal_m: float = 0.5
     jerk_length: float = 0.5  # m per rad in the jerk metric
     solver: str = "refine"  # "refine" (warm start + unrolled Adam) or "full" (solve_mpc)
+    turn_at_goal: bool = False  # controller's turn_at_goal: path headings, final turn in place
+    goal_tolerance_xy: float = 0.1  # m: the final turn starts here (turn_at_goal)
+    turn_release_distance: float = 0.3  # m: and ends beyond this
     warm_start_gradient: bool = True  # False: no gradient through the warm start chain
     adam_eps: float = 0.1  # Adam's eps in the refine solver (smooth steps, see refine_solve)
 
@@ -158,6 +168,9 @@ def make_rollout_settings(controller_cfg, robot, steps: int, period: float = 0.1
         via_taus=tuple(float(t) for t in controller_cfg.via_taus),
         via_method=str(controller_cfg.via_method),
         window_half_size=float(controller_cfg.local_window_half_size),
+        turn_at_goal=bool(getattr(controller_cfg, "turn_at_goal", False)),
+        goal_tolerance_xy=float(controller_cfg.goal_tolerance_xy),
+        turn_release_distance=float(getattr(controller_cfg, "turn_release_distance", 0.3)),
         a_max=float(robot.a_max), alpha_max=float(robot.alpha_max), **extra,
     )
 
@@ -235,12 +248,19 @@ def stack_scenarios(scenarios, n_path_points: int) -> TuningScenarios:
 
 
 def reference_poses(path, arclength, pose, goal, horizon: int, dt: float, nominal_speed: float,
-                    goal_decel: float, heading_blend_distance: float):
+                    goal_decel: float, heading_blend_distance: float, goal_heading: bool = True):
     """The horizon reference of :func:`~jaxwheel.control.reference.build_reference` in JAX.
 
     ``path`` (M, 3) and ``arclength`` (M,) as made by :func:`resample_path`. Returns
     (poses (N+1, 3), remaining path length (), squared distance of ``pose`` to the path ()).
+    ``goal_heading=False``: path headings only, the last pose takes its segment's heading.
     """
+    if not goal_heading:
+        seg = path[-1, :2] - path[-2, :2]
+        seg_heading = jnp.arctan2(seg[1], seg[0])
+        long = jnp.sum(seg * seg) > 1e-6
+        last = jnp.where(long, path[-2, 2] + wrap_angle(seg_heading - path[-2, 2]), path[-2, 2])
+        path = path.at[-1, 2].set(last)
     a, b = path[:-1, :2], path[1:, :2]
     ab = b - a
     len2 = jnp.sum(ab * ab, axis=-1)
@@ -263,7 +283,9 @@ def reference_poses(path, arclength, pose, goal, horizon: int, dt: float, nomina
     x = jnp.interp(s, arclength, path[:, 0])
     y = jnp.interp(s, arclength, path[:, 1])
     path_heading = wrap_angle(jnp.interp(s, arclength, path[:, 2]))
-    if heading_blend_distance > 0:
+    if not goal_heading:
+        blend = jnp.zeros_like(remaining)
+    elif heading_blend_distance > 0:
         blend = jnp.clip(1.0 - remaining / heading_blend_distance, 0.0, 1.0)
     else:
         blend = (remaining <= 0.0).astype(path.dtype)
@@ -349,7 +371,7 @@ def refine_solve(problem: MPCProblem, state: MPCState, settings: MPCSettings,
 
 
 def period_problem(pose, u_prev, mpc_state_weights, scenario: TuningScenarios,
-                   settings: RolloutSettings):
+                   settings: RolloutSettings, turning=False):
     """The MPC problem of one control period (what ``SlerpMPCController`` builds), plus the
     remaining path length and squared distance to the path. ``scenario`` is unbatched."""
     mpc = settings.mpc
@@ -357,7 +379,10 @@ def period_problem(pose, u_prev, mpc_state_weights, scenario: TuningScenarios,
     dtype = pose.dtype
     ref, remaining, lateral2 = reference_poses(
         scenario.path, scenario.arclength, pose, scenario.goal, mpc.horizon, cost.dt,
-        settings.nominal_speed, settings.goal_decel, settings.heading_blend_distance)
+        settings.nominal_speed, settings.goal_decel, settings.heading_blend_distance,
+        goal_heading=not settings.turn_at_goal)
+    # The controller's final turn: the reference is the goal pose (a discrete switch).
+    ref = jnp.where(turning, jnp.broadcast_to(scenario.goal, ref.shape), ref)
     via, via_mask = via_points(pose, ref[-1], settings.via_taus, settings.via_method)
     lo, hi = _window(pose, scenario.field_lo, scenario.field_hi,
                      settings.window_half_size, cost.bounds_margin)
@@ -383,10 +408,15 @@ def rollout(weights: CostWeights, scenario: TuningScenarios, key: jax.Array,
     hi_u = jnp.asarray([mpc.v_max, mpc.w_max], dtype)
 
     def period(carry, k):
-        pose, velocity, u_prev, mpc_state = carry
+        pose, velocity, u_prev, mpc_state, turning = carry
         if not settings.warm_start_gradient:  # truncate the solution-to-solution chain
             mpc_state = jax.lax.stop_gradient(mpc_state)
-        problem, remaining, lateral2 = period_problem(pose, u_prev, weights, scenario, settings)
+        if settings.turn_at_goal:  # latched like SlerpMPCController.turning
+            d_goal = jnp.sqrt(jnp.sum(jnp.square(pose[:2] - scenario.goal[:2])) + _SQRT_FLOOR)
+            release = max(settings.turn_release_distance, settings.goal_tolerance_xy)
+            turning = (d_goal <= settings.goal_tolerance_xy) | (turning & (d_goal <= release))
+        problem, remaining, lateral2 = period_problem(pose, u_prev, weights, scenario, settings,
+                                                      turning)
         clearance = footprint_clearance(scenario.field, pose, mpc.cost)
         if settings.solver == "full":
             result, mpc_state = solve_mpc(problem, mpc_state, k, mpc)
@@ -396,12 +426,13 @@ def rollout(weights: CostWeights, scenario: TuningScenarios, key: jax.Array,
             status = jnp.where(mpc_state.valid, 0, 2).astype(jnp.int32)
         new_pose, new_velocity = _drive(pose, velocity, command, settings)
         out = (pose, velocity, command, remaining, lateral2, clearance, status)
-        return (new_pose, new_velocity, command, mpc_state), out
+        return (new_pose, new_velocity, command, mpc_state, turning), out
 
     u0 = jnp.clip(scenario.velocity, lo_u, hi_u)
-    carry = (scenario.pose, scenario.velocity, u0, init_state(mpc.horizon, dtype))
+    carry = (scenario.pose, scenario.velocity, u0, init_state(mpc.horizon, dtype),
+             jnp.asarray(False))
     keys = jax.random.split(key, settings.steps)
-    (pose, velocity, _, _), outs = jax.lax.scan(period, carry, keys)
+    (pose, velocity, _, _, _), outs = jax.lax.scan(period, carry, keys)
     poses, velocities, commands, remaining, lateral2, clearance, status = outs
     _, rem_last, lat_last = period_problem(pose, u0, weights, scenario, settings)
     clear_last = footprint_clearance(scenario.field, pose, mpc.cost)
@@ -541,6 +572,7 @@ class TuningRolloutConfig:
     n_refine: int = 2  # refined candidates of the full solver
     n_iters: int = 6  # unrolled Adam iterations per period
     adam_eps: float = 0.1  # refine solver: Adam's eps (gradient units; smooth small steps)
+    warm_start_gradient: bool = True  # false: stop the gradient along the warm-start chain
     collision_margin: float = 0.05  # m above contact where the collision surrogate starts
     near_goal_m: float = 0.5  # length scale of the goal-heading metric's proximity weight
     jerk_length: float = 0.5  # m per rad in the jerk metric

@@ -10,6 +10,7 @@ import subprocess
 import sys
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -22,6 +23,7 @@ from jaxwheel.control.ipopt import (
     max_violation,
     solve_ipopt,
 )
+from jaxwheel.control.mpc import project
 from jaxwheel.control.problems import ProblemConfig, advance, build_problem, random_scenario
 from jaxwheel.errors import ConfigError
 
@@ -54,13 +56,14 @@ def crosscheck_rows(setup):
             for i, p in enumerate(problems)]
 
 
-def _feasible_directions(rng, u, u_prev, settings, step, count):
-    """Random small perturbations of u that keep the bounds and acceleration limits."""
+def _feasible_neighbours(rng, u, u_prev, settings, step, count):
+    """Random feasible points near u: a Gaussian perturbation projected back onto the bounds and
+    acceleration limits (mpc.project: clip the increments, then the values)."""
     out = []
-    while len(out) < count:
-        d = rng.normal(size=u.shape) * step
-        if max_violation(u + d, u_prev, settings) <= 0.0:
-            out.append(d)
+    for _ in range(count):
+        moved = np.asarray(project(jnp.asarray(u + rng.normal(size=u.shape) * step),
+                                   jnp.asarray(u_prev), settings), dtype=float)
+        out.append(moved)
     return out
 
 
@@ -76,8 +79,9 @@ def test_ipopt_solution_is_feasible_and_no_feasible_perturbation_improves_it(set
                     [settings.v_max - 1e-3, settings.w_max - 1e-3])
     base = evaluate_cost(res.controls, problem, None, settings)
     assert abs(evaluate_cost(inner, problem, None, settings) - base) < 0.05 * abs(base)
-    for d in _feasible_directions(rng, res.controls, problem.u_prev, settings, 2e-3, 20):
-        assert evaluate_cost(res.controls + d, problem, None, settings) >= base - 1e-6 * abs(base)
+    for near in _feasible_neighbours(rng, res.controls, problem.u_prev, settings, 2e-3, 20):
+        assert max_violation(near, problem.u_prev, settings) <= 1e-6
+        assert evaluate_cost(near, problem, None, settings) >= base - 1e-6 * abs(base)
 
 
 def test_exact_hessian_and_lbfgs_reach_the_same_optimum(setup):

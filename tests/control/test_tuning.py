@@ -32,6 +32,8 @@ from jaxwheel.robot import WheelchairParams, unicycle_step
 ROBOT = WheelchairParams()
 # A small controller (short horizon) so that the rollouts compile quickly.
 CTL = ControllerConfig(horizon=8, dt=0.2, safety_horizon_s=1.0)
+# problems.build_problem builds the blended goal-heading reference (turn_at_goal off).
+CTL_BLEND = ControllerConfig(horizon=8, dt=0.2, safety_horizon_s=1.0, turn_at_goal=False)
 PROBLEMS = ProblemConfig(map_size_m=4.0, path_length_min=1.0, path_length_max=2.0,
                          n_obstacles_max=2, obstacle_size_max=0.3)
 N_PATH = 32
@@ -52,8 +54,9 @@ def settings():
     return make_rollout_settings(CTL, ROBOT, steps=4, period=0.1, n_iters=2)
 
 
-def test_jax_reference_equals_build_reference(batch):
-    ref_fn = jax.jit(reference_poses, static_argnums=(4, 5, 6, 7, 8))
+@pytest.mark.parametrize("goal_heading", [True, False])
+def test_jax_reference_equals_build_reference(batch, goal_heading):
+    ref_fn = jax.jit(reference_poses, static_argnums=(4, 5, 6, 7, 8, 9))
     rng = np.random.default_rng(0)
     for i in range(batch.pose.shape[0]):
         path = np.asarray(batch.path[i], float)
@@ -64,11 +67,11 @@ def test_jax_reference_equals_build_reference(batch):
             j = int(s * (len(path) - 1))
             pose = path[j] + np.array([*rng.normal(0, 0.2, 2), rng.normal(0, 0.3)])
             expect = build_reference(path, pose, goal, CTL.horizon, CTL.dt, CTL.nominal_speed,
-                                     CTL.goal_decel, CTL.heading_blend_distance)
+                                     CTL.goal_decel, CTL.heading_blend_distance, goal_heading)
             poses, remaining, lateral2 = ref_fn(
                 jnp.asarray(path, jnp.float32), batch.arclength[i], jnp.asarray(pose, jnp.float32),
                 jnp.asarray(goal, jnp.float32), CTL.horizon, CTL.dt, CTL.nominal_speed,
-                CTL.goal_decel, CTL.heading_blend_distance)
+                CTL.goal_decel, CTL.heading_blend_distance, goal_heading)
             np.testing.assert_allclose(np.asarray(poses)[:, :2], expect.poses[:, :2], atol=2e-4)
             dh = np.angle(np.exp(1j * (np.asarray(poses)[:, 2] - expect.poses[:, 2])))
             np.testing.assert_allclose(dh, 0.0, atol=2e-4)
@@ -76,11 +79,13 @@ def test_jax_reference_equals_build_reference(batch):
             assert float(lateral2) == pytest.approx(expect.lateral_error**2, abs=2e-4)
 
 
-def test_period_problem_equals_controller_problem(raw_scenarios, batch, settings):
+def test_period_problem_equals_controller_problem(raw_scenarios, batch):
     """The first period's MPC problem is the one SlerpMPCController builds (same path)."""
+    settings = make_rollout_settings(CTL_BLEND, ROBOT, steps=4, period=0.1, n_iters=2)
+    assert not settings.turn_at_goal
     for i, sc in enumerate(raw_scenarios):
         one = jax.tree.map(lambda a, i=i: a[i], batch)
-        ctl = SlerpMPCController(CTL, ROBOT)
+        ctl = SlerpMPCController(CTL_BLEND, ROBOT)
         resampled = sc._replace(path=np.asarray(one.path, float))
         expect = build_problem(ctl, resampled)
         u_prev = jnp.clip(one.velocity, jnp.asarray([ROBOT.v_min, ROBOT.w_min]),
