@@ -63,6 +63,13 @@ def metrics_table(before: dict, after: dict, names) -> str:
     return "\n".join(rows)
 
 
+def _finite_or_none(x: float):
+    """JSON has no inf/NaN: non-finite numbers are written as null."""
+    import math
+
+    return float(x) if math.isfinite(x) else None
+
+
 def _mean(d: dict) -> dict:
     import numpy as np
 
@@ -140,7 +147,8 @@ def tune(cfg: DictConfig, verbose: bool = True) -> dict:
         value, _, grad = loss_and_grad(log_w, base, train, key, settings, mw, scales)
         value = float(value)
         grad_norm = float(optax.global_norm(grad))
-        history.append({"iteration": it, "objective": value, "grad_norm": grad_norm,
+        history.append({"iteration": it, "objective": _finite_or_none(value),
+                        "grad_norm": _finite_or_none(grad_norm),
                         "weights": {k: float(jnp.exp(v)) for k, v in log_w.items()}})
         if verbose:
             print(f"iter {it:>3}  train objective {value:.4f}  |grad| {grad_norm:.3g}",
@@ -155,7 +163,9 @@ def tune(cfg: DictConfig, verbose: bool = True) -> dict:
         log_w = {k: jnp.clip(v, log0[k] - tcfg.max_log_change, log0[k] + tcfg.max_log_change)
                  for k, v in log_w.items()}
 
-    tuned = weights_from_log(best[1], base)
+    # Iteration 0 is the defaults themselves (exp(log w) may differ from w in the last bit, and
+    # the closed loop amplifies that).
+    tuned = base if best[2] <= 0 else weights_from_log(best[1], base)
     result = {
         "scales": scales,
         "metric_weights": mw,
@@ -249,9 +259,10 @@ def run(cfg: DictConfig, out_dir: str | None = None, verbose: bool = True) -> di
         print("\nweights:")
         for k in result["default_weights"]:
             b, a = result["default_weights"][k], result["tuned_weights"][k]
-            if b != a:
+            if abs(a - b) > 1e-6 * abs(b):
                 print(f"  {k:<18} {_fmt(b):>10} -> {_fmt(a):>10}")
-    better = hold["after"]["objective"] < hold["before"]["objective"]
+    better = (result["best_iteration"] > 0
+              and hold["after"]["objective"] < hold["before"]["objective"])
     result["holdout_improved"] = bool(better)
     if verbose:
         verdict = "beat" if better else "did NOT beat"

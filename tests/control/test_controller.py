@@ -79,6 +79,18 @@ def test_turns_in_place_to_the_goal_heading(ctl, free_sdf):
     assert np.hypot(*(poses[-1, :2] - goal[:2])) <= 0.10
 
 
+def test_arrives_on_the_path_then_turns_in_place_to_a_crossing_goal_heading(ctl, free_sdf):
+    # Goal heading 90 degrees off the path: blending the heading on the way in leaves a unicycle
+    # beside the goal; turn_at_goal drives along the path and turns at the goal instead.
+    path = straight_path(1.0, 3.0, 1.0)
+    goal = np.array([3.0, 1.0, np.pi / 2])
+    outs, poses = run(ctl, free_sdf, [1.0, 1.0, 0.0], goal, path, 300)
+    assert outs[-1].status == STATUS_ARRIVED
+    assert np.hypot(*(poses[-1, :2] - goal[:2])) <= ctl.cfg.goal_tolerance_xy
+    assert abs(poses[-1, 2] - np.pi / 2) <= ctl.cfg.goal_tolerance_theta
+    assert np.max(np.abs(poses[:, 1] - 1.0)) < 0.05  # never left the path sideways
+
+
 def test_avoids_an_obstacle_on_the_reference_and_never_collides(ctl, robot):
     box = (3.0, 3.2, 1.05, 1.6)  # overlaps the path's corridor (the chair is 0.55 m wide)
     sdf = make_sdf(boxes=[box])

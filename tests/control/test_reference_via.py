@@ -41,6 +41,20 @@ def test_reference_slows_down_and_stops_at_the_goal_with_its_heading():
     assert np.all(np.diff(ref.poses[:, 2]) >= -1e-12)
 
 
+def test_reference_without_goal_heading_keeps_the_path_heading_to_the_goal():
+    # A path along +x whose goal asks for +y: with goal_heading=False every reference pose keeps
+    # the path's heading (the controller turns in place at the goal instead).
+    path = straight_path(0.0, 1.0, 0.0)
+    goal = np.array([1.0, 0.0, np.pi / 2])
+    ref = build_reference(path, np.array([0.5, 0.0, 0.0]), goal, 30, 0.1, 0.3, 0.15, 1.0,
+                          goal_heading=False)
+    np.testing.assert_allclose(ref.poses[:, 2], 0.0, atol=1e-12)
+    np.testing.assert_allclose(ref.poses[-1, :2], goal[:2], atol=1e-6)
+    # The default blends into the goal heading on the same input.
+    blended = build_reference(path, np.array([0.5, 0.0, 0.0]), goal, 30, 0.1, 0.3, 0.15, 1.0)
+    assert blended.poses[-1, 2] == pytest.approx(np.pi / 2)
+
+
 @given(st.floats(0.0, 5.0), st.floats(0.05, 0.5), st.floats(0.05, 1.0))
 def test_remaining_profile_is_continuous_and_monotone(d0, speed, decel):
     t = np.linspace(0.0, 40.0, 2001)

@@ -32,7 +32,8 @@ from jaxwheel.robot import WheelchairParams, unicycle_step
 ROBOT = WheelchairParams()
 # A small controller (short horizon) so that the rollouts compile quickly.
 CTL = ControllerConfig(horizon=8, dt=0.2, safety_horizon_s=1.0)
-# problems.build_problem builds the blended goal-heading reference (turn_at_goal off).
+# problems.build_problem builds the blended goal-heading reference (turn_at_goal off), and the
+# final turn in place is a discrete switch, so the rollout tests run without it.
 CTL_BLEND = ControllerConfig(horizon=8, dt=0.2, safety_horizon_s=1.0, turn_at_goal=False)
 PROBLEMS = ProblemConfig(map_size_m=4.0, path_length_min=1.0, path_length_max=2.0,
                          n_obstacles_max=2, obstacle_size_max=0.3)
@@ -51,7 +52,8 @@ def batch(raw_scenarios):
 
 @pytest.fixture(scope="module")
 def settings():
-    return make_rollout_settings(CTL, ROBOT, steps=4, period=0.1, n_iters=2)
+    # No final turn in place: that switch is discrete (finite differences across it jump).
+    return make_rollout_settings(CTL_BLEND, ROBOT, steps=4, period=0.1, n_iters=2)
 
 
 @pytest.mark.parametrize("goal_heading", [True, False])
@@ -79,9 +81,8 @@ def test_jax_reference_equals_build_reference(batch, goal_heading):
             assert float(lateral2) == pytest.approx(expect.lateral_error**2, abs=2e-4)
 
 
-def test_period_problem_equals_controller_problem(raw_scenarios, batch):
+def test_period_problem_equals_controller_problem(raw_scenarios, batch, settings):
     """The first period's MPC problem is the one SlerpMPCController builds (same path)."""
-    settings = make_rollout_settings(CTL_BLEND, ROBOT, steps=4, period=0.1, n_iters=2)
     assert not settings.turn_at_goal
     for i, sc in enumerate(raw_scenarios):
         one = jax.tree.map(lambda a, i=i: a[i], batch)
@@ -143,7 +144,7 @@ def test_metrics_on_a_hand_made_trajectory(settings):
 
 
 def test_batch_metrics_finite_and_rollout_moves_towards_goal(batch, settings):
-    weights = CostWeights.from_config(CTL.weights)
+    weights = CostWeights.from_config(CTL_BLEND.weights)
     smooth, hard = batch_metrics(weights, batch, jax.random.PRNGKey(0), settings)
     assert set(smooth) == set(METRIC_NAMES)
     for v in (*smooth.values(), *hard.values()):
@@ -154,7 +155,7 @@ def test_batch_metrics_finite_and_rollout_moves_towards_goal(batch, settings):
 
 
 def test_objective_gradient_matches_finite_differences(batch, settings):
-    base = CostWeights.from_config(CTL.weights)
+    base = CostWeights.from_config(CTL_BLEND.weights)
     names = ("lambda_", "rate_v", "obstacle")
     log_w = {k: jnp.log(getattr(base, k)) for k in names}
     mw = {k: 1.0 for k in METRIC_NAMES}

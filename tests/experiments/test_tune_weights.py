@@ -12,6 +12,7 @@ from jaxwheel.config import CONFIG_DIR, run_app, to_object
 # The same sizes as tests/control/test_tuning.py (compiled functions are shared in one session).
 TINY = [
     "controller.horizon=8", "controller.dt=0.2", "controller.safety_horizon_s=1.0",
+    "controller.turn_at_goal=false",
     "tuning.iterations=2", "tuning.train.n=3", "tuning.train.seed=7", "tuning.holdout.n=3",
     "tuning.n_path_points=32", "tuning.rollout.steps=4", "tuning.rollout.n_iters=2",
     "problems.map_size_m=4.0", "problems.path_length_min=1.0", "problems.path_length_max=2.0",
@@ -34,7 +35,7 @@ def test_result_file_and_selection(result):
     assert saved["tuned_weights"] == res["tuned_weights"]
     hist = saved["history"]
     assert len(hist) == 3 and hist[0]["weights"]["rate_v"] == pytest.approx(20.0)
-    best = min(hist, key=lambda h: h["objective"])
+    best = min(hist, key=lambda h: h["objective"] if h["objective"] is not None else 1e30)
     assert saved["best_iteration"] == best["iteration"]
     for k, v in best["weights"].items():
         assert saved["tuned_weights"][k] == pytest.approx(v, rel=1e-6)
@@ -43,8 +44,10 @@ def test_result_file_and_selection(result):
     # Normalisation: the defaults score sum(metric_weights) on the training set unless floored.
     before = saved["train"]["before"]["objective"]
     assert before <= sum(saved["metric_weights"].values()) + 1e-4
-    assert saved["holdout_improved"] == (
-        saved["holdout"]["after"]["objective"] < saved["holdout"]["before"]["objective"])
+    assert saved["holdout_improved"] == (saved["best_iteration"] > 0 and (
+        saved["holdout"]["after"]["objective"] < saved["holdout"]["before"]["objective"]))
+    if saved["best_iteration"] == 0:  # nothing better found: the defaults are returned
+        assert saved["tuned_weights"] == saved["default_weights"]
 
 
 def test_tuned_config_composes_into_navigate(result):
