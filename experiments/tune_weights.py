@@ -20,14 +20,16 @@ metrics, weights) and configs/controller/tuned.yaml, usable as
 
     python experiments/navigate.py hydra.searchpath=[file://<run dir>/configs] controller=tuned
 
-Measured (default config, 8 train / 8 held-out scenarios, 30 Adam steps, ~8 min wall on the
-shared 2-core machine, most of it XLA compilation of the gradient): held-out tuned objective
-3.515 -> 3.268 (-7 %; tracking -12 %, goal heading -20 %, jerk -16 %, remaining +0.8 %, the
-collision surrogate +69 % of a tiny value); sim harness (3 sweep6 episodes) 3/3 -> 3/3 reached,
-time to goal 16.1 -> 15.7 s. But the gradient norms are 1e5-1e16 (the closed loop is very
-sensitive to the weights, see jaxwheel.control.tuning), so the clipped Adam steps act much like
-a random search and the kept iterate is the best of 31 noisy evaluations; on paper_corridor
-(seed 0) the tuned weights took 47.7 s vs 34.9 s for the defaults. Treat a gain as tentative.
+Measured on the shared 2-core machine (default config: 8 train / 8 held-out scenarios, 30 Adam
+steps, ~8 min wall, mostly XLA compilation of the gradient). Seed 0: held-out tuned objective
+3.515 -> 3.268 (-7 %: tracking -12 %, goal heading -20 %, jerk -16 %, remaining +0.8 %, the
+collision surrogate +69 % of a tiny value); sim harness (first 3 sweep6 episodes) 3/3 -> 3/3
+reached, time to goal 16.1 -> 15.7 s; but on paper_corridor (seed 0, same other settings) the
+tuned weights took 47.7 s / 9.76 m vs 34.9 s / 8.26 m. Train seed 1 / held-out seed 2000: no
+iterate beat the defaults on the training set (the defaults are returned). The gradient norms are
+1e5-1e16 or inf (the closed loop is very sensitive to the weights, see jaxwheel.control.tuning),
+so the clipped Adam steps act much like a random search and the kept iterate is the best of 31
+noisy evaluations. Treat a gain as tentative.
 """
 
 import os

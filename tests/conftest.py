@@ -4,6 +4,13 @@ import os
 from pathlib import Path
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# Share XLA compilations between the test process and the apps, notebooks and bridge processes it
+# starts (same programs, compiled once per machine); JAXWHEEL_JAX_CACHE=off disables it.
+_cache = os.environ.get("JAXWHEEL_JAX_CACHE", os.path.expanduser("~/.cache/jaxwheel/jax"))
+if _cache != "off":
+    os.makedirs(_cache, exist_ok=True)
+    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", _cache)
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1.0")
 
 import pytest  # noqa: E402
 from hypothesis import HealthCheck, settings  # noqa: E402

@@ -50,7 +50,7 @@ from jaxwheel.control.cost import (
 from jaxwheel.control.safety import check_predictions
 
 STATUS_CODES = {"ok": 0, "infeasible": 1, "nan": 2}
-OPTIMIZERS = ("adam", "adam_newton", "lbfgs")
+OPTIMIZERS = ("lbfgs", "adam")
 STATUS_NAMES = {v: k for k, v in STATUS_CODES.items()}
 _ATANH_CLIP = 0.999  # |tanh(z)| kept below this when encoding, so z stays finite
 _EPS_ROOT = 1e-12  # Adam's sqrt(nu + eps_root): differentiable at nu = 0
@@ -70,13 +70,12 @@ class MPCSettings:
     dw_max: float | None = None
     n_samples: int = 256
     n_refine: int = 4
-    n_iters: int = 25
-    learning_rate: float = 0.15
-    optimizer: str = "adam"  # one of OPTIMIZERS
-    newton_steps: int = 4  # damped Newton steps after Adam (optimizer "adam_newton")
-    newton_damping: float = 1e-3  # initial Levenberg-Marquardt damping (x mean |diag H|)
-    lbfgs_memory: int = 10  # curvature pairs of optax.scale_by_lbfgs (optimizer "lbfgs")
+    n_iters: int = 40
+    learning_rate: float = 0.15  # Adam only
+    optimizer: str = "lbfgs"  # one of OPTIMIZERS
+    lbfgs_memory: int = 10  # curvature pairs of optax.scale_by_lbfgs
     lbfgs_steps: tuple[float, ...] = (1.0, 0.5, 0.25, 0.1, 0.03)  # trial step sizes, in parallel
+    refine_tanh_max: float = 0.6  # refinement starts with |tanh z| <= this (see _solve)
     sample_std_v: float = 0.12
     sample_std_w: float = 0.12
     sample_knots: int = 4
@@ -163,8 +162,9 @@ def decode(z: jax.Array, u_prev: jax.Array, settings: MPCSettings) -> jax.Array:
     return jnp.clip(u_prev + jnp.swapaxes(cumsum(increments), -1, -2), lo, hi)
 
 
-def encode(controls: jax.Array, u_prev: jax.Array, settings: MPCSettings) -> jax.Array:
-    """Inverse of :func:`decode` for feasible controls (tanh kept below 0.999)."""
+def encode(controls: jax.Array, u_prev: jax.Array, settings: MPCSettings,
+           tanh_max: float = _ATANH_CLIP) -> jax.Array:
+    """Inverse of :func:`decode` for feasible controls (|tanh z| clipped to ``tanh_max``)."""
     lo, hi = _bounds(settings, controls.dtype)
     if not settings.accel_limited:
         unit = (controls - 0.5 * (lo + hi)) / (0.5 * (hi - lo))
@@ -173,7 +173,7 @@ def encode(controls: jax.Array, u_prev: jax.Array, settings: MPCSettings) -> jax
         unit = jnp.diff(jnp.concatenate([prev, controls], -2), axis=-2) / _step_max(
             settings, controls.dtype
         )
-    return jnp.arctanh(jnp.clip(unit, -_ATANH_CLIP, _ATANH_CLIP))
+    return jnp.arctanh(jnp.clip(unit, -tanh_max, tanh_max))
 
 
 # --- candidates ---------------------------------------------------------------------------
@@ -282,7 +282,7 @@ def _refine_lbfgs(z0, problem: MPCProblem, settings: MPCSettings):
         # Non-convex cost: fall back to the gradient when the L-BFGS direction is not descending.
         descent = jnp.sum(d * g, -1) > 0
         d = jnp.where(descent[:, None] & jnp.all(jnp.isfinite(d), -1, keepdims=True), d,
-                      g / (jnp.linalg.norm(g, axis=-1, keepdims=True) + 1e-12))
+                      g * jax.lax.rsqrt(jnp.sum(g * g, -1, keepdims=True) + 1e-12))
         trials = z[:, None, :] - alphas[None, :, None] * d[:, None, :]  # (R, K, 2N)
         trial_c = costs(trials)
         pick = jnp.argmin(trial_c, axis=1)
@@ -291,76 +291,15 @@ def _refine_lbfgs(z0, problem: MPCProblem, settings: MPCSettings):
         accept = best_c < c
         z = jnp.where(accept[:, None], best_trial, z)
         c = jnp.where(accept, best_c, c)
+        # No trial step helped (a kink of the clip, or stale curvature): restart the memory.
+        fresh = jax.vmap(lbfgs.init)(z)
+        lstate = jax.tree.map(
+            lambda a, b: jnp.where(accept.reshape((-1,) + (1,) * (a.ndim - 1)), a, b),
+            lstate, fresh)
         return (z, c, lstate), None
 
     carry = (flat0, costs(flat0), jax.vmap(lbfgs.init)(flat0))
     (z, c, _), _ = jax.lax.scan(body, carry, None, length=settings.n_iters)
-    return z.reshape(shape), c
-
-
-def newton_direction(hessian_shift: float = 0.0) -> optax.GradientTransformationExtraArgs:
-    """An optax transformation: the damped Newton step -(H + s I)^-1 g (pass ``hessian=H``, the
-    (2N', 2N') Hessian of the flattened parameters, and ``damping=mu`` per batch row).
-
-    The shift s = max(0, -lambda_min(H)) * 1.01 + mu * mean|diag H| makes the system positive
-    definite (the eigenvalue only picks s and carries no gradient); the solve itself is
-    differentiable (Cholesky), so gradients w.r.t. the cost weights flow through the step.
-    """
-
-    def init_fn(params):
-        del params
-        return optax.EmptyState()
-
-    def update_fn(updates, state, params=None, *, hessian, damping):
-        del params
-        g = updates
-        dim = g.shape[-1]
-        eig_min = jax.lax.stop_gradient(jnp.linalg.eigvalsh(hessian)[..., 0])
-        scale = jax.lax.stop_gradient(
-            jnp.mean(jnp.abs(jnp.diagonal(hessian, axis1=-2, axis2=-1)), -1) + 1e-12)
-        shift = jnp.maximum(0.0, -eig_min) * 1.01 + damping * scale + hessian_shift
-        system = hessian + shift[..., None, None] * jnp.eye(dim, dtype=g.dtype)
-        chol = jnp.linalg.cholesky(system)
-        step = jax.scipy.linalg.cho_solve((chol, True), -g[..., None])[..., 0]
-        return jnp.where(jnp.isfinite(step), step, 0.0), state
-
-    return optax.GradientTransformationExtraArgs(init_fn, update_fn)
-
-
-def _newton_polish(z0, c0, problem: MPCProblem, settings: MPCSettings):
-    """``newton_steps`` Levenberg-Marquardt steps with the exact Hessian on each row of z0 (R, N, 2)
-    (cost c0 (R,)); a step is kept only if it lowers the cost, else the damping grows x10."""
-    shape = z0.shape
-
-    def single_cost(flat):
-        z = flat.reshape(shape[1:])
-        return total_cost(decode(z, problem.u_prev, settings), problem, problem.weights,
-                          settings.cost)
-
-    grad = jax.vmap(jax.grad(single_cost))
-    hess = jax.vmap(jax.hessian(single_cost))
-    cost = jax.vmap(single_cost)
-    direction = newton_direction()
-
-    def body(carry, _):
-        z, c, mu = carry
-        g = grad(z)
-        g = jnp.where(jnp.isfinite(g), g, 0.0)
-        h = hess(z)
-        h = 0.5 * (h + jnp.swapaxes(h, -1, -2))
-        h = jnp.where(jnp.isfinite(h), h, 0.0)
-        step, _ = direction.update(g, optax.EmptyState(), hessian=h, damping=mu)
-        z_new = z + step
-        c_new = _finite_cost(cost(z_new))
-        accept = c_new < c
-        z = jnp.where(accept[:, None], z_new, z)
-        c = jnp.where(accept, c_new, c)
-        mu = jnp.clip(jnp.where(accept, mu / 3.0, mu * 10.0), 1e-8, 1e4)
-        return (z, c, mu), None
-
-    mu0 = jnp.full(shape[:1], settings.newton_damping, z0.dtype)
-    (z, c, _), _ = jax.lax.scan(body, (z0.reshape(shape[0], -1), c0, mu0), None,
-                                length=settings.newton_steps)
     return z.reshape(shape), c
 
 
@@ -370,7 +309,10 @@ def _solve(problem: MPCProblem, state: MPCState, key: jax.Array, settings: MPCSe
     costs = _finite_cost(total_cost(cands, problem, problem.weights, cost_settings))
     n_refine = min(settings.n_refine, cands.shape[0])
     _, top = jax.lax.top_k(-costs, n_refine)
-    z0 = encode(cands[top], problem.u_prev, settings)
+    # Start the refinement away from tanh saturation: projected candidates often sit on the rate
+    # limits (|tanh z| -> 1), where the gradient vanishes and L-BFGS stalls (measured: 95 % vs
+    # 50 % of cross-check problems within 1 % of Ipopt). The raw candidates stay in the pool.
+    z0 = encode(cands[top], problem.u_prev, settings, settings.refine_tanh_max)
     if settings.n_iters > 0 and settings.optimizer == "lbfgs":
         z_best, c_best = _refine_lbfgs(z0, problem, settings)
     elif settings.n_iters > 0:
@@ -379,8 +321,6 @@ def _solve(problem: MPCProblem, state: MPCState, key: jax.Array, settings: MPCSe
         z_best, c_best = z0, _finite_cost(
             total_cost(decode(z0, problem.u_prev, settings), problem, problem.weights,
                        cost_settings))
-    if settings.optimizer == "adam_newton" and settings.newton_steps > 0:
-        z_best, c_best = _newton_polish(z_best, c_best, problem, settings)
     # The decoded refined sequences vs the raw candidates (encode clips tanh at 0.999).
     refined = decode(z_best, problem.u_prev, settings)
     pool = jnp.concatenate([refined, cands[top]], axis=0)

@@ -117,14 +117,17 @@ def test_obstacle_term_is_zero_far_from_obstacles_and_grows_into_them(setup):
     far = problem._replace(x0=jnp.asarray([6.0, 1.0, 0.0]))
     assert float(cost(stand, far)[1]["obstacle"]) == 0.0
     values = []
-    for x in (0.96, 1.0, 1.04):  # front circle (reach x + 0.915) nears the box at x = 2.0
+    # Front circle (reach x + 0.915) 1, 3 and 5 cm inside the obstacle margin of the box at x = 2.
+    for depth in (0.01, 0.03, 0.05):
+        x = 2.0 - 0.915 - settings.obstacle_margin + depth
         p = problem._replace(x0=jnp.asarray([x, 1.0, 0.0]))
         values.append(float(cost(stand, p)[1]["obstacle"]))
         clear = footprint_clearance(p.field, predict_states(p.x0, stand, 0.1), settings)
         expected = float(p.weights.obstacle) * float(
             jnp.sum(jnp.maximum(settings.obstacle_margin - clear[1:], 0.0) ** 2)
         )
-        assert values[-1] == pytest.approx(expected, rel=1e-5, abs=1e-9)
+        # float32 sums over steps and circles computed along two code paths: ~1e-5 relative.
+        assert values[-1] == pytest.approx(expected, rel=1e-4, abs=1e-9)
     assert values[0] < values[1] < values[2]
 
 
