@@ -36,8 +36,12 @@ local_window_half_size: 3.0
 state_bounds_margin: 0.3
 n_samples: 256
 n_refine: 4
-n_iters: 25
-learning_rate: 0.15
+optimizer: lbfgs             # lbfgs | adam
+n_iters: 40
+learning_rate: 0.15          # adam only
+lbfgs_memory: 10
+lbfgs_step_sizes: [1.0, 0.5, 0.25, 0.1, 0.03]
+refine_tanh_max: 0.6         # refinement starts away from tanh saturation
 sample_std_v: 0.12
 sample_std_w: 0.12
 sample_knots: 4

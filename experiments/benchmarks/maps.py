@@ -5,7 +5,8 @@ SciPy/NumPy formulation (``scipy.ndimage.distance_transform_edt`` then the vecto
 formula) on Nav2's planner-benchmark maps; both must give identical costmaps. Median of
 ``runs`` after a warm-up.
 
-Ray casting: jaxwheel's jitted ``raycast`` (exact) against a plain NumPy peer that marches each
+Ray casting: jaxwheel's jitted ``raycast`` (exact; also ``raycast_prepared``, the same exact
+ranges on a precomputed distance field) against a plain NumPy peer that marches each
 beam in steps of ``peer_step_cells`` (one vectorised NumPy call per beam), on a 400 x 400 crop
 of a shared map from random free poses. Compile time is the first call; the median is over
 ``runs`` scans per pose. The two agree up to the peer's step (reported).
@@ -118,7 +119,7 @@ def bench_raycast(cfg: DictConfig, rng: np.random.Generator) -> dict:
     import jax
     import jax.numpy as jnp
 
-    from jaxwheel.maps.lidar import raycast
+    from jaxwheel.maps.lidar import prepare_raycast, raycast, raycast_prepared
 
     grid = load_map(_resolve(cfg.map))
     r0, c0, hh, ww = (int(v) for v in cfg.crop)
@@ -150,6 +151,29 @@ def bench_raycast(cfg: DictConfig, rng: np.random.Generator) -> dict:
             times.append(time.perf_counter() - t)
     t_ours = 1e3 * float(np.median(times))
 
+    # The prepared path: distance field built once per (static) map, then sphere tracing.
+    t0 = time.perf_counter()
+    rmap = prepare_raycast(occ, res)
+    jax.block_until_ready(rmap)
+    prepare_s = time.perf_counter() - t0
+
+    def scan_prepared(pose):
+        return raycast_prepared(rmap, (0.0, 0.0, 0.0), pose, angles_dev, cfg.range_min,
+                                cfg.range_max).block_until_ready()
+
+    t0 = time.perf_counter()
+    scan_prepared(poses[0])
+    compile_prepared_s = time.perf_counter() - t0
+    prepared_times, prepared_diff = [], 0.0
+    for pose in poses:
+        prepared_diff = max(prepared_diff,
+                            float(np.abs(np.asarray(scan_prepared(pose)) - scan(pose)).max()))
+        for _ in range(int(cfg.runs)):
+            t = time.perf_counter()
+            scan_prepared(pose)
+            prepared_times.append(time.perf_counter() - t)
+    t_prepared = 1e3 * float(np.median(prepared_times))
+
     peer_times, diffs = [], []
     for pose in poses[: int(cfg.peer_poses)]:
         t = time.perf_counter()
@@ -175,6 +199,12 @@ def bench_raycast(cfg: DictConfig, rng: np.random.Generator) -> dict:
         "frac_within_1_cell_of_peer": float(np.mean(diffs <= res)),
         "target_ms": 1.0,
         "meets_target": t_ours <= 1.0,
+        "prepared_ms": t_prepared,
+        "prepared_p90_ms": 1e3 * float(np.percentile(prepared_times, 90)),
+        "prepared_compile_s": compile_prepared_s,
+        "prepare_map_s": prepare_s,
+        "prepared_max_abs_diff_vs_exact_m": prepared_diff,
+        "prepared_meets_target": t_prepared <= 1.0,
         "jax_backend": jax.default_backend(),
     }
     print(
@@ -183,6 +213,12 @@ def bench_raycast(cfg: DictConfig, rng: np.random.Generator) -> dict:
         f"{t_peer:.1f} ms, speedup {t_peer / t_ours:.0f}x; "
         f"{100 * out['frac_within_1_cell_of_peer']:.1f}% of beams within 1 cell of the peer "
         f"(step {cfg.peer_step_cells} cells; it can skip cell corners) (target <= 1 ms)"
+    )
+    print(
+        f"raycast_prepared {cfg.n_beams} beams on {hh}x{ww}: median {t_prepared:.3f} ms "
+        f"(p90 {out['prepared_p90_ms']:.3f} ms, compile {compile_prepared_s:.2f} s, field "
+        f"{1e3 * prepare_s:.1f} ms once per map), {t_ours / t_prepared:.1f}x the exact raycast "
+        f"in this run; max |diff| vs exact {prepared_diff:.2g} m (target <= 1 ms)"
     )
     return out
 

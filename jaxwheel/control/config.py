@@ -20,6 +20,7 @@ from dataclasses import dataclass, field, fields
 from jaxwheel.errors import require
 
 VIA_METHODS = ("sclerp", "decoupled", "paper_appendix", "none")
+OPTIMIZERS = ("lbfgs", "adam")  # refinement of the best candidates (jaxwheel.control.mpc)
 
 
 @dataclass
@@ -94,8 +95,17 @@ class ControllerConfig:
     # --- solver (jaxwheel.control.mpc) ------------------------------------------------------
     n_samples: int = 256  # sampled control sequences besides the fixed candidates (0..thousands)
     n_refine: int = 4  # best candidates refined by gradient iterations
-    n_iters: int = 25  # Adam iterations per refined candidate (unrolled, differentiable)
-    learning_rate: float = 0.15  # Adam step in the bounded parametrisation (atanh units)
+    # lbfgs: optax.scale_by_lbfgs + a parallel line search (measured on 20 cross-check problems:
+    # 95 % within 1 % of Ipopt at ~2x the step time of adam x 25, which reached 5 %).
+    optimizer: str = "lbfgs"
+    n_iters: int = 40  # iterations per refined candidate (unrolled, differentiable)
+    learning_rate: float = 0.15  # adam only: step in the bounded parametrisation (atanh units)
+    lbfgs_memory: int = 10  # lbfgs only: curvature pairs kept
+    # lbfgs only: trial step sizes of the line search, all evaluated at once (the best is taken)
+    lbfgs_step_sizes: list[float] = field(default_factory=lambda: [1.0, 0.5, 0.25, 0.1, 0.03])
+    # |tanh z| of the refinement's starting points is clipped to this: candidates on the rate
+    # limits would start in tanh saturation, where the gradient vanishes (0.999: ~no clip)
+    refine_tanh_max: float = 0.6
     sample_std_v: float = 0.12  # m/s: std of the smooth sampling noise on v
     sample_std_w: float = 0.12  # rad/s: std of the smooth sampling noise on w
     sample_knots: int = 4  # knots of the piecewise-linear sampling noise over the horizon
@@ -165,6 +175,23 @@ class ControllerConfig:
         require(self.n_iters >= 0, "n_iters", f"must be >= 0, got {self.n_iters}")
         require(
             self.learning_rate > 0, "learning_rate", f"must be > 0, got {self.learning_rate}"
+        )
+        require(
+            self.optimizer in OPTIMIZERS,
+            "optimizer",
+            f"must be one of {list(OPTIMIZERS)}, got {self.optimizer!r}",
+        )
+        require(self.lbfgs_memory >= 1, "lbfgs_memory", f"must be >= 1, got {self.lbfgs_memory}")
+        steps = list(self.lbfgs_step_sizes)
+        require(
+            len(steps) >= 1 and all(math.isfinite(a) and a > 0 for a in steps),
+            "lbfgs_step_sizes",
+            f"must be a non-empty list of finite values > 0, got {steps}",
+        )
+        require(
+            0 < self.refine_tanh_max < 1,
+            "refine_tanh_max",
+            f"must be in (0, 1), got {self.refine_tanh_max}",
         )
         for name in ("sample_std_v", "sample_std_w"):
             value = getattr(self, name)

@@ -1,4 +1,5 @@
-"""The MPC solver: batched multi-start sampling plus unrolled Adam refinement, one jit boundary.
+"""The MPC solver: batched multi-start sampling plus unrolled L-BFGS (or Adam) refinement, one jit
+boundary.
 
 ``solve_mpc(problem, mpc_state, key, settings) -> (MPCResult, MPCState)`` is compiled once per
 shape and static ``settings``. One solve:
@@ -10,8 +11,13 @@ shape and static ``settings``. One solve:
    ``key``.
 2. All candidates are evaluated at once as batched rollouts (the cost broadcasts over a leading
    batch axis; rollouts are cumulative sums, no sequential scan).
-3. The ``n_refine`` cheapest are refined by ``n_iters`` Adam iterations in a bounded
-   parametrisation; the best iterate of each is kept and the cheapest of those is the solution.
+3. The ``n_refine`` cheapest are refined by ``n_iters`` iterations in a bounded parametrisation,
+   started with |tanh z| <= ``refine_tanh_max`` (away from saturation). ``optimizer="lbfgs"``
+   (default): ``optax.scale_by_lbfgs`` directions with a parallel line search (all
+   ``lbfgs_steps`` evaluated as one batch, the best kept if it lowers the cost, else the memory
+   restarts); ``"adam"``: ``optax.adam``. Measured on 20 cross-check problems: L-BFGS x 40 is
+   within 1 % of Ipopt on 95 %, Adam x 25 (lr 0.15) on 5 %. The best iterate of each candidate
+   is kept and the cheapest of those is the solution.
 4. The solution's prediction and the fallback motions (brake, rotate left/right) are checked by
    :func:`jaxwheel.control.safety.check_predictions`; the status is ``ok``, ``infeasible`` (the
    solution is not safe) or ``nan`` (non-finite solution: zero command).
@@ -21,11 +27,12 @@ With them, the increments are bounded, du_k = du_max tanh(z_k), and
 u = clip(u_prev + cumsum(du), u_min, u_max): clip is 1-Lipschitz, so the clipped sequence keeps
 |u_k - u_{k-1}| <= du_max (including against the previous command) and stays in the box.
 
-Gradients: the Adam iterations are unrolled (``lax.scan``) and differentiable, so ``jax.grad`` of
+Gradients: the iterations are unrolled (``lax.scan``) and differentiable, so ``jax.grad`` of
 ``result.cost`` (or of ``result.command``) w.r.t. ``problem.weights`` flows through every
 iteration's gradient step back to the weights (Adam with ``eps_root > 0`` so that its square root
-is differentiable at zero). The discrete choices (which candidates are refined, which iterate is
-best) are piecewise constant and carry no gradient; the result is differentiable wherever those
+is differentiable at zero; L-BFGS's line-search pick and restarts are ``jnp.where`` selections).
+The discrete choices (which candidates are refined, which iterate or trial step is best) are
+piecewise constant and carry no gradient; the result is differentiable wherever those
 choices do not switch (tested against finite differences).
 """
 
@@ -39,6 +46,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from jaxwheel.control.config import OPTIMIZERS  # noqa: F401  (re-exported)
 from jaxwheel.control.cost import (
     CostSettings,
     MPCProblem,
@@ -50,7 +58,6 @@ from jaxwheel.control.cost import (
 from jaxwheel.control.safety import check_predictions
 
 STATUS_CODES = {"ok": 0, "infeasible": 1, "nan": 2}
-OPTIMIZERS = ("lbfgs", "adam")
 STATUS_NAMES = {v: k for k, v in STATUS_CODES.items()}
 _ATANH_CLIP = 0.999  # |tanh(z)| kept below this when encoding, so z stays finite
 _EPS_ROOT = 1e-12  # Adam's sqrt(nu + eps_root): differentiable at nu = 0

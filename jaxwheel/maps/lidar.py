@@ -19,12 +19,16 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from jaxwheel.maps.config import LidarConfig
+
+# Safety margin (cells) subtracted from distance-field bounds against float32 rounding.
+_TRACE_MARGIN_CELLS = 0.01
 
 
 def beam_angles(cfg: LidarConfig) -> jnp.ndarray:
@@ -283,6 +287,160 @@ def raycast(
         np.asarray(range_min, dtype),
         np.asarray(range_max, dtype),
         block=int(block),
+    )
+
+
+class RaycastMap(NamedTuple):
+    """A static occupancy grid prepared for :func:`raycast_prepared` (build with
+    :func:`prepare_raycast`). occ: (H, W) uint8; vertex_dist: (H + 1, W + 1) float32, the
+    exact Euclidean distance (cells) from each grid vertex to the nearest occupied cell;
+    resolution: () metres per cell."""
+
+    occ: jnp.ndarray
+    vertex_dist: jnp.ndarray
+    resolution: jnp.ndarray
+
+
+def prepare_raycast(grid_occ, resolution: float) -> RaycastMap:
+    """Precompute the distance field of a static map once (NumPy/SciPy, not jitted).
+
+    The nearest point of an occupied cell to a grid vertex is itself a vertex (cell edges lie
+    on integer lines), so the EDT over vertices touching an occupied cell is exact there.
+    """
+    from scipy import ndimage
+
+    occ = np.asarray(grid_occ) > 0
+    if occ.ndim != 2:
+        raise ValueError(f"prepare_raycast: grid_occ must be 2-D, got shape {occ.shape}")
+    if not resolution > 0:
+        raise ValueError(f"prepare_raycast: resolution must be > 0, got {resolution}")
+    h, w = occ.shape
+    touched = np.zeros((h + 1, w + 1), bool)
+    for dr in (0, 1):
+        for dc in (0, 1):
+            touched[dr : dr + h, dc : dc + w] |= occ
+    if touched.any():
+        dist = ndimage.distance_transform_edt(~touched)
+    else:
+        dist = np.full((h + 1, w + 1), float(h + w + 2))  # no obstacle: any bound past the grid
+    return RaycastMap(
+        jnp.asarray(occ, jnp.uint8), jnp.asarray(dist, jnp.float32),
+        jnp.asarray(resolution, jnp.float32),
+    )
+
+
+def _free_radius(vertex_dist, q, margin):
+    """Lower bound (cells) on the distance from points q (B, 2) to any occupied cell.
+
+    Clamping to the grid box is non-expansive and every obstacle lies in the box, so the
+    bound at the clamped point holds; the distance function is 1-Lipschitz, so the nearest
+    vertex's distance minus the offset to it is a bound. ``margin`` absorbs float rounding.
+    """
+    hv, wv = vertex_dist.shape
+    x = jnp.clip(q[:, 0], 0.0, wv - 1.0)
+    y = jnp.clip(q[:, 1], 0.0, hv - 1.0)
+    vx, vy = jnp.round(x), jnp.round(y)
+    idx = vy.astype(jnp.int32) * wv + vx.astype(jnp.int32)
+    d = vertex_dist.reshape(-1).at[idx].get(mode="promise_in_bounds")
+    return jnp.maximum(d - jnp.hypot(x - vx, y - vy) - margin, 0.0)
+
+
+def _traced_first_hit(occ, vertex_dist, p, direction, t_limit, n_sphere: int, window: int,
+                      n_tail: int, margin):
+    """Exact first-hit distance (cells; inf if none by t_limit) using the distance field.
+
+    ``n_sphere`` sphere-tracing steps jump each ray over free space to a point that is still
+    before its first hit. Then each step examines ``window`` crossings per family from there
+    (exactly as the plain walk) and, when a window holds no hit, jumps again by the field from
+    the end of it. Every jump is a proven lower bound on the hit, so the result is the exact
+    one whatever ``n_sphere`` is; grazing rays merely take more steps. After one step on all
+    rays the few unresolved ones are gathered ``n_tail`` at a time and walked on their own.
+    """
+    limit = jnp.minimum(t_limit, _exit_distance(p, direction, occ.shape))
+
+    def jump(t, dirs):
+        return t + _free_radius(vertex_dist, p[None, :] + t[:, None] * dirs, margin)
+
+    def step(state, dirs, lim):
+        t, t_hit, done = state
+        t_h, t_w = _window_hits(occ, p, dirs, t, window)
+        found = t_h <= t_w
+        t_hit = jnp.where(done | ~found, t_hit, t_h)
+        done = done | found | (t_w > lim)
+        return jnp.where(done, t, jump(t_w, dirs)), t_hit, done
+
+    t0 = jax.lax.fori_loop(0, n_sphere, lambda _, t: jump(t, direction), jnp.zeros_like(limit))
+    state = (t0, jnp.full_like(t0, jnp.inf), (limit < 0) | (t0 > limit))
+    state = step(state, direction, limit)
+    n_beams = direction.shape[0]
+    n_tail = min(n_tail, n_beams)
+
+    def tail(state):
+        t, t_hit, done = state
+        (idx,) = jnp.nonzero(~done, size=n_tail, fill_value=n_beams)
+        valid = idx < n_beams
+        safe = jnp.where(valid, idx, 0)
+        sub = (t[safe], t_hit[safe], done[safe] | ~valid)
+        dirs, lim = direction[safe], limit[safe]
+        sub = jax.lax.while_loop(lambda st: ~jnp.all(st[2]), lambda st: step(st, dirs, lim), sub)
+        # Padding entries point past the end and are dropped by the scatter.
+        return tuple(a.at[idx].set(b, mode="drop") for a, b in zip(state, sub, strict=True))
+
+    return jax.lax.while_loop(lambda st: ~jnp.all(st[2]), tail, state)[1]
+
+
+@functools.partial(jax.jit, static_argnames=("n_sphere", "window", "n_tail"))
+def _raycast_prepared(rmap, origin, sensor_pose, angles, range_min, range_max, n_sphere, window,
+                      n_tail):
+    dtype = angles.dtype
+    resolution = rmap.resolution.astype(dtype)
+    p, direction = _sensor_in_cells(
+        jnp.asarray(origin, dtype), resolution, jnp.asarray(sensor_pose, dtype), angles
+    )
+    # One rounding of the sensor position and directions for every consumer (see _window_hits).
+    p, direction = jax.lax.optimization_barrier((p, direction))
+    t_hit = _traced_first_hit(rmap.occ, rmap.vertex_dist.astype(dtype), p, direction,
+                              range_max / resolution, n_sphere, window, n_tail,
+                              _TRACE_MARGIN_CELLS)
+    start_occupied = _lookup(rmap.occ, jnp.floor(p[1]), jnp.floor(p[0]))
+    t_hit = jnp.where(start_occupied, 0.0, t_hit)
+    r = t_hit * resolution
+    r = jnp.where(r > range_max, range_max, r)
+    return jnp.maximum(r, range_min).astype(dtype)
+
+
+def raycast_prepared(
+    rmap: RaycastMap,
+    origin,
+    sensor_pose,
+    angles,
+    range_min: float,
+    range_max: float,
+    n_sphere: int = 12,
+    window: int = 8,
+    n_tail: int = 32,
+) -> jnp.ndarray:
+    """:func:`raycast` on a map prepared by :func:`prepare_raycast`: the same exact ranges
+    (same crossing arithmetic), faster on static maps by sphere tracing the distance field.
+
+    ``n_sphere`` (field jumps before the exact search), ``window`` (crossings per family
+    examined per loop step) and ``n_tail`` (rays walked together once most are resolved) only
+    trade speed. Compiled once per (grid shape, beams, dtype).
+    """
+    angles = angles if isinstance(angles, jax.Array) else jnp.asarray(angles, jnp.float32)
+    if not jnp.issubdtype(angles.dtype, jnp.floating):
+        angles = angles.astype(jnp.float32)
+    dtype = angles.dtype
+    return _raycast_prepared(
+        rmap,
+        origin if isinstance(origin, jax.Array) else np.asarray(origin, dtype),
+        sensor_pose if isinstance(sensor_pose, jax.Array) else np.asarray(sensor_pose, dtype),
+        angles,
+        np.asarray(range_min, dtype),
+        np.asarray(range_max, dtype),
+        n_sphere=int(n_sphere),
+        window=int(window),
+        n_tail=int(n_tail),
     )
 
 

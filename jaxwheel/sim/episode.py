@@ -135,9 +135,10 @@ class _Scanner:
     def bind(self, grid: OccupancyGrid) -> None:
         import jax.numpy as jnp
 
-        self.occ = jnp.asarray(grid.occupied_mask())
-        self.origin = jnp.asarray(grid.origin, jnp.float32)
         res = float(grid.resolution)
+        # The true map is static: its distance field is built once per episode (fast raycast).
+        self.occ = self._lidar.prepare_raycast(grid.occupied_mask(), res)
+        self.origin = jnp.asarray(grid.origin, jnp.float32)
         cfg = self.cfg
         key = (res, cfg.n_beams, cfg.fov_deg, cfg.angle_min_deg, cfg.range_min, cfg.range_max,
                cfg.noise_std)
@@ -147,7 +148,8 @@ class _Scanner:
 
             def scan(base_key, step, occ, origin, sensor_pose):
                 key = jax.random.fold_in(base_key, step)
-                r = lidar.raycast(occ, origin, res, sensor_pose, angles, cfg.range_min, cfg.range_max)
+                r = lidar.raycast_prepared(occ, origin, sensor_pose, angles, cfg.range_min,
+                                           cfg.range_max)
                 if cfg.noise_std > 0:
                     r = lidar.add_range_noise(key, r, cfg.noise_std, cfg.range_min, cfg.range_max)
                 return r

@@ -13,7 +13,9 @@ from jaxwheel.maps.lidar import (
     lidar_pose,
     pointcloud_to_grid_hits,
     pointcloud_to_scan,
+    prepare_raycast,
     raycast,
+    raycast_prepared,
     simulate_scan,
 )
 
@@ -198,3 +200,93 @@ def test_pointcloud_to_grid_hits_transforms_in_band_points():
     np.testing.assert_array_equal(np.asarray(keep), [True, False, False])
     np.testing.assert_allclose(np.asarray(xy)[0], [1.0, 3.0], atol=1e-6)
     np.testing.assert_allclose(np.asarray(xy)[1], [-1.0, 2.0], atol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def random_worlds():
+    """Random worlds (incl. an empty one and one with a free border) with random sensor poses."""
+    worlds = []
+    for seed in range(8):
+        rng = np.random.default_rng(100 + seed)
+        occ = random_world(rng, density=[0.0, 0.01, 0.05, 0.15, 0.3][seed % 5])
+        if seed == 5:
+            occ[:, :3] = occ[:, -3:] = False  # beams leave the grid through its sides
+        if seed == 6:
+            occ[:] = False  # nothing to hit: the distance field has no obstacle
+        free = np.argwhere(~occ)
+        poses = []
+        for _ in range(3):
+            r, c = free[rng.integers(len(free))]
+            poses.append(np.array([(c + rng.random()) * RES, (r + rng.random()) * RES,
+                                   rng.uniform(-3, 3)], np.float32))
+        worlds.append((occ, poses))
+    return worlds
+
+
+@pytest.mark.parametrize("n_sphere", [0, 12, 40])
+def test_prepared_raycast_equals_exact_raycast_on_random_worlds(random_worlds, n_sphere):
+    # Same crossing arithmetic: the prepared path must reproduce the exact caster, whatever
+    # the sphere-tracing budget (0 = plain windowed walk from the sensor).
+    angles = jnp.asarray(ANGLES, jnp.float32)
+    for occ, poses in random_worlds:
+        rmap = prepare_raycast(occ, RES)
+        for pose in poses:
+            want = np.asarray(raycast(occ, (0.0, 0.0, 0.0), RES, pose, angles, RANGE_MIN,
+                                      RANGE_MAX))
+            got = np.asarray(raycast_prepared(rmap, (0.0, 0.0, 0.0), pose, angles, RANGE_MIN,
+                                              RANGE_MAX, n_sphere=n_sphere, n_tail=16))
+            np.testing.assert_allclose(got, want, atol=1e-5)
+            ref = reference_ranges(occ, (0.0, 0.0), pose, ANGLES, RANGE_MIN, RANGE_MAX)
+            np.testing.assert_allclose(got, ref, atol=2e-4)
+
+
+def test_prepared_raycast_grazing_beams_and_box_room():
+    # Beams almost parallel to the walls of a box room graze them for many cells (slow for
+    # sphere tracing); with a tiny tail batch the loop must still resolve every one exactly.
+    occ = np.zeros(SHAPE, bool)
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
+    occ[20, 10:70] = True
+    rmap = prepare_raycast(occ, RES)
+    grazing = np.concatenate([ANGLES, np.array([1e-4, -1e-4, math.pi / 2 + 1e-4, math.pi])])
+    grazing = grazing.astype(np.float32)  # the reference sees the angles the caster sees
+    angles = jnp.asarray(grazing)
+    for pose in [(2.345, 3.21, 0.0), (0.15, 2.05, 0.0), (4.0, 2.15, 0.0), (7.85, 6.25, 0.4)]:
+        pose = np.asarray(pose, np.float32)
+        want = np.asarray(raycast(occ, (0.0, 0.0, 0.0), RES, pose, angles, 0.0, 50.0))
+        got = np.asarray(raycast_prepared(rmap, (0.0, 0.0, 0.0), pose, angles, 0.0, 50.0,
+                                          n_tail=2))
+        np.testing.assert_allclose(got, want, atol=1e-5)
+        ref = reference_ranges(occ, (0.0, 0.0), pose, grazing, 0.0, 50.0)
+        np.testing.assert_allclose(got, ref, atol=2e-4)
+
+
+def test_prepared_raycast_origin_yaw_and_inside_obstacle():
+    rng = np.random.default_rng(11)
+    occ = random_world(rng, 0.03)
+    occ[30, 30] = True
+    rmap = prepare_raycast(occ, RES)
+    ox, oy, yaw = 1.5, -2.0, 0.7
+    c, s = math.cos(yaw), math.sin(yaw)
+    for pose_grid in ([3.03, 2.71, 0.3], [3.05, 3.05, 0.0]):
+        x, y, th = pose_grid
+        world = (ox + c * x - s * y, oy + s * x + c * y, th + yaw)
+        want = np.asarray(raycast(occ, (ox, oy, yaw), RES, world, ANGLES, 0.1, 5.0))
+        got = np.asarray(raycast_prepared(rmap, (ox, oy, yaw), world, ANGLES, 0.1, 5.0))
+        np.testing.assert_allclose(got, want, atol=1e-5)
+    assert np.all(got == np.float32(0.1))  # the last pose lies inside the obstacle cell
+
+
+def test_prepare_raycast_distance_field_is_exact_at_vertices():
+    # Brute force: distance from each vertex to the nearest occupied square.
+    rng = np.random.default_rng(5)
+    occ = rng.random((9, 7)) < 0.1
+    occ[4, 3] = True
+    vd = np.asarray(prepare_raycast(occ, RES).vertex_dist)
+    cells = np.argwhere(occ)
+    for vr in range(occ.shape[0] + 1):
+        for vc in range(occ.shape[1] + 1):
+            dx = np.maximum(np.maximum(cells[:, 1] - vc, vc - cells[:, 1] - 1), 0)
+            dy = np.maximum(np.maximum(cells[:, 0] - vr, vr - cells[:, 0] - 1), 0)
+            assert math.isclose(vd[vr, vc], np.hypot(dx, dy).min(), abs_tol=1e-6)
+    with pytest.raises(ValueError, match="2-D"):
+        prepare_raycast(np.zeros(5, bool), RES)
