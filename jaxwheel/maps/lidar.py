@@ -7,7 +7,9 @@ closed form. A coarse level (block x block tiles) is crossed first in one vector
 tiles holding obstacles are then searched crossing by crossing, one tile per family per ray per
 step of a ``lax.while_loop`` that ends when every ray is resolved. Everything is vectorised over
 beams and compiled once per (grid shape, number of beams). Tested against an independent
-per-beam Amanatides-Woo traversal in float64.
+per-beam Amanatides-Woo traversal in float64. For a static map, :func:`prepare_raycast` builds
+a distance field once and :func:`raycast_prepared` sphere-traces it to reach each ray's first
+hit sooner, then runs the same exact crossing search, so its ranges equal :func:`raycast`'s.
 
 Range conventions (ROS LaserScan-like, but always finite so jit code needs no masking):
 a beam that hits nothing within ``range_max`` reports exactly ``range_max``; a hit closer than

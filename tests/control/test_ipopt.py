@@ -30,10 +30,9 @@ from jaxwheel.errors import ConfigError
 N_PROBLEMS = 4
 SEED = 11
 OPTIONS = IpoptSettings(max_iter=150)
-# The gradient solver's defaults (Adam, 25 iterations, learning rate 0.15) stop short of the optimum
-# (measured: 0-5 % of problems within 1 % of Ipopt). These refinement settings converge (measured:
-# 95 % of 20 problems within 1 %, median gap +0.03 %), so the cross-check asserts with them.
-CONVERGED = {"learning_rate": 0.02, "n_iters": 300}
+# The cross-check asserts with the controller's default refinement (L-BFGS, 40 iterations; measured:
+# 95 % of 20 problems within 1 % of Ipopt, median gap +0.02 %). Nothing is overridden.
+CONVERGED: dict = {}
 SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
