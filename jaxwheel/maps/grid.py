@@ -60,8 +60,26 @@ class GridGeometry:
         return (ox, ox + w * self.resolution, oy, oy + h * self.resolution)
 
 
+class _OnGrid:
+    """Geometry shared by every array laid on a grid (needs ``data``, ``resolution``, ``origin``)."""
+
+    @property
+    def geometry(self) -> GridGeometry:
+        return GridGeometry(float(self.resolution), self.origin, tuple(self.data.shape))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return tuple(self.data.shape)
+
+    def world_to_cell(self, xy: np.ndarray) -> np.ndarray:
+        return self.geometry.world_to_cell(xy)
+
+    def cell_to_world(self, rc: np.ndarray) -> np.ndarray:
+        return self.geometry.cell_to_world(rc)
+
+
 @dataclass(frozen=True)
-class OccupancyGrid:
+class OccupancyGrid(_OnGrid):
     """An occupancy grid: int8 data, -1 unknown, 0..100 occupancy probability in percent."""
 
     data: np.ndarray
@@ -77,19 +95,6 @@ class OccupancyGrid:
         object.__setattr__(self, "data", data.astype(np.int8, copy=False))
         object.__setattr__(self, "origin", tuple(float(v) for v in self.origin))
 
-    @property
-    def geometry(self) -> GridGeometry:
-        return GridGeometry(float(self.resolution), self.origin, tuple(self.data.shape))
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return tuple(self.data.shape)
-
-    def world_to_cell(self, xy: np.ndarray) -> np.ndarray:
-        return self.geometry.world_to_cell(xy)
-
-    def cell_to_world(self, rc: np.ndarray) -> np.ndarray:
-        return self.geometry.cell_to_world(rc)
 
     def occupied_mask(self, threshold: int = 50, unknown_is_occupied: bool = False) -> np.ndarray:
         """Boolean mask of cells counted as obstacles."""
@@ -100,7 +105,7 @@ class OccupancyGrid:
 
 
 @dataclass(frozen=True)
-class Costmap:
+class Costmap(_OnGrid):
     """A Nav2-style costmap: uint8 data (0 free .. 252, 253 inscribed, 254 lethal, 255 unknown)."""
 
     data: np.ndarray
@@ -111,19 +116,6 @@ class Costmap:
         object.__setattr__(self, "data", np.asarray(self.data, dtype=np.uint8))
         object.__setattr__(self, "origin", tuple(float(v) for v in self.origin))
 
-    @property
-    def geometry(self) -> GridGeometry:
-        return GridGeometry(float(self.resolution), self.origin, tuple(self.data.shape))
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return tuple(self.data.shape)
-
-    def world_to_cell(self, xy: np.ndarray) -> np.ndarray:
-        return self.geometry.world_to_cell(xy)
-
-    def cell_to_world(self, rc: np.ndarray) -> np.ndarray:
-        return self.geometry.cell_to_world(rc)
 
 
 # Nav2 costmap values (nav2_costmap_2d/cost_values.hpp).
