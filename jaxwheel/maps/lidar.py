@@ -254,6 +254,18 @@ def _raycast(occ, origin, resolution, sensor_pose, angles, range_min, range_max,
     return jnp.maximum(r, range_min).astype(dtype)
 
 
+def _caller_arrays(origin, sensor_pose, angles):
+    """One argument signature for every caller (tuples, numpy, Python floats) -> one compile:
+    floating angles (float32 unless given), origin and pose in the angles' dtype."""
+    angles = angles if isinstance(angles, jax.Array) else jnp.asarray(angles, jnp.float32)
+    if not jnp.issubdtype(angles.dtype, jnp.floating):
+        angles = angles.astype(jnp.float32)
+    dtype = angles.dtype
+    origin = origin if isinstance(origin, jax.Array) else np.asarray(origin, dtype)
+    sensor_pose = sensor_pose if isinstance(sensor_pose, jax.Array) else np.asarray(sensor_pose, dtype)
+    return origin, sensor_pose, angles
+
+
 def raycast(
     grid_occ,
     origin,
@@ -275,19 +287,15 @@ def raycast(
     occ = grid_occ if isinstance(grid_occ, jax.Array) else jnp.asarray(grid_occ)
     if occ.ndim != 2:
         raise ValueError(f"raycast: grid_occ must be 2-D, got shape {occ.shape}")
-    angles = angles if isinstance(angles, jax.Array) else jnp.asarray(angles, jnp.float32)
-    if not jnp.issubdtype(angles.dtype, jnp.floating):
-        angles = angles.astype(jnp.float32)
-    # One argument signature for every caller (tuples, numpy, Python floats) -> one compile.
-    dtype = angles.dtype
+    origin, sensor_pose, angles = _caller_arrays(origin, sensor_pose, angles)
     return _raycast(
         occ,
-        origin if isinstance(origin, jax.Array) else np.asarray(origin, dtype),
-        np.asarray(resolution, dtype),
-        sensor_pose if isinstance(sensor_pose, jax.Array) else np.asarray(sensor_pose, dtype),
+        origin,
+        np.asarray(resolution, angles.dtype),
+        sensor_pose,
         angles,
-        np.asarray(range_min, dtype),
-        np.asarray(range_max, dtype),
+        np.asarray(range_min, angles.dtype),
+        np.asarray(range_max, angles.dtype),
         block=int(block),
     )
 
@@ -429,17 +437,14 @@ def raycast_prepared(
     examined per loop step) and ``n_tail`` (rays walked together once most are resolved) only
     trade speed. Compiled once per (grid shape, beams, dtype).
     """
-    angles = angles if isinstance(angles, jax.Array) else jnp.asarray(angles, jnp.float32)
-    if not jnp.issubdtype(angles.dtype, jnp.floating):
-        angles = angles.astype(jnp.float32)
-    dtype = angles.dtype
+    origin, sensor_pose, angles = _caller_arrays(origin, sensor_pose, angles)
     return _raycast_prepared(
         rmap,
-        origin if isinstance(origin, jax.Array) else np.asarray(origin, dtype),
-        sensor_pose if isinstance(sensor_pose, jax.Array) else np.asarray(sensor_pose, dtype),
+        origin,
+        sensor_pose,
         angles,
-        np.asarray(range_min, dtype),
-        np.asarray(range_max, dtype),
+        np.asarray(range_min, angles.dtype),
+        np.asarray(range_max, angles.dtype),
         n_sphere=int(n_sphere),
         window=int(window),
         n_tail=int(n_tail),
