@@ -38,12 +38,13 @@ n_samples: 256
 n_refine: 4
 optimizer: lbfgs             # lbfgs | adam
 n_iters: 40
+refine_tol: 1.0e-4           # stalled candidates end their refinement early (run time only)
 learning_rate: 0.15          # adam only
 lbfgs_memory: 10
 lbfgs_step_sizes: [1.0, 0.5, 0.25, 0.1, 0.03]
 refine_tanh_max: 0.6         # refinement starts away from tanh saturation
-sample_std_v: 0.12
-sample_std_w: 0.12
+sample_std_v: 0.2
+sample_std_w: 0.2
 sample_knots: 4
 safety_margin: 0.05
 safety_horizon_s: 1.5

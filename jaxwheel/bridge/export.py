@@ -12,7 +12,7 @@ An artifact directory holds::
 (control rate, map shape) before deserialising; anything wrong raises :class:`ArtifactError`
 naming the file and the problem. The loaded controller is the same
 :class:`~jaxwheel.control.SlerpMPCController` (reference, recovery and safety logic on the host)
-whose per-cycle jitted pure functions (``HOOKS``: ``_controller_step``, ``pack_sdf`` of
+whose per-cycle jitted pure functions (``HOOKS``: ``controller_step``, ``pack_sdf`` of
 :mod:`jaxwheel.control.controller`) are routed to the deserialised programs, so no Python
 controller code is traced at load or run time.
 """
@@ -100,7 +100,7 @@ def _load_group(path: str, group: str, overrides: list[str] | None = None):
 
 # The controller module's jitted pure functions that one cycle calls (name in the module ->
 # program name in the artifact). The host-side logic of SlerpMPCController stays Python.
-HOOKS = {"step": "_controller_step", "pack": "pack_sdf"}
+HOOKS = {"step": "controller_step", "pack": "pack_sdf"}
 
 
 def _controller_module():

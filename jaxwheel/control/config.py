@@ -95,10 +95,14 @@ class ControllerConfig:
     # --- solver (jaxwheel.control.mpc) ------------------------------------------------------
     n_samples: int = 256  # sampled control sequences besides the fixed candidates (0..thousands)
     n_refine: int = 4  # best candidates refined by gradient iterations
-    # lbfgs: optax.scale_by_lbfgs + a parallel line search (measured on 20 cross-check problems:
-    # 95 % within 1 % of Ipopt at ~2x the step time of adam x 25, which reached 5 %).
+    # lbfgs: optax.scale_by_lbfgs + a parallel line search (measured on 50 cross-check problems:
+    # 94 % within 1 % of Ipopt at ~2x the step time of adam x 25, which reached 5 %).
     optimizer: str = "lbfgs"
     n_iters: int = 40  # iterations per refined candidate (unrolled, differentiable)
+    # lbfgs only: a candidate has stalled when an iteration lowers its cost by less than this
+    # (relative); once every refined candidate stalled twice in a row the remaining iterations
+    # are skipped at run time (0: only when no trial step lowers the cost at all)
+    refine_tol: float = 1e-4
     learning_rate: float = 0.15  # adam only: step in the bounded parametrisation (atanh units)
     lbfgs_memory: int = 10  # lbfgs only: curvature pairs kept
     # lbfgs only: trial step sizes of the line search, all evaluated at once (the best is taken)
@@ -106,8 +110,10 @@ class ControllerConfig:
     # |tanh z| of the refinement's starting points is clipped to this: candidates on the rate
     # limits would start in tanh saturation, where the gradient vanishes (0.999: ~no clip)
     refine_tanh_max: float = 0.6
-    sample_std_v: float = 0.12  # m/s: std of the smooth sampling noise on v
-    sample_std_w: float = 0.12  # rad/s: std of the smooth sampling noise on w
+    # Std of the smooth sampling noise (measured on 100 cross-check problems, seeds 0-1: 0.2
+    # reaches 95 % within 1 % of Ipopt, 0.12 reaches 92 %)
+    sample_std_v: float = 0.2  # m/s, on v
+    sample_std_w: float = 0.2  # rad/s, on w
     sample_knots: int = 4  # knots of the piecewise-linear sampling noise over the horizon
     # --- safety (jaxwheel.control.safety) ---------------------------------------------------
     safety_margin: float = 0.05  # m: required footprint clearance of a used prediction
@@ -180,6 +186,9 @@ class ControllerConfig:
             self.optimizer in OPTIMIZERS,
             "optimizer",
             f"must be one of {list(OPTIMIZERS)}, got {self.optimizer!r}",
+        )
+        require(
+            0 <= self.refine_tol < 1, "refine_tol", f"must be in [0, 1), got {self.refine_tol}"
         )
         require(self.lbfgs_memory >= 1, "lbfgs_memory", f"must be >= 1, got {self.lbfgs_memory}")
         steps = list(self.lbfgs_step_sizes)

@@ -145,6 +145,7 @@ def mpc_settings(cfg: ControllerConfig, robot: WheelchairParams) -> MPCSettings:
         lbfgs_memory=int(cfg.lbfgs_memory),
         lbfgs_steps=tuple(float(a) for a in cfg.lbfgs_step_sizes),
         refine_tanh_max=float(cfg.refine_tanh_max),
+        refine_tol=float(cfg.refine_tol),
         sample_std_v=float(cfg.sample_std_v),
         sample_std_w=float(cfg.sample_std_w),
         sample_knots=int(cfg.sample_knots),
@@ -189,11 +190,16 @@ class _StepResult(NamedTuple):
 
 
 @partial(jax.jit, static_argnames=("settings", "taus", "method"))
-def _controller_step(
+def controller_step(
     x0, u_prev, reference, field, lo, hi, moving, weights, mpc_state, key, cycle, *,
     settings, taus, method,
 ):
-    """Via points + :func:`solve_mpc`'s solve in one jit call (one dispatch per cycle)."""
+    """Via points + :func:`solve_mpc`'s solve in one jit call (one dispatch per cycle).
+
+    Public export hook: together with :func:`jaxwheel.control.cost.pack_sdf` this is the whole
+    per-cycle array program of :class:`SlerpMPCController`; ``jaxwheel-export`` serialises it
+    and the bridge routes the controller's calls to the loaded artifact.
+    """
     via, via_mask = via_points(x0, reference[-1], taus, method)
     problem = MPCProblem(
         x0=x0, u_prev=u_prev, reference=reference, via_poses=via, via_mask=via_mask,
@@ -434,7 +440,7 @@ class SlerpMPCController:
         u_prev = np.clip(np.asarray(u_prev, dtype=float).reshape(2), self._lo, self._hi)
         lo, hi = self._window(pose)
         f32 = np.float32
-        step_out, new_state = _controller_step(
+        step_out, new_state = controller_step(
             pose.astype(f32),
             u_prev.astype(f32),
             ref.poses.astype(f32),

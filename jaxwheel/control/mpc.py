@@ -15,9 +15,11 @@ shape and static ``settings``. One solve:
    started with |tanh z| <= ``refine_tanh_max`` (away from saturation). ``optimizer="lbfgs"``
    (default): ``optax.scale_by_lbfgs`` directions with a parallel line search (all
    ``lbfgs_steps`` evaluated as one batch, the best kept if it lowers the cost, else the memory
-   restarts); ``"adam"``: ``optax.adam``. Measured on 20 cross-check problems: L-BFGS x 40 is
-   within 1 % of Ipopt on 95 %, Adam x 25 (lr 0.15) on 5 %. The best iterate of each candidate
-   is kept and the cheapest of those is the solution.
+   restarts); ``"adam"``: ``optax.adam``. L-BFGS ends early, at run time, once every refined
+   candidate has stalled (lowered its cost by less than ``refine_tol``, relative) in two
+   successive iterations (``lax.cond`` inside the fixed-length scan: still differentiable); the
+   warm start is always among the refined candidates. The best iterate of each candidate is
+   kept and the cheapest of those is the solution.
 4. The solution's prediction and the fallback motions (brake, rotate left/right) are checked by
    :func:`jaxwheel.control.safety.check_predictions`; the status is ``ok``, ``infeasible`` (the
    solution is not safe) or ``nan`` (non-finite solution: zero command).
@@ -83,8 +85,9 @@ class MPCSettings:
     lbfgs_memory: int = 10  # curvature pairs of optax.scale_by_lbfgs
     lbfgs_steps: tuple[float, ...] = (1.0, 0.5, 0.25, 0.1, 0.03)  # trial step sizes, in parallel
     refine_tanh_max: float = 0.6  # refinement starts with |tanh z| <= this (see _solve)
-    sample_std_v: float = 0.12
-    sample_std_w: float = 0.12
+    refine_tol: float = 1e-4  # lbfgs: relative decrease below which a candidate has stalled
+    sample_std_v: float = 0.2
+    sample_std_w: float = 0.2
     sample_knots: int = 4
     safety_steps: int = 15
     safety_margin: float = 0.05
@@ -118,6 +121,7 @@ class MPCResult(NamedTuple):
     fallback_controls: jax.Array  # (3, N, 2) brake, rotate left, rotate right
     fallback_safe: jax.Array  # (3,) bool: those motions pass the safety check
     n_candidates: jax.Array  # () candidates evaluated
+    iterations: jax.Array  # () refinement iterations run (lbfgs stops early once converged)
 
 
 def init_state(horizon: int, dtype=jnp.float32) -> MPCState:
@@ -281,8 +285,10 @@ def _refine_lbfgs(z0, problem: MPCProblem, settings: MPCSettings):
 
     value_and_grad = jax.value_and_grad(lambda f: jnp.sum(costs(f)))
 
-    def body(carry, _):
-        z, c, lstate = carry
+    tol = settings.refine_tol
+
+    def iteration(carry):
+        z, c, lstate, stalls, count = carry
         g = value_and_grad(z)[1]
         g = jnp.where(jnp.isfinite(g), g, 0.0)
         d, lstate = jax.vmap(lbfgs.update)(g, lstate, z)
@@ -296,6 +302,9 @@ def _refine_lbfgs(z0, problem: MPCProblem, settings: MPCSettings):
         best_trial = jnp.take_along_axis(trials, pick[:, None, None], 1)[:, 0]
         best_c = jnp.take_along_axis(trial_c, pick[:, None], 1)[:, 0]
         accept = best_c < c
+        # A candidate stalls when an iteration lowers its cost by less than tol (relative).
+        progress = accept & (best_c < c - tol * jnp.maximum(jnp.abs(c), 1.0))
+        stalls = jnp.where(progress, 0, stalls + 1)
         z = jnp.where(accept[:, None], best_trial, z)
         c = jnp.where(accept, best_c, c)
         # No trial step helped (a kink of the clip, or stale curvature): restart the memory.
@@ -303,11 +312,19 @@ def _refine_lbfgs(z0, problem: MPCProblem, settings: MPCSettings):
         lstate = jax.tree.map(
             lambda a, b: jnp.where(accept.reshape((-1,) + (1,) * (a.ndim - 1)), a, b),
             lstate, fresh)
-        return (z, c, lstate), None
+        return z, c, lstate, stalls, count + 1
 
-    carry = (flat0, costs(flat0), jax.vmap(lbfgs.init)(flat0))
-    (z, c, _), _ = jax.lax.scan(body, carry, None, length=settings.n_iters)
-    return z.reshape(shape), c
+    def body(carry, _):
+        # Converged (every candidate stalled twice in a row, i.e. also after a memory restart):
+        # the remaining iterations are skipped at run time; lax.cond keeps the fixed-length scan
+        # reverse-differentiable, unlike a while_loop.
+        done = jnp.all(carry[3] >= 2)
+        return jax.lax.cond(done, lambda k: k, iteration, carry), None
+
+    stalls0 = jnp.zeros(shape[:1], jnp.int32)
+    carry = (flat0, costs(flat0), jax.vmap(lbfgs.init)(flat0), stalls0, jnp.asarray(0, jnp.int32))
+    (z, c, _, _, count), _ = jax.lax.scan(body, carry, None, length=settings.n_iters)
+    return z.reshape(shape), c, count
 
 
 def _solve(problem: MPCProblem, state: MPCState, key: jax.Array, settings: MPCSettings):
@@ -315,16 +332,20 @@ def _solve(problem: MPCProblem, state: MPCState, key: jax.Array, settings: MPCSe
     cands = candidates(problem, state, key, settings)
     costs = _finite_cost(total_cost(cands, problem, problem.weights, cost_settings))
     n_refine = min(settings.n_refine, cands.shape[0])
-    _, top = jax.lax.top_k(-costs, n_refine)
+    # The warm start (row 0) is always refined, the cheapest others fill the remaining slots: it
+    # is where a receding-horizon solver (and Ipopt in the cross-check) starts.
+    _, top = jax.lax.top_k((-costs).at[0].set(jnp.inf), n_refine)
     # Start the refinement away from tanh saturation: projected candidates often sit on the rate
     # limits (|tanh z| -> 1), where the gradient vanishes and L-BFGS stalls (measured: 95 % vs
     # 50 % of cross-check problems within 1 % of Ipopt). The raw candidates stay in the pool.
     z0 = encode(cands[top], problem.u_prev, settings, settings.refine_tanh_max)
     if settings.n_iters > 0 and settings.optimizer == "lbfgs":
-        z_best, c_best = _refine_lbfgs(z0, problem, settings)
+        z_best, c_best, iterations = _refine_lbfgs(z0, problem, settings)
     elif settings.n_iters > 0:
         z_best, c_best = _refine(z0, problem, settings)
+        iterations = jnp.asarray(settings.n_iters, jnp.int32)
     else:
+        iterations = jnp.asarray(0, jnp.int32)
         z_best, c_best = z0, _finite_cost(
             total_cost(decode(z0, problem.u_prev, settings), problem, problem.weights,
                        cost_settings))
@@ -368,6 +389,7 @@ def _solve(problem: MPCProblem, state: MPCState, key: jax.Array, settings: MPCSe
         fallback_controls=fallback,
         fallback_safe=safe[1:],
         n_candidates=jnp.asarray(cands.shape[0], jnp.int32),
+        iterations=iterations,
     )
     return result, MPCState(controls=controls, valid=finite)
 
