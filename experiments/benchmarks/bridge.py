@@ -5,10 +5,12 @@ starts ``jaxwheel-chair-sim`` on a pty (empty world, scans on loopback) and ``ja
 as two processes, and drives back and forth between two goals (a new goal is sent on the goal
 socket at each arrival) for ``duration_s``. Figures are from the bridge's stats JSON:
 achieved rate, period jitter |period - 1/rate| p50/p99, controller latency p50/p99, deadline
-misses (a command sent after the next tick's start), watchdog stops. Start-up: from spawning
-the bridge process (Python + JAX import included) and from the artifact load to the first
-controller command. Targets (issue): 20 Hz with jitter p99 <= 2 ms and 0 deadline misses;
-50 Hz sustained; start-up <= 2 s.
+misses (ticks whose command was not written within their period: late, skipped or unsent; see
+jaxwheel/bridge/timing.py), watchdog stops, and the slow cycles with their phase timings and
+the hypervisor steal seen meanwhile. Start-up: from the bridge process's start (exec, Python +
+JAX import included) to its first controller command, with the bridge's own breakdown, and the
+same measured here from spawning the process. Targets (issue): 20 Hz with jitter p99 <= 2 ms
+and 0 deadline misses; 50 Hz sustained; start-up <= 2 s.
 
     python experiments/benchmarks/bridge.py                      # configs/bench/bridge.yaml
     python experiments/benchmarks/bridge.py rates.20.duration_s=60   # the full 60 s figure
@@ -17,6 +19,7 @@ controller command. Targets (issue): 20 Hz with jitter p99 <= 2 ms and 0 deadlin
 from __future__ import annotations
 
 import json
+import math
 import os
 import queue
 import signal
@@ -134,30 +137,58 @@ def run(cfg: DictConfig) -> dict:
             export_s = None  # exported by an earlier run in this work_dir
         else:
             export_s = export(artifact, rate, cfg)
+        load_before = os.getloadavg()
         st = run_rate(rate, float(rc.duration_s), artifact, work, cfg)
         jit, lat = st["period_jitter_ms"], st["controller_latency_ms"]
+        period_ms = 1e3 / rate
+        slow = st.get("slow_cycles", [])
+        misses = [c for c in slow if c["missed"]]
         summary = {
             "duration_s": st["duration_s"], "achieved_rate_hz": st["achieved_rate_hz"],
             "period_jitter_ms": jit, "start_lateness_ms": st["start_lateness_ms"],
+            "send_delay_ms": st["send_delay_ms"],
             "controller_latency_ms": lat, "deadline_misses": st["deadline_misses"],
+            "deadline_miss_kinds": st["deadline_miss_kinds"],
             "ticks": st["ticks"], "commands_sent": st["commands_sent"],
             "stop_counts": st["stop_counts"], "arrivals": st["goals_sent"] - 1,
             "startup_to_first_command_s": st["startup_to_first_command_s"],
             "spawn_to_first_command_s": st["spawn_to_first_command_s"],
+            "startup_events_s": st["startup_events_s"],
             "artifact_load_s": st["artifact_load_s"], "export_s": export_s,
+            "slow_cycles_total": st["slow_cycles_total"],
+            # Attribution of the late ticks (a tick can have several causes).
+            "late_ticks_with_machine_steal": sum(c["machine_steal_ms"] > 0 for c in misses),
+            "late_ticks_with_slow_controller": sum(
+                (c["controller_ms"] or 0) > period_ms / 2 for c in misses),
+            "late_ticks_with_late_wake_up": sum(c["wake_late_ms"] > period_ms / 2 for c in misses),
+            "late_tick_records": misses[:20],
+            "machine_steal_s_in_loop": st["machine_steal_s_in_loop"],
+            "jax_compile_events_in_loop": st["jax_compile_events_in_loop"],
+            "gc": st["gc"], "load_average_before": load_before, "load_average_after":
+                os.getloadavg(),
         }
         out["rates"][f"{rate:g}"] = summary
         target = float(rc.jitter_p99_target_ms)
         print(f"bridge {rate:g} Hz for {st['duration_s']:.1f} s: achieved {st['achieved_rate_hz']:.2f} Hz, "
               f"jitter p50 {jit['p50']:.3f} ms p99 {jit['p99']:.3f} ms "
               f"({jit['p99'] / target:.2f}x the {target:g} ms target), deadline misses "
-              f"{st['deadline_misses']}, controller latency p50 {lat['p50']:.2f} ms p99 "
-              f"{lat['p99']:.2f} ms ({lat['p99'] / (1e3 / rate):.2f}x the period), stops "
-              f"{st['stop_counts']}")
-        print(f"bridge {rate:g} Hz start-up: artifact -> first command "
-              f"{st['startup_to_first_command_s']:.2f} s after the bridge module loaded, "
-              f"{st['spawn_to_first_command_s']:.2f} s from process spawn (target 2 s); "
-              f"artifact load + warm-up {st['artifact_load_s']:.2f} s")
+              f"{st['deadline_misses']} {st['deadline_miss_kinds']}, controller latency p50 "
+              f"{lat['p50']:.2f} ms p99 {lat['p99']:.2f} ms max {lat['max']:.2f} ms "
+              f"({lat['p99'] / period_ms:.2f}x the period), stops {st['stop_counts']}")
+        print(f"bridge {rate:g} Hz late ticks: {len(misses)} recorded; with hypervisor steal "
+              f"{summary['late_ticks_with_machine_steal']}, slow controller "
+              f"{summary['late_ticks_with_slow_controller']}, late wake-up "
+              f"{summary['late_ticks_with_late_wake_up']}; steal during the loop "
+              f"{st['machine_steal_s_in_loop']:.2f} s; load average before "
+              f"{load_before[0]:.2f}")
+        ev = st["startup_events_s"]
+        print(f"bridge {rate:g} Hz start-up: first command {st['startup_to_first_command_s']:.2f} s "
+              f"after the process started ({st['spawn_to_first_command_s']:.2f} s from spawn here; "
+              f"target 2 s): planner spawned {ev.get('planner_spawned', math.nan):.2f}, JAX "
+              f"imported {ev.get('jax_imported', math.nan):.2f}, planner ready "
+              f"{ev.get('planner_ready', math.nan):.2f}, first plan "
+              f"{ev.get('first_plan', math.nan):.2f}, artifact loaded + warm "
+              f"{ev.get('artifact_loaded', math.nan):.2f} (load {st['artifact_load_s']:.2f} s)")
     out["load_average"] = os.getloadavg()
     return out
 

@@ -191,15 +191,23 @@ class BridgeConfig:
     debug_controller_delay_s: float = 0.0  # artificial extra latency per step (overrun test)
     status_interval_s: float = 0.0  # > 0: print a JSON status line on stdout this often
     switch_interval_s: float = 0.0005  # sys.setswitchinterval: the control thread waits less
-    xla_threads: int = 1  # XLA CPU threads: 1 = the controller runs on the control thread
-    realtime_priority: int = 0  # 1..99: SCHED_FIFO for the bridge threads (CAP_SYS_NICE); 0 = off
-    cpu_async_dispatch: bool = True  # JAX default; False runs XLA on the control thread itself
+    xla_threads: int = 1  # XLA intra-op threads (programs run on XLA's own runtime threads)
+    realtime_priority: int = 20  # 1..99: SCHED_FIFO for the control path (CAP_SYS_NICE); 0 = off
+    cpu_async_dispatch: bool = True  # JAX default; False dispatches synchronously
     startup_timeout_s: float = 30.0  # give up if the chair has not answered by then
+    startup_nice: int = -10  # nice value while starting (bridge + planner; needs CAP_SYS_NICE)
+    planner_nice: int = 10  # the planner process's nice value after its first plan
+    gc_freeze: bool = True  # after start-up: collect once, then gc.freeze() the long-lived heap
+    slow_cycle_fraction: float = 0.5  # ticks whose command went out later than this many
+    #                                  periods after their scheduled start are logged in the stats
 
     def __post_init__(self) -> None:
         for name in ("control_rate_hz", "serial_timeout_s", "frame_stale_s", "plan_rate_hz",
-                     "switch_interval_s", "startup_timeout_s"):
+                     "switch_interval_s", "startup_timeout_s", "slow_cycle_fraction"):
             _positive(name, getattr(self, name))
+        for name in ("startup_nice", "planner_nice"):
+            require(-20 <= getattr(self, name) <= 19, name,
+                    f"must be -20..19, got {getattr(self, name)}")
         require(10 <= self.stream_interval_ms <= 65535, "stream_interval_ms",
                 f"must be 10..65535 (protocol), got {self.stream_interval_ms}")
         _non_negative("max_run_s", self.max_run_s)

@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import hashlib
 import json
+import math
 import os
 import shutil
 import sys
@@ -36,17 +36,19 @@ import numpy as np
 
 import jaxwheel
 from jaxwheel.bridge.config import ExportConfig, default_config_path, load_config
+from jaxwheel.bridge.manifest import (  # noqa: F401 - re-exported: the artifact's public names
+    ARTIFACT_FORMAT,
+    CACHE_DIR,
+    CHECKSUM,
+    MANIFEST,
+    PROGRAMS,
+    ArtifactError,
+    check_expectations,
+    read_manifest,
+    write_manifest,
+)
+from jaxwheel.bridge.manifest import sha256_file as _sha256
 from jaxwheel.errors import ConfigError, JaxwheelError
-
-ARTIFACT_FORMAT = 1
-PROGRAMS = ("step", "pack")
-MANIFEST = "manifest.json"
-CHECKSUM = "CHECKSUM"
-
-
-class ArtifactError(JaxwheelError):
-    """A deploy artifact is missing, corrupt, or does not match what the bridge expects."""
-
 
 _registered = False
 _register_lock = threading.Lock()
@@ -67,14 +69,6 @@ def register_serialization() -> None:
             jax.export.register_namedtuple_serialization(
                 cls, serialized_name=f"jaxwheel.{cls.__module__.split('.')[-1]}.{cls.__name__}")
         _registered = True
-
-
-def _sha256(path: str) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _spec(tree):
@@ -213,7 +207,7 @@ def export_controller(export_cfg: ExportConfig, controller_cfg=None, robot=None)
         "files": files,
     }
     data = json.dumps(manifest, indent=2, sort_keys=True).encode()
-    _write_manifest(out, data)
+    write_manifest(out, data)
     if export_cfg.warm_cache:
         # Compile the deserialised programs once into the artifact's persistent XLA cache.
         cache = os.path.join(out, CACHE_DIR)
@@ -225,20 +219,11 @@ def export_controller(export_cfg: ExportConfig, controller_cfg=None, robot=None)
                 files[rel] = _sha256(os.path.join(out, rel))
         manifest["files"] = files
         data = json.dumps(manifest, indent=2, sort_keys=True).encode()
-        _write_manifest(out, data)
+        write_manifest(out, data)
     return out
 
 
-def _write_manifest(out: str, data: bytes) -> None:
-    with open(os.path.join(out, MANIFEST), "wb") as f:
-        f.write(data)
-    with open(os.path.join(out, CHECKSUM), "w") as f:
-        f.write(hashlib.sha256(data).hexdigest() + "\n")
-
-
 # ---------------------------------------------------------------------------------- loading
-
-CACHE_DIR = "xla_cache"
 
 
 def use_compilation_cache(path: str) -> None:
@@ -270,6 +255,7 @@ class Program:
         self.avals = list(exported.in_avals)
         self._call = jax.jit(exported.call)
         self.device = jax.devices()[0]
+        self.last_run_s = math.nan  # dispatch until the outputs were ready, of the last call
 
     def __call__(self, *args):
         leaves, tree = jax.tree.flatten(args)
@@ -278,52 +264,23 @@ class Program:
                                 f"program takes {len(self.avals)}")
         fixed = []
         for i, (leaf, aval) in enumerate(zip(leaves, self.avals, strict=True)):
-            arr = jnp.asarray(leaf, dtype=aval.dtype)
+            # Host values convert with numpy (no XLA conversion program per dtype and call);
+            # device arrays of the right dtype pass through.
+            if isinstance(leaf, jax.Array):
+                arr = leaf if leaf.dtype == aval.dtype else leaf.astype(aval.dtype)
+            else:
+                arr = np.asarray(leaf, dtype=aval.dtype)
             if arr.shape != aval.shape:
                 raise ArtifactError(f"{self.name}: input {i} has shape {arr.shape}, the exported "
                                     f"program expects {aval.shape}")
             fixed.append(arr)
         # Committed to one device: mixing committed and uncommitted inputs compiles twice.
         fixed = jax.device_put(fixed, self.device)
-        return self._call(*jax.tree.unflatten(tree, fixed))
-
-
-def read_manifest(path: str) -> dict:
-    """Verified manifest of an artifact directory (checksums of the manifest and every file)."""
-    mpath, cpath = os.path.join(path, MANIFEST), os.path.join(path, CHECKSUM)
-    if not os.path.isdir(path):
-        raise ArtifactError(f"{path}: artifact directory not found (run jaxwheel-export)")
-    for p in (mpath, cpath):
-        if not os.path.isfile(p):
-            raise ArtifactError(f"{p}: missing from the artifact")
-    with open(mpath, "rb") as f:
-        data = f.read()
-    with open(cpath) as f:
-        expected = f.read().strip()
-    if hashlib.sha256(data).hexdigest() != expected:
-        raise ArtifactError(f"{mpath}: checksum mismatch with {CHECKSUM} (corrupt or edited)")
-    try:
-        manifest = json.loads(data)
-    except json.JSONDecodeError as exc:
-        raise ArtifactError(f"{mpath}: not valid JSON ({exc})") from None
-    if manifest.get("format") != ARTIFACT_FORMAT:
-        raise ArtifactError(f"{mpath}: format {manifest.get('format')!r}, this jaxwheel reads "
-                            f"format {ARTIFACT_FORMAT}")
-    if manifest.get("jaxwheel_version") != jaxwheel.__version__:
-        raise ArtifactError(
-            f"{mpath}: exported by jaxwheel {manifest.get('jaxwheel_version')}, this is "
-            f"{jaxwheel.__version__}; re-export with this version")
-    for fname, digest in manifest.get("files", {}).items():
-        fpath = os.path.join(path, fname)
-        if not os.path.isfile(fpath):
-            raise ArtifactError(f"{fpath}: missing from the artifact")
-        if _sha256(fpath) != digest:
-            raise ArtifactError(f"{fpath}: checksum mismatch (corrupt or modified file)")
-    missing = [p for p in PROGRAMS if f"{p}.jaxexport" not in manifest.get("files", {})]
-    # (Cache entries the bridge adds later are not listed and not checked: XLA keys them.)
-    if missing:
-        raise ArtifactError(f"{mpath}: programs {missing} not listed")
-    return manifest
+        start = time.perf_counter()
+        # The caller reads the outputs at once anyway; waiting here times the run itself.
+        out = jax.block_until_ready(self._call(*jax.tree.unflatten(tree, fixed)))
+        self.last_run_s = time.perf_counter() - start
+        return out
 
 
 def _make_deployed_controller(manifest: dict, programs: dict, period: float):
@@ -361,24 +318,20 @@ class DeployedArtifact:
     controller_cfg: object
     robot: object
     load_s: float
+    programs: dict = dataclasses.field(default_factory=dict)  # name -> Program
 
 
 def load_artifact(path: str, control_rate_hz: float | None = None,
                   sdf_shape: tuple[int, int] | None = None, use_cache: bool = True,
-                  warm_up: bool = False) -> DeployedArtifact:
+                  warm_up: bool = False, manifest: dict | None = None) -> DeployedArtifact:
     """Verify and load an artifact; ``control_rate_hz`` / ``sdf_shape`` are what the caller
-    will use (refused when they differ from what the artifact was exported for)."""
+    will use (refused when they differ from what the artifact was exported for). ``manifest``:
+    one already verified by :func:`~jaxwheel.bridge.manifest.read_manifest` (not read again)."""
     t0 = time.perf_counter()
-    manifest = read_manifest(path)
+    if manifest is None:
+        manifest = read_manifest(path)
+    check_expectations(manifest, path, control_rate_hz, sdf_shape)
     mpath = os.path.join(path, MANIFEST)
-    if control_rate_hz is not None and abs(manifest["control_rate_hz"] - control_rate_hz) > 1e-9:
-        raise ArtifactError(f"{mpath}: exported for control_rate_hz={manifest['control_rate_hz']}, "
-                            f"the bridge runs at {control_rate_hz}; re-export with "
-                            f"control_rate_hz={control_rate_hz}")
-    if sdf_shape is not None and list(sdf_shape) != list(manifest["sdf_shape"]):
-        raise ArtifactError(f"{mpath}: exported for a map of {manifest['sdf_shape']} cells, the "
-                            f"bridge's map has {list(sdf_shape)}; re-export with "
-                            f"sdf_shape={list(sdf_shape)}")
     if manifest.get("xla_flags", "") != os.environ.get("XLA_FLAGS", ""):
         print(f"warning: {mpath}: exported with XLA_FLAGS={manifest.get('xla_flags', '')!r}, "
               f"running with {os.environ.get('XLA_FLAGS', '')!r}: the compilation cache will "
@@ -406,7 +359,8 @@ def load_artifact(path: str, control_rate_hz: float | None = None,
         manifest, programs, 1.0 / manifest["control_rate_hz"])
     if warm_up:
         warm_up_controller(controller, tuple(manifest["sdf_shape"]))
-    return DeployedArtifact(path, manifest, controller, ctrl_cfg, robot, time.perf_counter() - t0)
+    return DeployedArtifact(path, manifest, controller, ctrl_cfg, robot, time.perf_counter() - t0,
+                            programs)
 
 
 def warm_up_controller(controller, sdf_shape: tuple[int, int]) -> None:

@@ -4,12 +4,20 @@ process's GIL (a planner thread preempted while holding it would stall the contr
 The bridge sends ``PlanRequest`` objects over a pipe and receives ``PlanReply`` objects; the
 child owns the occupancy mapper. Plain numpy arrays cross the pipe (pickled, ~0.2 MB per reply
 for a 240 x 240 map at 2 Hz).
+
+Start-up: the child is spawned before the bridge imports JAX and loads the artifact, so its
+imports run in parallel. A request for a new goal (``plan_first``) is answered with the plan on
+the current map *before* its scans are inserted (the first insertion compiles the mapper's
+update, ~0.4 s, which then stays off the path to the first command). After its first reply the
+child sets all its threads to ``nice`` (it starts with the bridge's start-up priority) so that
+the bridge's control loop wins the CPU.
 """
 
 from __future__ import annotations
 
 import math
 import multiprocessing as mp
+import sys
 import time
 import traceback
 from typing import NamedTuple
@@ -33,20 +41,24 @@ class PlanReply(NamedTuple):
     plan_ms: float
 
 
-def _worker(conn, geometry, prior_yaml, planner_node, xla_threads: int) -> None:
+def _worker(conn, geometry, prior_yaml, planner_node, xla_threads: int, nice: int | None = None
+            ) -> None:
+    from jaxwheel.bridge.timing import renice_threads
     from jaxwheel.config import set_thread_env
 
     set_thread_env(xla_threads)
     from jaxwheel.config import to_object
     from jaxwheel.maps.config import MapperConfig
     from jaxwheel.maps.costmap import inflate_costmap
-    from jaxwheel.maps.grid import OccupancyGrid
+    from jaxwheel.maps.grid import GridGeometry, OccupancyGrid
     from jaxwheel.maps.mapper import OccupancyMapper
     from jaxwheel.maps.sdf import signed_distance_field
     from jaxwheel.planning import NoPathError, plan
     from jaxwheel.planning.config import PlannerConfig
     from jaxwheel.robot import WheelchairParams
 
+    if not isinstance(geometry, GridGeometry):  # (resolution, origin, shape): no JAX in the parent
+        geometry = GridGeometry(*geometry)
     robot_node, planner_cfg_node = planner_node
     robot = to_object(robot_node, "robot") if robot_node else WheelchairParams()
     planner_cfg = to_object(planner_cfg_node, "planner") if planner_cfg_node else PlannerConfig()
@@ -79,6 +91,7 @@ def _worker(conn, geometry, prior_yaml, planner_node, xla_threads: int) -> None:
             mapper.update(ranges, sensor, angles)
 
     conn.send("ready")
+    niced = nice is None
     while True:
         try:
             req = conn.recv()
@@ -99,24 +112,37 @@ def _worker(conn, geometry, prior_yaml, planner_node, xla_threads: int) -> None:
                 except NoPathError as exc:
                     error = str(exc)
             sdf = signed_distance_field(grid)
-            if req.plan_first:
-                insert(req.scans)
-            conn.send(PlanReply(req.seq, path, np.asarray(sdf.values, np.float32), error,
-                                1e3 * (time.perf_counter() - start)))
+            reply = PlanReply(req.seq, path, np.asarray(sdf.values, np.float32), error,
+                              1e3 * (time.perf_counter() - start))
         except Exception:  # noqa: BLE001 - report, keep serving
-            conn.send(PlanReply(req.seq, None, np.zeros(geometry.shape, np.float32),
-                                "planner crashed: " + traceback.format_exc(limit=3), math.nan))
+            reply = PlanReply(req.seq, None, np.zeros(geometry.shape, np.float32),
+                              "planner crashed: " + traceback.format_exc(limit=3), math.nan)
+        conn.send(reply)  # exactly one reply per request
+        if req.plan_first:  # after the reply: the bridge can move on this plan meanwhile
+            try:
+                insert(req.scans)
+            except Exception:  # noqa: BLE001 - the next request reports a broken mapper
+                print("planner: scan insertion failed:\n" + traceback.format_exc(limit=3),
+                      file=sys.stderr, flush=True)
+        if not niced:  # start-up is over: yield the CPU to the control loop from now on
+            niced = True
+            try:
+                renice_threads(nice)  # all threads: JAX's compute threads run the mapper
+            except OSError:
+                pass
 
 
 class PlannerProcess:
-    """The child process and its pipe; :meth:`request` sends one request and waits for the reply."""
+    """The child process and its pipe. ``geometry``: a GridGeometry or its (resolution, origin,
+    shape); :meth:`send` a request, :meth:`poll_reply` for the answer."""
 
-    def __init__(self, geometry, prior_yaml, robot_node, planner_node, xla_threads: int) -> None:
+    def __init__(self, geometry, prior_yaml, robot_node, planner_node, xla_threads: int,
+                 nice: int | None = None) -> None:
         ctx = mp.get_context("spawn")  # no fork of a process with threads and JAX
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=_worker, name="jaxwheel-planner", daemon=True,
                                 args=(child, geometry, prior_yaml, (robot_node, planner_node),
-                                      xla_threads))
+                                      xla_threads, nice))
         self.proc.start()
         child.close()
         self.ready = False

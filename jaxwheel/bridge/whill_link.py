@@ -56,6 +56,7 @@ class WhillLink:
         self.data_frames = 0
         self.opens = 0
         self._write_lock = threading.Lock()
+        self.last_write_s = 0.0
 
     # ---- connection
     @property
@@ -72,7 +73,12 @@ class WhillLink:
             whill = ComWHILL(port=self.port, timeout=self.read_timeout_s)
         except (SerialException, OSError, ValueError) as exc:
             raise LinkError(f"serial port {self.port!r}: cannot open ({exc})") from None
-        whill.com.write_timeout = max(0.1, 5 * self.read_timeout_s)
+        # Non-blocking writes: with a write timeout, pyserial waits for the port to be
+        # writable again *after* a complete write, which on a pty took 25-450 ms at times on a
+        # loaded machine (measured; writes of 0.1 ms otherwise) and then even raised a timeout
+        # for a command that had been written. A command frame that does not fit at once
+        # means the chair is not reading: a short write is a link error.
+        whill.com.write_timeout = 0
         whill.register_callback("power_on", self._on_power_on)
         self.whill = whill
         self.parser.reset()
@@ -136,26 +142,34 @@ class WhillLink:
         return handled
 
     # ---- send
-    def _send(self, fn, *args) -> None:
+    def _send(self, fn, *args, expect_bytes: int | None = None) -> None:
         from serial import SerialException
 
         whill = self.whill
         if whill is None:
             raise LinkError(f"serial port {self.port!r}: not open")
+        start = time.monotonic()
         try:
             with self._write_lock:
-                fn(whill, *args)
+                written = fn(whill, *args)
         except (SerialException, OSError, TypeError) as exc:
             self._fail(f"serial port {self.port!r}: write failed ({exc})")
+        finally:
+            self.last_write_s = time.monotonic() - start  # (lock, write, GIL; for the stats)
+        if expect_bytes is not None and written != expect_bytes:
+            self._fail(f"serial port {self.port!r}: short write ({written} of {expect_bytes} "
+                       "bytes): the chair is not reading")
 
     def send_velocity(self, v: float, w: float) -> tuple[int, int]:
         """SET_VELOCITY with host control; (v, w) -> protocol units (NaN -> 0)."""
         front, side = P.velocity_units(v, w, self.tread)
-        self._send(lambda wh: wh.send_velocity(front=front, side=side))
+        self._send(lambda wh: wh.send_velocity(front=front, side=side),
+                   expect_bytes=len(P.cmd_velocity(front, side)))
         return front, side
 
     def send_stop(self) -> None:
-        self._send(lambda wh: wh.send_velocity(front=0, side=0))
+        self._send(lambda wh: wh.send_velocity(front=0, side=0),
+                   expect_bytes=len(P.cmd_velocity(0, 0)))
 
     def release(self) -> None:
         """Zero velocity, then hand control back to the chair's joystick (user-control flag)."""

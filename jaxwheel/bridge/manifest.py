@@ -1,0 +1,113 @@
+"""The deploy artifact's files and their verification, without importing JAX.
+
+The bridge verifies the manifest first (checksums of the manifest and of every listed file,
+format and jaxwheel version) so that it can start its planner process and serial link while
+JAX loads the programs (:func:`jaxwheel.bridge.export.load_artifact`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from typing import NamedTuple
+
+import jaxwheel
+from jaxwheel.errors import JaxwheelError
+
+ARTIFACT_FORMAT = 1
+PROGRAMS = ("step", "pack")
+MANIFEST = "manifest.json"
+CHECKSUM = "CHECKSUM"
+CACHE_DIR = "xla_cache"
+
+
+class ArtifactError(JaxwheelError):
+    """A deploy artifact is missing, corrupt, or does not match what the bridge expects."""
+
+
+def sha256_file(path: str) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def write_manifest(out: str, data: bytes) -> None:
+    with open(os.path.join(out, MANIFEST), "wb") as f:
+        f.write(data)
+    with open(os.path.join(out, CHECKSUM), "w") as f:
+        f.write(hashlib.sha256(data).hexdigest() + "\n")
+
+
+def read_manifest(path: str) -> dict:
+    """Verified manifest of an artifact directory (checksums of the manifest and every file)."""
+    mpath, cpath = os.path.join(path, MANIFEST), os.path.join(path, CHECKSUM)
+    if not os.path.isdir(path):
+        raise ArtifactError(f"{path}: artifact directory not found (run jaxwheel-export)")
+    for p in (mpath, cpath):
+        if not os.path.isfile(p):
+            raise ArtifactError(f"{p}: missing from the artifact")
+    with open(mpath, "rb") as f:
+        data = f.read()
+    with open(cpath) as f:
+        expected = f.read().strip()
+    if hashlib.sha256(data).hexdigest() != expected:
+        raise ArtifactError(f"{mpath}: checksum mismatch with {CHECKSUM} (corrupt or edited)")
+    try:
+        manifest = json.loads(data)
+    except json.JSONDecodeError as exc:
+        raise ArtifactError(f"{mpath}: not valid JSON ({exc})") from None
+    if manifest.get("format") != ARTIFACT_FORMAT:
+        raise ArtifactError(f"{mpath}: format {manifest.get('format')!r}, this jaxwheel reads "
+                            f"format {ARTIFACT_FORMAT}")
+    if manifest.get("jaxwheel_version") != jaxwheel.__version__:
+        raise ArtifactError(
+            f"{mpath}: exported by jaxwheel {manifest.get('jaxwheel_version')}, this is "
+            f"{jaxwheel.__version__}; re-export with this version")
+    for fname, digest in manifest.get("files", {}).items():
+        fpath = os.path.join(path, fname)
+        if not os.path.isfile(fpath):
+            raise ArtifactError(f"{fpath}: missing from the artifact")
+        if sha256_file(fpath) != digest:
+            raise ArtifactError(f"{fpath}: checksum mismatch (corrupt or modified file)")
+    missing = [p for p in PROGRAMS if f"{p}.jaxexport" not in manifest.get("files", {})]
+    # (Cache entries the bridge adds later are not listed and not checked: XLA keys them.)
+    if missing:
+        raise ArtifactError(f"{mpath}: programs {missing} not listed")
+    return manifest
+
+
+def check_expectations(manifest: dict, path: str, control_rate_hz: float | None = None,
+                       sdf_shape: tuple[int, int] | None = None) -> None:
+    """Refuse an artifact exported for another control rate or map shape than the caller's."""
+    mpath = os.path.join(path, MANIFEST)
+    if control_rate_hz is not None and abs(manifest["control_rate_hz"] - control_rate_hz) > 1e-9:
+        raise ArtifactError(f"{mpath}: exported for control_rate_hz={manifest['control_rate_hz']}, "
+                            f"the bridge runs at {control_rate_hz}; re-export with "
+                            f"control_rate_hz={control_rate_hz}")
+    if sdf_shape is not None and list(sdf_shape) != list(manifest["sdf_shape"]):
+        raise ArtifactError(f"{mpath}: exported for a map of {manifest['sdf_shape']} cells, the "
+                            f"bridge's map has {list(sdf_shape)}; re-export with "
+                            f"sdf_shape={list(sdf_shape)}")
+
+
+class ChairGeometry(NamedTuple):
+    """What the bridge's I/O threads need of the robot (odometry, LiDAR mount), from the
+    manifest's robot parameters (the full ``WheelchairParams`` needs JAX's import)."""
+
+    wheel_radius: float
+    tread: float
+    lidar_x: float
+    lidar_y: float
+    lidar_yaw: float
+
+    @classmethod
+    def from_manifest(cls, manifest: dict, path: str = "") -> ChairGeometry:
+        robot = manifest.get("robot") or {}
+        try:
+            return cls(*(float(robot[k]) for k in cls._fields))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ArtifactError(f"{os.path.join(path, MANIFEST)}: robot parameters incomplete "
+                                f"({exc!r}; expected {list(cls._fields)})") from None
