@@ -12,7 +12,6 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
-from scipy import ndimage
 
 from jaxwheel.maps.grid import OccupancyGrid
 
@@ -36,6 +35,8 @@ def signed_distance_field(
     Distances are between cell centres minus half a cell, so a cell next to an obstacle has
     distance ~0.5 * resolution (the obstacle's edge), and obstacle cells are negative.
     """
+    from scipy import ndimage  # imported here: the controller needs only the field type
+
     occ = grid.occupied_mask(occupied_threshold, unknown_is_occupied=unknown_is_obstacle)
     res = float(grid.resolution)
     if not occ.any():
