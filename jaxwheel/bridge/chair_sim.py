@@ -234,11 +234,11 @@ class ChairSimulator:
         self.publisher.seq = 0
 
     def scan(self, now: float) -> ScanMessage:
-        lid = self.lidar
+        lid, r = self.lidar, self.robot  # the mount pose is the robot's (robot.lidar_*)
         x, y, th = self.model.pose
         c, s = math.cos(th), math.sin(th)
-        sensor = (x + c * lid.mount_x - s * lid.mount_y, y + s * lid.mount_x + c * lid.mount_y,
-                  P.wrap_angle(th + lid.mount_yaw))
+        sensor = (x + c * r.lidar_x - s * r.lidar_y, y + s * r.lidar_x + c * r.lidar_y,
+                  P.wrap_angle(th + r.lidar_yaw))
         ranges = np.asarray(self._raycast(self._occ_dev, self.world.origin, self.world.resolution,
                                           np.asarray(sensor, np.float32), self._angles,
                                           lid.range_min, lid.range_max), dtype=np.float32)

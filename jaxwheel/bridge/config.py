@@ -76,9 +76,6 @@ class SimLidarConfig:
     range_min: float = 0.1
     range_max: float = 10.0
     noise_std: float = 0.01
-    mount_x: float = 0.6
-    mount_y: float = 0.2
-    mount_yaw: float = 0.0
 
     def to_lidar_config(self):
         """The maps package's LidarConfig (validates the values)."""

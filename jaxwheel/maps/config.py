@@ -97,8 +97,9 @@ class LidarConfig:
     """A simulated 2-D scan; defaults follow the chair's RS-Helios 5515 (360 deg, 0.5 deg steps).
 
     The Helios reaches ~150 m outdoors; indoors we simulate 20 m, which covers every room the
-    chair drives in and keeps the ray caster's static size small. The mount pose is relative to
-    base_link (the rear-axle centre): the Helios sits on the left front of the chair.
+    chair drives in and keeps the ray caster's static size small. The sensor's mount pose is
+    the robot's (``robot.lidar_x``, ``lidar_y``, ``lidar_yaw``, relative to base_link): one
+    source for the simulator, the chair simulator and the bridge.
     """
 
     n_beams: int = 720
@@ -107,9 +108,6 @@ class LidarConfig:
     range_min: float = 0.1  # m; closer returns are invalid (reported as range_min)
     range_max: float = 20.0  # m; beams that hit nothing report exactly range_max
     noise_std: float = 0.01  # m, Gaussian range noise on returns (0 = exact)
-    mount_x: float = 0.6  # m, ahead of the rear axle
-    mount_y: float = 0.2  # m, to the left
-    mount_yaw: float = 0.0  # rad
     mount_height: float = 0.8  # m above the floor (robot lidar_z; for the 3-D cloud band)
     floor_margin: float = 0.05  # m; points below this height are floor, ignored
     max_obstacle_height: float = 1.0  # m; points above the chair (0.945 m high) are ignored
@@ -137,10 +135,6 @@ class LidarConfig:
         if self.fov_deg >= 360.0 or self.n_beams == 1:
             return span / self.n_beams
         return span / (self.n_beams - 1)
-
-    @property
-    def mount(self) -> tuple[float, float, float]:
-        return (self.mount_x, self.mount_y, self.mount_yaw)
 
 
 @dataclass
