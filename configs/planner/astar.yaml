@@ -1,6 +1,7 @@
 # Global planner: optimal 8-connected A* on the inflated Nav2 costmap, then a cost-aware shortcut,
-# gradient smoothing and resampling (schema: jaxwheel.planning.config.PlannerConfig; every field
-# documented there). Values equal the schema defaults.
+# gradient smoothing and resampling, then (when turning in place at the goal is not free) the
+# heading-aware final approach (schema: jaxwheel.planning.config.PlannerConfig / ApproachConfig;
+# every field documented there). Values equal the schema defaults.
 defaults:
   - base_planner
   - _self_
@@ -24,3 +25,27 @@ costmap:
   cost_scaling_factor: 3.0
   unknown_policy: free
   lethal_threshold: 50
+approach:                     # jaxwheel.planning.approach: Hybrid-A* for the last metres
+  enabled: true
+  search_radius_m: 3.0          # half-size of the square searched around the goal
+  xy_resolution_m: 0.1          # closed-set lattice
+  heading_bins: 72              # 5 degrees
+  primitive_length_m: 0.2
+  max_curvature: 1.0            # 1/m (w = 0.2 rad/s at the 0.2 m/s reverse limit)
+  n_curvatures: 5               # odd, straight included
+  reverse: true
+  rotate_in_place: true
+  rotation_step_bins: 3         # 15 degree in-place turns
+  reverse_penalty: 1.5          # cost multiplier of backward driving
+  switch_penalty_m: 0.5         # per change of driving direction
+  rotation_cost_m_per_rad: 0.5
+  preferred_clearance_m: 0.3    # closer costs up to (1 + clearance_weight) x
+  clearance_weight: 1.0
+  clearance_m: 0.05             # covering circles (the MPC's measure) = its safety margin
+  goal_min_clearance_m: 0.01    # near the goal: min(clearance_m, floor + slope * distance)
+  goal_clearance_slope: 0.05
+  footprint_circles: 0          # 0 = the robot's (the MPC's) covering circles
+  join_tolerance_m: 0.1
+  join_heading_tolerance_rad: 0.1
+  arrival_heading_tolerance_rad: 0.3
+  max_expansions: 30000

@@ -418,6 +418,7 @@ class SlerpMPCController:
         ref = build_reference(
             inp.path, pose, goal, cfg.horizon, cfg.dt, cfg.nominal_speed, cfg.goal_decel,
             cfg.heading_blend_distance, goal_heading=not cfg.turn_at_goal,
+            reverse_speed=-float(self.robot.v_min), turn_rate=float(self.robot.w_max),
         )
         # In position: only turn to the goal heading (latched until turn_release_distance).
         if dist_goal <= cfg.goal_tolerance_xy:

@@ -10,10 +10,24 @@ arrives facing the way the user asked (the paper's "directional movement"). With
 heading of the path's last segment) and the controller turns to the goal heading in place once it
 is there (``ControllerConfig.turn_at_goal``): a unicycle that turns on the way in ends up beside
 the goal and cannot remove that sideways offset.
+
+Manoeuvre paths (the planner's heading-aware final approach, jaxwheel.planning.approach): path
+poses are chair poses, so a segment whose direction of travel is opposite the heading at its
+start is driven in *reverse*, and a zero-length segment with a heading change is an *in-place
+rotation*. A path with either is followed by :func:`manoeuvre_reference` instead: headings are
+the path's own (no goal blend, the path already arrives with the goal heading), the reference
+moves along a progress coordinate whose segment length is the time to drive it at cruise
+(``max(length / speed, |dtheta| / turn_rate)`` x nominal speed, with ``reverse_speed`` backwards)
+and it stops (brakes at ``goal_decel`` and starts again at the same rate) at every change between
+forward, reverse and rotation, as well as at the goal. The projection of the chair onto such a
+path weighs the heading error too (``nominal_speed / turn_rate`` metres per radian) so an
+in-place rotation advances. Plain A* paths (tangent headings) take the original code path,
+unchanged.
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -71,6 +85,137 @@ def remaining_profile(d0: float, times: np.ndarray, speed: float, decel: float) 
     return np.where(times < t1, cruise, root * root)
 
 
+# Motion classes of path segments (see segment_motions).
+FORWARD, REVERSE, ROTATE = 0, 1, 2
+# A segment shorter than this (m) is a pure in-place rotation (the planner writes such poses
+# at exactly equal positions; this only absorbs float rounding).
+_SAME_POSITION_M = 1e-9
+# Reference integration sub-steps per horizon step (stops and speed ramps are resolved at dt/n).
+_SUBSTEPS = 10
+
+
+def segment_motions(path: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per segment of a path of chair poses (M, 3): length (m), heading change (rad) and motion
+    class: ROTATE (no translation), REVERSE (travel opposite the heading at the segment's start)
+    or FORWARD."""
+    path = np.asarray(path, dtype=float)
+    d = np.diff(path[:, :2], axis=0)
+    length = np.hypot(d[:, 0], d[:, 1])
+    dtheta = wrap(np.diff(path[:, 2]))
+    travel = np.arctan2(d[:, 1], d[:, 0])
+    backwards = np.cos(travel - path[:-1, 2]) < 0.0
+    kind = np.where(length <= _SAME_POSITION_M, ROTATE, np.where(backwards, REVERSE, FORWARD))
+    return length, dtheta, kind
+
+
+def is_manoeuvre(path: np.ndarray) -> bool:
+    """Whether a path of chair poses has reverse segments or in-place rotations."""
+    path = np.asarray(path, dtype=float).reshape(-1, 3)
+    if len(path) < 2:
+        return False
+    length, dtheta, kind = segment_motions(path)
+    moving = (length > _SAME_POSITION_M) | (np.abs(dtheta) > 0)
+    return bool(np.any(kind[moving] != FORWARD))
+
+
+def _project_pose(path: np.ndarray, pose: np.ndarray, metres_per_rad: float):
+    """Closest point of a pose polyline to a pose, weighing heading error: (segment, fraction,
+    distance in position)."""
+    a, b = path[:-1], path[1:]
+    ab = b[:, :2] - a[:, :2]
+    len2 = np.einsum("ij,ij->i", ab, ab)
+    t_xy = np.einsum("ij,ij->i", pose[:2] - a[:, :2], ab) / np.maximum(len2, 1e-18)
+    dth = wrap(b[:, 2] - a[:, 2])
+    rot = len2 <= _SAME_POSITION_M**2
+    # On an in-place rotation the fraction comes from the heading.
+    t_rot = wrap(pose[2] - a[:, 2]) / np.where(np.abs(dth) > 0, dth, 1.0)
+    t = np.clip(np.where(rot, t_rot, t_xy), 0.0, 1.0)
+    closest = a[:, :2] + t[:, None] * ab
+    dist = np.hypot(*(closest - pose[:2]).T)
+    heading = a[:, 2] + t * dth
+    cost = np.hypot(dist, metres_per_rad * wrap(pose[2] - heading))
+    i = int(np.argmin(cost))
+    return i, float(t[i]), float(dist[i])
+
+
+def manoeuvre_reference(
+    path: np.ndarray,
+    pose: np.ndarray,
+    horizon: int,
+    dt: float,
+    nominal_speed: float,
+    goal_decel: float,
+    reverse_speed: float,
+    turn_rate: float,
+    min_stop_turn: float = 0.15,
+) -> Reference:
+    """Reference along a manoeuvre path (M, 3) of chair poses (see the module docstring).
+
+    ``remaining`` is in progress metres (cruise-time x nominal speed), so in-place rotations
+    count as progress. ``min_stop_turn`` (rad): an in-place turn up to this size followed by a
+    translation is folded into it and does not stop the reference (the MPC turns that much on
+    the move; the planner's junctions produce such small turns).
+    """
+    length, dtheta, kind = segment_motions(path)
+    keep = (length > _SAME_POSITION_M) | (np.abs(dtheta) > 1e-12)
+    # A short in-place turn followed by a translation (<= min_stop_turn in total; the planner's
+    # junctions make such turns) is folded into that translation: the MPC turns that much on
+    # the move, where a separate turn would stop the reference twice.
+    i = 0
+    while i < len(kind):
+        j = i
+        while j < len(kind) and kind[j] == ROTATE:
+            j += 1
+        if j > i and j < len(kind) and abs(float(np.sum(dtheta[i:j]))) <= min_stop_turn:
+            keep[i:j] = False  # vertices i+1..j go (keep[k] is vertex k+1): i links to j+1
+        i = max(j, i + 1)
+    if not np.all(keep):
+        path = np.concatenate([path[:1], path[1:][keep]])
+        if len(path) < 2:  # nothing left to drive: hold the goal
+            return Reference(poses=np.broadcast_to(path[-1], (horizon + 1, 3)).copy(),
+                             remaining=0.0, lateral_error=float(np.hypot(*(pose[:2] - path[-1, :2]))),
+                             segment=0)
+        length, dtheta, kind = segment_motions(path)
+    speed = np.where(kind == REVERSE, reverse_speed, nominal_speed)
+    progress = nominal_speed * np.maximum(length / speed, np.abs(dtheta) / turn_rate)
+    s_vertex = np.concatenate([[0.0], np.cumsum(progress)])
+    total = float(s_vertex[-1])
+    metres_per_rad = nominal_speed / turn_rate
+    seg, frac, lateral = _project_pose(path, pose, metres_per_rad)
+    s0 = float(s_vertex[seg] + frac * progress[seg])
+    # Stops: where the motion class changes, and the goal.
+    change = np.flatnonzero(kind[1:] != kind[:-1]) + 1
+    stops = np.concatenate([s_vertex[change], [total]])
+    prev = stops[stops <= s0 + 1e-12]
+    s_prev = float(prev[-1]) if len(prev) else -np.inf
+    upcoming = list(stops[stops > s0 + 1e-12]) or [total]
+    a = goal_decel
+    s = s0
+    v = min(nominal_speed, math.sqrt(2 * a * max(upcoming[0] - s, 0.0)),
+            math.sqrt(2 * a * max(s - s_prev, 0.0)) if np.isfinite(s_prev) else np.inf)
+    h = dt / _SUBSTEPS
+    out = np.empty(horizon + 1)
+    out[0] = s
+    for k in range(1, horizon + 1):
+        for _ in range(_SUBSTEPS):
+            if not upcoming:
+                break
+            target = upcoming[0]
+            cap = min(nominal_speed, math.sqrt(2 * a * max(target - s, 0.0)))
+            v = min(v + a * h, cap)
+            s = min(s + v * h, target)
+            if s >= target - 1e-12:
+                s, v = target, 0.0
+                upcoming.pop(0)
+        out[k] = s
+    x = np.interp(out, s_vertex, path[:, 0])
+    y = np.interp(out, s_vertex, path[:, 1])
+    heading = wrap(np.interp(out, s_vertex, np.unwrap(path[:, 2])))
+    poses = np.stack([x, y, heading], axis=-1)
+    return Reference(poses=poses, remaining=max(total - s0, 0.0), lateral_error=lateral,
+                     segment=seg)
+
+
 def build_reference(
     path: np.ndarray,
     pose: np.ndarray,
@@ -81,13 +226,27 @@ def build_reference(
     goal_decel: float,
     heading_blend_distance: float,
     goal_heading: bool = True,
+    reverse_speed: float | None = None,
+    turn_rate: float | None = None,
 ) -> Reference:
     """Reference poses (N + 1, 3) along ``path`` (M, 3) from the robot at ``pose`` to ``goal``.
 
     ``goal_heading=False``: path headings only (no blend into the goal heading).
+    A manoeuvre path (:func:`is_manoeuvre`: reverse segments or in-place rotations) is followed
+    by :func:`manoeuvre_reference` with its own headings; ``reverse_speed`` (m/s, default
+    ``nominal_speed``) is the reference speed backwards and ``turn_rate`` (rad/s, default
+    ``nominal_speed / heading_blend_distance``, the heading blend's own rate) the fastest heading
+    change it asks for. Pass the robot's ``-v_min`` and ``w_max``.
     """
     pose = np.asarray(pose, dtype=float)
     path = _clean_path(path, pose, goal)
+    if is_manoeuvre(path):
+        rev = nominal_speed if reverse_speed is None else min(float(reverse_speed), nominal_speed)
+        if turn_rate is None:
+            turn_rate = (nominal_speed / heading_blend_distance if heading_blend_distance > 0
+                         else nominal_speed)
+        return manoeuvre_reference(path, pose, horizon, dt, nominal_speed, goal_decel, rev,
+                                   float(turn_rate))
     if not goal_heading:
         last = path[-1, :2] - path[-2, :2]
         if np.hypot(*last) > 1e-3:

@@ -1,5 +1,7 @@
-"""Global planning: optimal 8-connected A* (numba) and world-coordinate paths for the MPC."""
+"""Global planning: optimal 8-connected A* (numba), world-coordinate paths for the MPC and the
+heading-aware final approach (Hybrid-A* with reverse and in-place turns)."""
 
+from jaxwheel.planning.approach import Approach, plan_approach
 from jaxwheel.planning.astar import (
     DEFAULT_HEURISTIC,
     HEURISTICS,
@@ -9,11 +11,13 @@ from jaxwheel.planning.astar import (
     astar_search,
     prepare_cost,
 )
-from jaxwheel.planning.config import PathSmoothingConfig, PlannerConfig
+from jaxwheel.planning.config import ApproachConfig, PathSmoothingConfig, PlannerConfig
 from jaxwheel.planning.path import Path
 from jaxwheel.planning.plan import plan, traversal_costs
 
 __all__ = [
+    "Approach",
+    "ApproachConfig",
     "DEFAULT_HEURISTIC",
     "HEURISTICS",
     "NoPathError",
@@ -24,6 +28,7 @@ __all__ = [
     "astar",
     "astar_search",
     "plan",
+    "plan_approach",
     "prepare_cost",
     "traversal_costs",
 ]

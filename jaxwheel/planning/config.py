@@ -49,6 +49,92 @@ class PathSmoothingConfig:
 
 
 @dataclass
+class ApproachConfig:
+    """Heading-aware final approach (jaxwheel.planning.approach).
+
+    Triggered only when "arrive on the A* path, then turn in place to the goal heading" is not
+    collision-free (the footprint's rotation sweep at the goal violates the clearance). Then a
+    small Hybrid-A* in (x, y, theta) searches from the goal pose backwards over forward and
+    reverse arcs and in-place rotations until it meets the chair's current pose or a pose of the
+    A* path (heading = path tangent, i.e. where the chair arrives driving forward along it); the
+    path handed to the controller is the A* path up to there, then that manoeuvre.
+
+    Every pose is checked in the MPC's own measure, the footprint's covering circles on the
+    signed distance field of the costmap's lethal cells (unknown cells count as free when
+    ``planner.allow_unknown``), which must keep ``clearance_m``, relaxed near the goal to
+    ``min(clearance_m, floor + goal_clearance_slope * distance)`` with floor =
+    ``min(goal_min_clearance_m, the goal pose's own clearance)``; and the exact footprint
+    rectangle must not touch an obstacle cell (the simulator's collision rule).
+    Cost: arc length (x ``reverse_penalty`` when driven backwards) + ``switch_penalty_m`` per
+    change of driving direction + ``rotation_cost_m_per_rad`` per radian turned in place, each
+    raised where the clearance is below ``preferred_clearance_m``.
+    """
+
+    enabled: bool = True
+    search_radius_m: float = 3.0  # half-size of the square searched around the goal
+    xy_resolution_m: float = 0.1  # lattice cell of the search (closed set)
+    heading_bins: int = 72  # 5 degree heading cells
+    primitive_length_m: float = 0.2  # arc length of one motion primitive
+    max_curvature: float = 1.0  # 1/m; at the reverse limit 0.2 m/s that is w = 0.2 rad/s
+    n_curvatures: int = 5  # odd: -max .. 0 .. +max, straight included
+    reverse: bool = True  # allow driving backwards
+    rotate_in_place: bool = True  # allow in-place rotations where collision-free
+    rotation_step_bins: int = 3  # heading cells per rotation primitive (15 degrees)
+    reverse_penalty: float = 1.5  # cost multiplier of backward arc length (slower, no view)
+    switch_penalty_m: float = 0.5  # stop-and-go at a change of driving direction
+    rotation_cost_m_per_rad: float = 0.5  # in-place turning (a 180 degree turn ~ 1.6 m)
+    # Room is preferred: a primitive whose clearance c is below preferred_clearance_m costs
+    # (1 + clearance_weight * (1 - c / preferred_clearance_m)) times as much (plans that hug
+    # obstacles at the minimum leave the controller no slack).
+    preferred_clearance_m: float = 0.3
+    clearance_weight: float = 1.0
+    clearance_m: float = 0.05  # covering circles, as the MPC measures; = its safety margin
+    # Near the goal the requirement relaxes linearly, min(clearance_m, floor + slope * distance),
+    # with floor = min(goal_min_clearance_m, the goal pose's own clearance): a goal the user put
+    # in a tight pocket (whose mapped walls are a cell thicker than the real ones) stays
+    # reachable, while the rest of the manoeuvre keeps clearance_m.
+    goal_min_clearance_m: float = 0.01
+    goal_clearance_slope: float = 0.05  # m per m: clearance_m again 1.4 m from the goal
+    # Covering circles of the check; 0 = the robot's (= the MPC's), so the controller sees the
+    # planned poses as the planner does.
+    footprint_circles: int = 0
+    join_tolerance_m: float = 0.1  # how close to a path/current pose counts as joined
+    join_heading_tolerance_rad: float = 0.1
+    # The plain plan's arrival heading is uncertain by this much: the turn-in-place test must
+    # pass from each of arrival - tol, arrival, arrival + tol (the short way each).
+    arrival_heading_tolerance_rad: float = 0.3
+    max_expansions: int = 30000  # search budget; exhausted -> plain A* path (and a note)
+
+    def __post_init__(self) -> None:
+        for name in ("search_radius_m", "xy_resolution_m", "primitive_length_m",
+                     "preferred_clearance_m",
+                     "join_tolerance_m", "join_heading_tolerance_rad"):
+            value = getattr(self, name)
+            require(math.isfinite(value) and value > 0, name, f"must be > 0, got {value}")
+        for name in ("max_curvature", "switch_penalty_m", "rotation_cost_m_per_rad",
+                     "arrival_heading_tolerance_rad",
+                     "clearance_m", "goal_clearance_slope", "goal_min_clearance_m",
+                     "clearance_weight"):
+            value = getattr(self, name)
+            require(math.isfinite(value) and value >= 0, name, f"must be >= 0, got {value}")
+        require(self.footprint_circles >= 0, "footprint_circles",
+                f"must be >= 0 (0 = the robot's), got {self.footprint_circles}")
+        require(self.heading_bins >= 8, "heading_bins", f"must be >= 8, got {self.heading_bins}")
+        require(self.n_curvatures >= 1 and self.n_curvatures % 2 == 1, "n_curvatures",
+                f"must be odd and >= 1 (straight included), got {self.n_curvatures}")
+        require(1 <= self.rotation_step_bins < self.heading_bins, "rotation_step_bins",
+                f"must be in [1, heading_bins), got {self.rotation_step_bins}")
+        require(math.isfinite(self.reverse_penalty) and self.reverse_penalty >= 1,
+                "reverse_penalty", f"must be >= 1 (keeps the heuristic admissible), got "
+                f"{self.reverse_penalty}")
+        require(self.max_expansions >= 1, "max_expansions",
+                f"must be >= 1, got {self.max_expansions}")
+        require(self.primitive_length_m <= self.search_radius_m, "primitive_length_m",
+                f"must be <= search_radius_m ({self.search_radius_m}), got "
+                f"{self.primitive_length_m}")
+
+
+@dataclass
 class PlannerConfig:
     """A* on a Nav2 costmap and the path handed to the MPC.
 
@@ -56,7 +142,7 @@ class PlannerConfig:
     Nav2 Smac 2D's ``cost_travel_multiplier``, whose default is 2.0); inscribed (253) and lethal
     (254) cells are impassable; unknown (255) cells are free when ``allow_unknown`` (Nav2's
     default) and impassable otherwise. ``costmap`` is the inflation used to build the costmap
-    the planner is given.
+    the planner is given. ``approach`` is the heading-aware final approach (ApproachConfig).
 
     A start or goal on an impassable cell: ``start_goal_policy = "error"`` raises NoPathError
     naming the pose; ``"nearest_free"`` moves it to the nearest passable cell centre within
@@ -71,6 +157,7 @@ class PlannerConfig:
     spacing_m: float = 0.05  # resampled pose spacing; one cell of Nav2's 0.05 m maps
     smoothing: PathSmoothingConfig = field(default_factory=PathSmoothingConfig)
     costmap: CostmapConfig = field(default_factory=CostmapConfig)
+    approach: ApproachConfig = field(default_factory=ApproachConfig)
 
     def __post_init__(self) -> None:
         require(self.heuristic in HEURISTICS, "heuristic",

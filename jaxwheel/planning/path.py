@@ -25,7 +25,11 @@ class Path:
     with the goal heading. ``cost``: the optimal A* cost times the resolution, i.e. the
     traversal-weighted length in metres of the raw cell path (its plain length on cost-1 cells).
     ``cells``: the raw A* (row, col) cells, start to goal. ``start_moved``/``goal_moved``: whether
-    the nearest_free policy moved that end off an impassable cell.
+    the nearest_free policy moved that end off an impassable cell. ``approach_start``: index in
+    ``poses`` where the heading-aware final approach (jaxwheel.planning.approach) begins, -1 when
+    the path is the plain A* path; from there on the headings are the chair's planned headings
+    (reverse segments and in-place rotations possible) and the spacing is at most ``spacing_m``
+    rather than uniform. ``approach_note``: what the approach stage did (for logs).
     """
 
     poses: np.ndarray
@@ -33,6 +37,8 @@ class Path:
     cells: np.ndarray
     start_moved: bool = False
     goal_moved: bool = False
+    approach_start: int = -1
+    approach_note: str = ""
 
     @property
     def length(self) -> float:

@@ -13,6 +13,7 @@ from jaxwheel.maps.grid import (
     NO_INFORMATION,
     Costmap,
 )
+from jaxwheel.planning.approach import plan_approach
 from jaxwheel.planning.astar import NoPathError, PlannerInputError, astar
 from jaxwheel.planning.config import PlannerConfig
 from jaxwheel.planning.path import (
@@ -24,6 +25,7 @@ from jaxwheel.planning.path import (
     shortcut,
     wrap_angle,
 )
+from jaxwheel.robot import WheelchairParams
 
 _COST_NAMES = {
     INSCRIBED_INFLATED_OBSTACLE: "inscribed",
@@ -96,7 +98,12 @@ def _resolve_endpoint(
 
 
 def plan(
-    costmap: Costmap, start_pose, goal_pose, cfg: PlannerConfig | None = None
+    costmap: Costmap,
+    start_pose,
+    goal_pose,
+    cfg: PlannerConfig | None = None,
+    robot: WheelchairParams | None = None,
+    approach_committed: bool = False,
 ) -> Path:
     """Optimal A* path between two world poses on a Nav2 costmap, smoothed and resampled.
 
@@ -104,6 +111,11 @@ def plan(
         costmap: Nav2 costs (uint8) with their grid geometry.
         start_pose, goal_pose: (x, y, theta) in the costmap's frame.
         cfg: planner settings (cost conversion, start/goal policy, smoothing, spacing).
+        robot: the footprint; given (and ``cfg.approach.enabled``), the heading-aware final
+            approach (:func:`jaxwheel.planning.approach.plan_approach`) replaces the end of the
+            path when turning in place at the goal is not collision-free (``approach_start``).
+        approach_committed: the chair is driving such an approach already: continue it without
+            the turn-in-place test (the navigation loop passes this on replans).
 
     Returns:
         A :class:`~jaxwheel.planning.path.Path` from the start position (or the free cell it was
@@ -161,5 +173,12 @@ def plan(
         xy[-1] = goal[:2]
     theta = headings(xy, float(wrap_angle(goal[2])))
     poses = np.concatenate([xy, theta[:, None]], axis=1)
+    approach_start, note = -1, ""
+    if robot is not None and cfg.approach.enabled:
+        result = plan_approach(costmap, poses, start, goal, robot, cfg.approach, cfg.spacing_m,
+                               cfg.allow_unknown, committed=approach_committed)
+        note = result.note
+        if result.poses is not None:
+            poses, approach_start = result.poses, result.start_index
     return Path(poses=poses, cost=float(cost) * res, cells=cells, start_moved=start_moved,
-                goal_moved=goal_moved)
+                goal_moved=goal_moved, approach_start=approach_start, approach_note=note)

@@ -127,8 +127,7 @@ class _Scanner:
 
         self._lidar = lidar
         self.cfg = sim.lidar
-        # The mount comes from the robot group (it changes with robot=jackal); sim.lidar's
-        # mount_* fields describe the same WHILL mount for the maps layer's own use.
+        # The mount comes from the robot group (it changes with robot=jackal).
         self.mount = (float(robot.lidar_x), float(robot.lidar_y), float(robot.lidar_yaw))
         self.angles = np.asarray(lidar.beam_angles(self.cfg))
 
@@ -280,13 +279,17 @@ class Navigator:
         return _PHYSICS_FNS[key]
 
     # ------------------------------------------------------------------ planning
-    def _plan(self, grid: OccupancyGrid, pose: np.ndarray, goal: np.ndarray):
+    def _plan(self, grid: OccupancyGrid, pose: np.ndarray, goal: np.ndarray,
+              approach_committed: bool = False):
         from jaxwheel.maps.costmap import inflate_costmap
         from jaxwheel.planning import NoPathError, plan
 
         costmap = inflate_costmap(grid, self.robot, self.planner_cfg.costmap)
         try:
-            return plan(costmap, pose, goal, self.planner_cfg), ""
+            # With the robot, plan() adds the heading-aware final approach where turning in
+            # place at the goal is not collision-free (jaxwheel.planning.approach).
+            return plan(costmap, pose, goal, self.planner_cfg, robot=self.robot,
+                        approach_committed=approach_committed), ""
         except NoPathError as exc:
             return None, str(exc)
 
@@ -352,6 +355,8 @@ class Navigator:
         path = None
         path_poses = None
         last_plan_t = -np.inf
+        approach_active = False  # the current path ends with a heading-aware manoeuvre
+        keeping = False  # replans found no manoeuvre; the current one is kept
         need_plan = True
         no_path_since = None
         no_path_msg = ""
@@ -409,6 +414,7 @@ class Navigator:
                         self.controller.reset()
                         need_plan = True
                         path = path_poses = None
+                        approach_active = False
                         recoveries = 0
                         progress_ref = (t, pose_true.copy())
             else:
@@ -451,8 +457,16 @@ class Navigator:
             # Blocked/requested replans at most every min_replan_interval_s (a path that cannot
             # avoid a fresh obstacle would otherwise be replanned every step).
             early_ok = t - last_plan_t >= sim.min_replan_interval_s - 1e-9
+            # A manoeuvre being driven is not replanned on the clock (each replan starts from
+            # a different pose and may pick a different manoeuvre: the chair would dither);
+            # only when it is blocked or the controller asks.
+            on_manoeuvre = approach_active and path_poses is not None and int(np.argmin(
+                np.hypot(path_poses[:, 0] - pose_est[0], path_poses[:, 1] - pose_est[1]))) >= (
+                getattr(path, "approach_start", -1))
+            if on_manoeuvre:
+                due = False
             if need_plan or due or ((blocked or requested) and early_ok):
-                new_path, why = self._plan(known, pose_est, target)
+                new_path, why = self._plan(known, pose_est, target, on_manoeuvre)
                 last_plan_t = t
                 replans += 1
                 need_plan = False
@@ -463,11 +477,27 @@ class Navigator:
                     path_poses = None
                     no_path_msg = why
                     no_path_since = t if no_path_since is None else no_path_since
+                elif (on_manoeuvre and path is not None and not blocked
+                      and getattr(new_path, "approach_start", -1) < 0):
+                    # Part-way through a manoeuvre the replan found none (the map got tighter):
+                    # keep driving the current one rather than fall back to "turn at the goal".
+                    if not keeping:
+                        events.append((t, f"goal {goal_index}: keeping the current manoeuvre "
+                                          f"({getattr(new_path, 'approach_note', '')})"))
+                    keeping = True
+                    no_path_since = None
                 else:
+                    keeping = False
                     path = new_path
                     path_poses = np.asarray(new_path.poses, dtype=float)
                     no_path_since = None
                     plans.append(PlanSnapshot(t, path_poses.copy(), goal_index))
+                    approach = getattr(new_path, "approach_start", -1) >= 0
+                    if approach != approach_active:
+                        note = getattr(new_path, "approach_note", "")
+                        events.append((t, f"goal {goal_index}: {note}" if approach else
+                                       f"goal {goal_index}: plain A* path ({note})"))
+                    approach_active = approach
                     effective = target
                     if getattr(new_path, "goal_moved", False):
                         effective = np.array([*path_poses[-1, :2], target[2]])
@@ -538,6 +568,7 @@ class Navigator:
                     self.controller.reset()
                     need_plan = True
                     path = path_poses = None
+                    approach_active = False
                     no_path_since = None
                     recoveries = 0
                     progress_ref = (t, pose_true.copy())

@@ -171,3 +171,21 @@ def test_start_noise_is_seeded_and_collision_free():
     assert len({tuple(s) for s in starts}) == 4
     checker = CollisionChecker(GRID, ROBOT, 0.6)
     assert not any(checker.check(s)[0] for s in starts)
+
+
+def test_goal_facing_out_of_a_dead_end_bay_is_reached_by_reversing_in(mpc_nav):
+    # A 1 m bay (the chair needs 1.57 m to turn in place) whose goal faces back into the room:
+    # the planner's heading-aware approach turns in the room and backs in.
+    d = np.zeros((80, 120), np.int8)
+    d[0, :] = d[-1, :] = d[:, 0] = d[:, -1] = 100
+    d[:, 80:] = 100
+    d[30:50, 80:119] = 0
+    grid = OccupancyGrid(d, RES)
+    rec = mpc_nav.run(grid, [1.5, 2.0, 0.0], [[5.2, 2.0, np.pi]], seed=0, time_limit_s=100.0)
+    s = rec.summary
+    assert s.outcome == "reached", s.message
+    assert s.min_clearance_m > 0
+    assert any("heading-aware approach" in e for _, e in rec.events)
+    assert rec.velocity_true[:, 0].min() < -0.1  # it drove backwards
+    in_bay = rec.pose_true[:, 0] > 4.0 + ROBOT.footprint_x_max
+    assert np.all(np.cos(rec.pose_true[in_bay, 2] - np.pi) > 0.9)  # facing out while inside
