@@ -49,6 +49,8 @@ sample_knots: 4
 safety_margin: 0.05
 safety_horizon_s: 1.5
 safety_escape_slack: 0.01
+goal_margin_radius: 1.0     # m: near the goal, margins <= the goal pose's own clearance - slack
+goal_margin_slack: 0.01
 recovery_gamma_scale: 0.1
 recovery_hold_cycles: 10
 max_recovery_cycles: 30

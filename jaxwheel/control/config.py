@@ -119,6 +119,11 @@ class ControllerConfig:
     safety_margin: float = 0.05  # m: required footprint clearance of a used prediction
     safety_horizon_s: float = 1.5  # s of the prediction that must keep that clearance
     safety_escape_slack: float = 0.01  # m: when already closer than the margin, do not get closer
+    # Within goal_margin_radius of the goal, obstacle_margin and safety_margin are capped at the
+    # goal pose's own footprint clearance minus goal_margin_slack (never below 0): a goal in a
+    # tight spot (or beside walls the mapper drew a cell thick) stays reachable. 0 disables.
+    goal_margin_radius: float = 1.0  # m
+    goal_margin_slack: float = 0.01  # m
     recovery_gamma_scale: float = 0.1  # via weight multiplier while recovering
     recovery_hold_cycles: int = 10  # successful cycles kept in recovery mode after a failure
     max_recovery_cycles: int = 30  # failed cycles (infeasible or stuck) before a safe stop
@@ -213,6 +218,9 @@ class ControllerConfig:
             f"must be in (0, horizon * dt = {self.horizon * self.dt:g}], "
             f"got {self.safety_horizon_s}",
         )
+        for name in ("goal_margin_radius", "goal_margin_slack"):
+            value = getattr(self, name)
+            require(math.isfinite(value) and value >= 0, name, f"must be >= 0 m, got {value}")
         require(
             self.safety_escape_slack >= 0,
             "safety_escape_slack",

@@ -61,6 +61,7 @@ from jaxwheel.control.mpc import (
     STATUS_CODES,
     MPCSettings,
     _solve,
+    goal_margins,
     init_state,
 )
 from jaxwheel.control.reference import build_reference, wrap
@@ -152,6 +153,8 @@ def mpc_settings(cfg: ControllerConfig, robot: WheelchairParams) -> MPCSettings:
         safety_steps=int(cfg.safety_steps),
         safety_margin=float(cfg.safety_margin),
         safety_escape_slack=float(cfg.safety_escape_slack),
+        goal_margin_radius=float(cfg.goal_margin_radius),
+        goal_margin_slack=float(cfg.goal_margin_slack),
     )
 
 
@@ -191,7 +194,7 @@ class _StepResult(NamedTuple):
 
 @partial(jax.jit, static_argnames=("settings", "taus", "method"))
 def controller_step(
-    x0, u_prev, reference, field, lo, hi, moving, weights, mpc_state, key, cycle, *,
+    x0, u_prev, reference, goal, field, lo, hi, moving, weights, mpc_state, key, cycle, *,
     settings, taus, method,
 ):
     """Via points + :func:`solve_mpc`'s solve in one jit call (one dispatch per cycle).
@@ -204,6 +207,7 @@ def controller_step(
     problem = MPCProblem(
         x0=x0, u_prev=u_prev, reference=reference, via_poses=via, via_mask=via_mask,
         field=field, state_lo=lo, state_hi=hi, moving=moving, weights=weights,
+        margins=goal_margins(x0, goal, field, settings),
     )
     result, new_state = _solve(problem, mpc_state, jax.random.fold_in(key, cycle), settings)
     scalars = jnp.stack([
@@ -445,6 +449,7 @@ class SlerpMPCController:
             pose.astype(f32),
             u_prev.astype(f32),
             ref.poses.astype(f32),
+            goal.astype(f32),
             field,
             lo.astype(f32),
             hi.astype(f32),

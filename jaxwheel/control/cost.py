@@ -114,6 +114,9 @@ class MPCProblem(NamedTuple):
     state_hi: jax.Array  # (2,) x_max, y_max
     moving: MovingObstacles
     weights: CostWeights
+    # (2,) obstacle and safety margins of this solve (m), e.g. capped near a tight goal
+    # (:func:`jaxwheel.control.mpc.goal_margins`); None = the static settings' margins.
+    margins: jax.Array | None = None
 
 
 @dataclass(frozen=True)
@@ -312,10 +315,11 @@ def cost_terms(
     via_head = 2.0 * (1.0 - (r.cos[..., idx] * jnp.cos(vp[:, 2]) + r.sin[..., idx] * jnp.sin(vp[:, 2])))
 
     circles = _circle_xy(r.x, r.y, r.cos, r.sin, settings)
+    margin = settings.obstacle_margin if problem.margins is None else problem.margins[0]
     obstacle = 0.0
     for cx, cy in circles:
         clearance = field_distance_xy(problem.field, cx, cy) - settings.circle_radius
-        obstacle = obstacle + _hinge2(settings.obstacle_margin - clearance)
+        obstacle = obstacle + _hinge2(margin - clearance)
     lo = problem.state_lo + settings.bounds_margin
     hi = problem.state_hi - settings.bounds_margin
     bounds = (_hinge2(lo[0] - r.x) + _hinge2(r.x - hi[0]) + _hinge2(lo[1] - r.y)

@@ -52,8 +52,10 @@ from jaxwheel.control.config import OPTIMIZERS  # noqa: F401  (re-exported)
 from jaxwheel.control.cost import (
     CostSettings,
     MPCProblem,
+    ObstacleField,
     cost_terms,
     cumsum,
+    footprint_clearance,
     predict_states,
     total_cost,
 )
@@ -92,6 +94,8 @@ class MPCSettings:
     safety_steps: int = 15
     safety_margin: float = 0.05
     safety_escape_slack: float = 0.01
+    goal_margin_radius: float = 1.0  # m: within this of the goal, margins <= the goal's clearance
+    goal_margin_slack: float = 0.01  # m below the goal pose's own clearance
 
     @property
     def accel_limited(self) -> bool:
@@ -235,6 +239,25 @@ def candidates(problem: MPCProblem, state: MPCState, key: jax.Array, settings: M
 # --- the solve ----------------------------------------------------------------------------
 
 
+def goal_margins(x0: jax.Array, goal: jax.Array, field: ObstacleField,
+                 settings: MPCSettings) -> jax.Array:
+    """(2,) obstacle and safety margins for :attr:`MPCProblem.margins`.
+
+    A goal the user placed closer to obstacles than the margins (a narrow bay, or walls the
+    mapper drew a cell thick) could never be reached: within ``goal_margin_radius`` of the goal
+    both margins are capped at the goal pose's own footprint clearance minus
+    ``goal_margin_slack`` (never below 0, so a prediction still may not touch an obstacle).
+    """
+    obstacle = jnp.asarray(settings.cost.obstacle_margin, field.values.dtype)
+    safety = jnp.asarray(settings.safety_margin, field.values.dtype)
+    clearance = jnp.min(footprint_clearance(field, goal, settings.cost))
+    cap = jnp.maximum(clearance - settings.goal_margin_slack, 0.0)
+    near = jnp.sum(jnp.square(x0[:2] - goal[:2])) <= settings.goal_margin_radius ** 2
+    return jnp.stack([jnp.where(near, jnp.minimum(obstacle, cap), obstacle),
+                      jnp.where(near, jnp.minimum(safety, cap), safety)])
+
+
+
 def _finite_cost(c):
     return jnp.where(jnp.isfinite(c), c, jnp.inf)
 
@@ -367,7 +390,7 @@ def _solve(problem: MPCProblem, state: MPCState, key: jax.Array, settings: MPCSe
         states,
         cost_settings,
         settings.safety_steps,
-        settings.safety_margin,
+        settings.safety_margin if problem.margins is None else problem.margins[1],
         settings.safety_escape_slack,
     )
     finite = jnp.all(jnp.isfinite(controls)) & jnp.isfinite(cost) & jnp.all(jnp.isfinite(states))
