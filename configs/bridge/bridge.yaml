@@ -38,7 +38,7 @@ status_interval_s: 0.0
 switch_interval_s: 0.0005
 startup_timeout_s: 30.0
 xla_threads: 1             # XLA intra-op threads (the step still runs on XLA's own threads)
-realtime_priority: 20      # 1..99 = SCHED_FIFO for the control path (needs CAP_SYS_NICE); 0 = off
+realtime_priority: 0       # 1..99 = SCHED_FIFO for the control path (needs CAP_SYS_NICE); 0 = off
 startup_nice: -10          # nice while starting, bridge + planner process (needs CAP_SYS_NICE); 0 = off
 planner_nice: 10           # the planner process after its first plan: the control loop wins the CPU
 gc_freeze: true            # gc.freeze() the start-up heap: collections only scan new objects

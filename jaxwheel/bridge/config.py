@@ -189,7 +189,9 @@ class BridgeConfig:
     status_interval_s: float = 0.0  # > 0: print a JSON status line on stdout this often
     switch_interval_s: float = 0.0005  # sys.setswitchinterval: the control thread waits less
     xla_threads: int = 1  # XLA intra-op threads (programs run on XLA's own runtime threads)
-    realtime_priority: int = 20  # 1..99: SCHED_FIFO for the control path (CAP_SYS_NICE); 0 = off
+    # 1..99: SCHED_FIFO for the control path (CAP_SYS_NICE); 0 = off (default: on this 2-core VM
+    # it starved the chair simulator and planner: 69 vs 2 deadline misses in 20 s at 20 Hz)
+    realtime_priority: int = 0
     cpu_async_dispatch: bool = True  # JAX default; False dispatches synchronously
     startup_timeout_s: float = 30.0  # give up if the chair has not answered by then
     startup_nice: int = -10  # nice value while starting (bridge + planner; needs CAP_SYS_NICE)
