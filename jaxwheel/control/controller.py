@@ -338,6 +338,16 @@ class SlerpMPCController:
             )
         return self.stopped
 
+    def _u_prev(self, velocity) -> np.ndarray:
+        """The previous command (the measured velocity before the first one), in the bounds."""
+        previous = self.last_command if self.last_command is not None else velocity
+        return self._in_bounds(np.reshape(previous, 2))
+
+    def _in_bounds(self, command) -> np.ndarray:
+        """A solver command as float64 in the input bounds (float32 bounds can differ from the
+        float64 ones in the last bit)."""
+        return np.clip(np.asarray(command, dtype=float), self._lo, self._hi)
+
     def _stop(self, status: str, message: str, **extra) -> ControlOutput:
         self.last_command = np.zeros(2)
         self.mpc_state = init_state(self.cfg.horizon)
@@ -359,8 +369,7 @@ class SlerpMPCController:
         pose_j = jnp.asarray(pose, jnp.float32)
         ref_j = jnp.asarray(ref.poses, jnp.float32)
         via, via_mask = self._via(pose_j, ref_j[-1])
-        u_prev = self.last_command if self.last_command is not None else velocity
-        u_prev = np.clip(np.asarray(u_prev, dtype=float).reshape(2), self._lo, self._hi)
+        u_prev = self._u_prev(velocity)
         lo, hi = self._window(np.asarray(pose, dtype=float))
         moving = self._no_moving if inp is None else self._moving(inp, pose)
         problem = MPCProblem(
@@ -441,8 +450,7 @@ class SlerpMPCController:
         stuck = now - self._best_progress_time >= cfg.stuck_time_s
 
         recovering = self.recovery_left > 0
-        u_prev = self.last_command if self.last_command is not None else inp.velocity
-        u_prev = np.clip(np.asarray(u_prev, dtype=float).reshape(2), self._lo, self._hi)
+        u_prev = self._u_prev(inp.velocity)
         lo, hi = self._window(pose)
         f32 = np.float32
         step_out, new_state = controller_step(
@@ -475,8 +483,7 @@ class SlerpMPCController:
         self.mpc_state = new_state
 
         if status == STATUS_CODES["ok"] and not stuck:
-            # float32 bounds can differ from the float64 ones in the last bit: clip.
-            command = np.clip(np.asarray(result.command, dtype=float), self._lo, self._hi)
+            command = self._in_bounds(result.command)
             if recovering:
                 self.recovery_left -= 1
                 if self.recovery_left == 0:
@@ -500,7 +507,7 @@ class SlerpMPCController:
             return self._stop(STATUS_STOPPED, self.stop_reason, request_replan=True, **common)
         last = self.last_command if self.last_command is not None else np.zeros(2)
         if status == STATUS_CODES["ok"]:  # stuck but safe: keep the solver's (safe) motion
-            command = np.clip(np.asarray(result.command, dtype=float), self._lo, self._hi)
+            command = self._in_bounds(result.command)
             out_status = STATUS_RECOVERING
             message = f"recovering: {reason}"
         elif abs(last[0]) <= _STOPPED_SPEED and self.failed_cycles > 1 and np.any(
@@ -510,8 +517,7 @@ class SlerpMPCController:
             towards = float(wrap(ref.poses[-1, 2] - pose[2]))
             order = (1, 2) if towards >= 0 else (2, 1)
             pick = next(i for i in order if result.fallback_safe[i])
-            command = np.clip(np.asarray(result.fallback_commands[pick], dtype=float), self._lo,
-                              self._hi)
+            command = self._in_bounds(result.fallback_commands[pick])
             out_status, message = STATUS_RECOVERING, f"recovering: rotating in place ({reason})"
             common["prediction"] = None
         else:

@@ -257,7 +257,6 @@ def goal_margins(x0: jax.Array, goal: jax.Array, field: ObstacleField,
                       jnp.where(near, jnp.minimum(safety, cap), safety)])
 
 
-
 def _finite_cost(c):
     return jnp.where(jnp.isfinite(c), c, jnp.inf)
 
@@ -306,13 +305,12 @@ def _refine_lbfgs(z0, problem: MPCProblem, settings: MPCSettings):
         return _finite_cost(total_cost(decode(z, problem.u_prev, settings), problem,
                                        problem.weights, settings.cost))
 
-    value_and_grad = jax.value_and_grad(lambda f: jnp.sum(costs(f)))
-
+    grad = jax.grad(lambda f: jnp.sum(costs(f)))
     tol = settings.refine_tol
 
     def iteration(carry):
         z, c, lstate, stalls, count = carry
-        g = value_and_grad(z)[1]
+        g = grad(z)
         g = jnp.where(jnp.isfinite(g), g, 0.0)
         d, lstate = jax.vmap(lbfgs.update)(g, lstate, z)
         # Non-convex cost: fall back to the gradient when the L-BFGS direction is not descending.

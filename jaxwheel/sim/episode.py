@@ -462,7 +462,7 @@ class Navigator:
             # only when it is blocked or the controller asks.
             on_manoeuvre = approach_active and path_poses is not None and int(np.argmin(
                 np.hypot(path_poses[:, 0] - pose_est[0], path_poses[:, 1] - pose_est[1]))) >= (
-                getattr(path, "approach_start", -1))
+                path.approach_start)
             if on_manoeuvre:
                 due = False
             if need_plan or due or ((blocked or requested) and early_ok):
@@ -478,12 +478,12 @@ class Navigator:
                     no_path_msg = why
                     no_path_since = t if no_path_since is None else no_path_since
                 elif (on_manoeuvre and path is not None and not blocked
-                      and getattr(new_path, "approach_start", -1) < 0):
+                      and new_path.approach_start < 0):
                     # Part-way through a manoeuvre the replan found none (the map got tighter):
                     # keep driving the current one rather than fall back to "turn at the goal".
                     if not keeping:
                         events.append((t, f"goal {goal_index}: keeping the current manoeuvre "
-                                          f"({getattr(new_path, 'approach_note', '')})"))
+                                          f"({new_path.approach_note})"))
                     keeping = True
                     no_path_since = None
                 else:
@@ -492,14 +492,14 @@ class Navigator:
                     path_poses = np.asarray(new_path.poses, dtype=float)
                     no_path_since = None
                     plans.append(PlanSnapshot(t, path_poses.copy(), goal_index))
-                    approach = getattr(new_path, "approach_start", -1) >= 0
+                    approach = new_path.approach_start >= 0
                     if approach != approach_active:
-                        note = getattr(new_path, "approach_note", "")
+                        note = new_path.approach_note
                         events.append((t, f"goal {goal_index}: {note}" if approach else
                                        f"goal {goal_index}: plain A* path ({note})"))
                     approach_active = approach
                     effective = target
-                    if getattr(new_path, "goal_moved", False):
+                    if new_path.goal_moved:
                         effective = np.array([*path_poses[-1, :2], target[2]])
                         events.append((t, f"goal {goal_index} inside an obstacle: planner moved it "
                                           f"to ({effective[0]:.2f}, {effective[1]:.2f})"))
