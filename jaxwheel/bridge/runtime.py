@@ -287,7 +287,7 @@ class Bridge:
         if self.cfg.realtime_priority <= 0:
             return
         try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(max(1, prio)))
+            set_fifo(0, max(1, prio))
             log(f"{name} thread: SCHED_FIFO priority {max(1, prio)}")
         except (OSError, AttributeError) as exc:
             log(f"{name} thread: realtime priority not granted ({exc}); normal scheduling")
