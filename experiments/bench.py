@@ -21,6 +21,13 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from jaxwheel.config import set_thread_env  # noqa: E402
+
+# One XLA runtime thread, as the apps and the bridge run (JAXWHEEL_THREADS to change): two
+# threads doubled the MPC step's CPU time for the same wall time (sections that measure a
+# multi-threaded figure run it in a subprocess of their own).
+set_thread_env(int(os.environ.get("JAXWHEEL_THREADS", "1")))
+
 import hydra  # noqa: E402
 from hydra.core.hydra_config import HydraConfig  # noqa: E402
 from omegaconf import DictConfig  # noqa: E402

@@ -96,7 +96,10 @@ def set_thread_env(threads: int = 1) -> None:
         os.environ["XLA_FLAGS"] = (
             flags + f" --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads={threads}"
         ).strip()
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    # XLA:CPU sizes its runtime thread pool (the tf_XLAEigen threads that run every program,
+    # whatever the flags above say) from NPROC. Two threads on this MPC's small programs took
+    # twice the CPU time of one for the same wall time (measured): one per job by default.
+    for var in ("NPROC", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, str(threads))
 
 

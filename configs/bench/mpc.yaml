@@ -8,3 +8,4 @@ rollout_batch: 2000     # Nav2 MPPI's shipped batch ...
 rollout_steps: 56       # ... and horizon
 rollout_dt: 0.05
 rollout_repeats: 30
+rollout_threads: 2      # XLA threads of a second rollout measurement (subprocess); 0 = skip

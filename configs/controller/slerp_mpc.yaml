@@ -39,6 +39,7 @@ n_refine: 4
 optimizer: lbfgs             # lbfgs | adam
 n_iters: 40
 refine_tol: 1.0e-4           # stalled candidates end their refinement early (run time only)
+refine_prune: 1.0            # candidates costing 2x the best do not hold the early stop back
 learning_rate: 0.15          # adam only
 lbfgs_memory: 10
 lbfgs_step_sizes: [1.0, 0.5, 0.25, 0.1, 0.03]

@@ -166,6 +166,20 @@ def bench_rollouts(robot, sdf, batch: int, steps: int, dt: float, repeats: int,
     return float(np.median(ts))
 
 
+def rollouts_with_threads(cfg: DictConfig, threads: int) -> dict:
+    """The rollout figures measured in a fresh process whose XLA runtime has ``threads``
+    threads (XLA sizes its pool once per process, from NPROC)."""
+    import os
+    import subprocess
+
+    env = dict(os.environ, NPROC=str(threads), JAXWHEEL_THREADS=str(threads))
+    overrides = [f"{k}={v}" for k, v in cfg.items() if k.startswith("rollout_")]
+    out = subprocess.run([sys.executable, __file__, "rollouts_only=true", *overrides], env=env,
+                         capture_output=True, text=True, check=True, cwd=str(REPO))
+    plain, moving = json.loads(out.stdout.strip().splitlines()[-1])
+    return {"threads": threads, "ms": plain, "moving_ms": moving}
+
+
 def run(cfg: DictConfig) -> dict:
     import os
 
@@ -196,9 +210,15 @@ def run(cfg: DictConfig) -> dict:
                               float(cfg.rollout_dt), int(cfg.rollout_repeats))
     rollouts_moving = bench_rollouts(robot, sdf, int(cfg.rollout_batch), int(cfg.rollout_steps),
                                      float(cfg.rollout_dt), int(cfg.rollout_repeats), moving=3)
+    threads = int(os.environ.get("NPROC", os.cpu_count() or 1))
     print(f"rollouts {cfg.rollout_batch} x {cfg.rollout_steps} with the full cost: "
-          f"{rollouts:.2f} ms (target 4 ms); with 3 moving discs {rollouts_moving:.2f} ms",
-          flush=True)
+          f"{rollouts:.2f} ms with {threads} XLA thread(s) (target 4 ms); with 3 moving discs "
+          f"{rollouts_moving:.2f} ms", flush=True)
+    more = None
+    if int(cfg.rollout_threads) > 0 and int(cfg.rollout_threads) != threads:
+        more = rollouts_with_threads(cfg, int(cfg.rollout_threads))
+        print(f"rollouts with {more['threads']} XLA threads (separate process): {more['ms']:.2f} "
+              f"ms; with 3 moving discs {more['moving_ms']:.2f} ms", flush=True)
     solve_default = sweep.get(str(controller.n_samples), {})
     load_after = os.getloadavg()[0]
     print(f"(1-min load average {load_before:.1f} before, {load_after:.1f} after, on "
@@ -211,6 +231,8 @@ def run(cfg: DictConfig) -> dict:
         "mpc_samples_sweep": sweep,
         "rollouts_2000x56_ms": rollouts,
         "rollouts_2000x56_moving_ms": rollouts_moving,
+        "rollouts_xla_threads": threads,
+        "rollouts_more_threads": more,
         "compile_s": float(first_s),
         "mpc_closed_loop_statuses": {s: statuses.count(s) for s in set(statuses)},
         "mpc_load_average": [load_before, load_after],
@@ -220,4 +242,10 @@ def run(cfg: DictConfig) -> dict:
 if __name__ == "__main__":
     defaults = OmegaConf.load(REPO / "configs" / "bench" / "mpc.yaml")
     config = OmegaConf.merge(defaults, OmegaConf.from_cli(sys.argv[1:]))
-    print(json.dumps(run(config), indent=2))
+    if config.get("rollouts_only"):  # (rollouts_with_threads' subprocess)
+        sdf, _ = bench_world()
+        args = (WheelchairParams(), sdf, int(config.rollout_batch), int(config.rollout_steps),
+                float(config.rollout_dt), int(config.rollout_repeats))
+        print(json.dumps([bench_rollouts(*args), bench_rollouts(*args, moving=3)]))
+    else:
+        print(json.dumps(run(config), indent=2))

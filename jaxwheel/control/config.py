@@ -103,6 +103,11 @@ class ControllerConfig:
     # (relative); once every refined candidate stalled twice in a row the remaining iterations
     # are skipped at run time (0: only when no trial step lowers the cost at all)
     refine_tol: float = 1e-4
+    # lbfgs only: a candidate whose cost is this much (relative) above the best one's no longer
+    # holds the early stop back (inf: off). Measured in closed loop: 1.0 cuts the median
+    # iterations from 24 to 18 (costs within 0.12 % of the full run), the cross-checks unchanged;
+    # 0.3 (17 iterations) lost one of the 20 problems of bench.py's Ipopt section.
+    refine_prune: float = 1.0
     learning_rate: float = 0.15  # adam only: step in the bounded parametrisation (atanh units)
     lbfgs_memory: int = 10  # lbfgs only: curvature pairs kept
     # lbfgs only: trial step sizes of the line search, all evaluated at once (the best is taken)
@@ -195,6 +200,8 @@ class ControllerConfig:
         require(
             0 <= self.refine_tol < 1, "refine_tol", f"must be in [0, 1), got {self.refine_tol}"
         )
+        require(self.refine_prune >= 0, "refine_prune",
+                f"must be >= 0 (inf: off), got {self.refine_prune}")
         require(self.lbfgs_memory >= 1, "lbfgs_memory", f"must be >= 1, got {self.lbfgs_memory}")
         steps = list(self.lbfgs_step_sizes)
         require(

@@ -147,6 +147,7 @@ def mpc_settings(cfg: ControllerConfig, robot: WheelchairParams) -> MPCSettings:
         lbfgs_steps=tuple(float(a) for a in cfg.lbfgs_step_sizes),
         refine_tanh_max=float(cfg.refine_tanh_max),
         refine_tol=float(cfg.refine_tol),
+        refine_prune=float(cfg.refine_prune),
         sample_std_v=float(cfg.sample_std_v),
         sample_std_w=float(cfg.sample_std_w),
         sample_knots=int(cfg.sample_knots),

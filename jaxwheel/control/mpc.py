@@ -17,9 +17,11 @@ shape and static ``settings``. One solve:
    ``lbfgs_steps`` evaluated as one batch, the best kept if it lowers the cost, else the memory
    restarts); ``"adam"``: ``optax.adam``. L-BFGS ends early, at run time, once every refined
    candidate has stalled (lowered its cost by less than ``refine_tol``, relative) in two
-   successive iterations (``lax.cond`` inside the fixed-length scan: still differentiable); the
-   warm start is always among the refined candidates. The best iterate of each candidate is
-   kept and the cheapest of those is the solution.
+   successive iterations or costs more than ``refine_prune`` (relative) above the best
+   (``lax.cond`` inside the fixed-length scan: still differentiable); the warm start is always
+   among the refined candidates. The best iterate of each candidate is kept and the cheapest of
+   those and of the raw candidates is the solution; its cost terms come from the evaluation
+   that found it (no separate evaluation: fewer cost instances to compile).
 4. The solution's prediction and the fallback motions (brake, rotate left/right) are checked by
    :func:`jaxwheel.control.safety.check_predictions`; the status is ``ok``, ``infeasible`` (the
    solution is not safe) or ``nan`` (non-finite solution: zero command).
@@ -50,6 +52,7 @@ import optax
 
 from jaxwheel.control.config import OPTIMIZERS  # noqa: F401  (re-exported)
 from jaxwheel.control.cost import (
+    TERM_NAMES,
     CostSettings,
     MPCProblem,
     ObstacleField,
@@ -88,6 +91,8 @@ class MPCSettings:
     lbfgs_steps: tuple[float, ...] = (1.0, 0.5, 0.25, 0.1, 0.03)  # trial step sizes, in parallel
     refine_tanh_max: float = 0.6  # refinement starts with |tanh z| <= this (see _solve)
     refine_tol: float = 1e-4  # lbfgs: relative decrease below which a candidate has stalled
+    refine_prune: float = float("inf")  # lbfgs: candidates this much (relative) above the best
+    # one's cost do not hold the early stop back (see _refine_lbfgs)
     sample_std_v: float = 0.2
     sample_std_w: float = 0.2
     sample_knots: int = 4
@@ -290,14 +295,30 @@ def _refine(z0, problem: MPCProblem, settings: MPCSettings):
     return jnp.where(better[:, None, None], z, best_z), jnp.where(better, c, best_c)
 
 
+def _stacked_terms(controls, problem: MPCProblem, settings: MPCSettings):
+    """Weighted terms (..., T) in TERM_NAMES order and their finite total (...)."""
+    terms = cost_terms(controls, problem, problem.weights, settings.cost)
+    stacked = jnp.stack([terms[k] for k in TERM_NAMES], axis=-1)
+    return stacked, _finite_cost(sum(terms.values()))
+
+
 def _refine_lbfgs(z0, problem: MPCProblem, settings: MPCSettings):
     """``n_iters`` L-BFGS iterations (optax.scale_by_lbfgs per candidate) on z0 (R, N, 2), each with
     a parallel line search: the cost at every trial step size of ``lbfgs_steps`` is evaluated as
     one batch and the best is taken if it lowers the cost (a fixed amount of work: jit-able and
-    differentiable, the step choice is piecewise constant). Returns the best z and its cost."""
+    differentiable, the step choice is piecewise constant). Returns the best z, its cost, its
+    weighted terms (R, T) and the iterations run.
+
+    The current point is trial step 0, so z0's cost comes from the first iteration's trials, and
+    the terms of every accepted point from its trial evaluation: the compiled loop holds one
+    gradient and one batched cost, and nothing outside it evaluates the cost again (each cost
+    instance in the program adds ~0.5-1 s of XLA compile time, measured).
+    """
     shape = z0.shape
     flat0 = z0.reshape(shape[0], -1)
-    alphas = jnp.asarray(settings.lbfgs_steps, z0.dtype)
+    # Step 0 (the current point) is a trial too: in the first iteration it evaluates z0 (whose
+    # cost starts unknown); later it only wins when no step lowers the cost (not accepted).
+    alphas = jnp.asarray((0.0, *settings.lbfgs_steps), z0.dtype)
     lbfgs = optax.scale_by_lbfgs(memory_size=settings.lbfgs_memory)
 
     def costs(flat):  # (..., 2N) -> (...)
@@ -305,11 +326,15 @@ def _refine_lbfgs(z0, problem: MPCProblem, settings: MPCSettings):
         return _finite_cost(total_cost(decode(z, problem.u_prev, settings), problem,
                                        problem.weights, settings.cost))
 
+    def trial_terms(flat):  # (..., 2N) -> (..., T), (...)
+        z = flat.reshape(flat.shape[:-1] + shape[1:])
+        return _stacked_terms(decode(z, problem.u_prev, settings), problem, settings)
+
     grad = jax.grad(lambda f: jnp.sum(costs(f)))
     tol = settings.refine_tol
 
     def iteration(carry):
-        z, c, lstate, stalls, count = carry
+        z, c, terms, lstate, stalls, count = carry
         g = grad(z)
         g = jnp.where(jnp.isfinite(g), g, 0.0)
         d, lstate = jax.vmap(lbfgs.update)(g, lstate, z)
@@ -318,40 +343,47 @@ def _refine_lbfgs(z0, problem: MPCProblem, settings: MPCSettings):
         d = jnp.where(descent[:, None] & jnp.all(jnp.isfinite(d), -1, keepdims=True), d,
                       g * jax.lax.rsqrt(jnp.sum(g * g, -1, keepdims=True) + 1e-12))
         trials = z[:, None, :] - alphas[None, :, None] * d[:, None, :]  # (R, K, 2N)
-        trial_c = costs(trials)
+        t_terms, trial_c = trial_terms(trials)
         pick = jnp.argmin(trial_c, axis=1)
         best_trial = jnp.take_along_axis(trials, pick[:, None, None], 1)[:, 0]
+        best_terms = jnp.take_along_axis(t_terms, pick[:, None, None], 1)[:, 0]
         best_c = jnp.take_along_axis(trial_c, pick[:, None], 1)[:, 0]
         accept = best_c < c
         # A candidate stalls when an iteration lowers its cost by less than tol (relative).
         progress = accept & (best_c < c - tol * jnp.maximum(jnp.abs(c), 1.0))
         stalls = jnp.where(progress, 0, stalls + 1)
         z = jnp.where(accept[:, None], best_trial, z)
+        terms = jnp.where(accept[:, None], best_terms, terms)
         c = jnp.where(accept, best_c, c)
         # No trial step helped (a kink of the clip, or stale curvature): restart the memory.
         fresh = jax.vmap(lbfgs.init)(z)
         lstate = jax.tree.map(
             lambda a, b: jnp.where(accept.reshape((-1,) + (1,) * (a.ndim - 1)), a, b),
             lstate, fresh)
-        return z, c, lstate, stalls, count + 1
+        return z, c, terms, lstate, stalls, count + 1
 
     def body(carry, _):
         # Converged (every candidate stalled twice in a row, i.e. also after a memory restart):
         # the remaining iterations are skipped at run time; lax.cond keeps the fixed-length scan
         # reverse-differentiable, unlike a while_loop.
-        done = jnp.all(carry[3] >= 2)
+        # Candidates far above the best (refine_prune) rarely overtake it: they need not stall.
+        c = carry[1]
+        dominated = c > jnp.min(c) + settings.refine_prune * jnp.abs(jnp.min(c))
+        done = jnp.all((carry[4] >= 2) | dominated)
         return jax.lax.cond(done, lambda k: k, iteration, carry), None
 
-    stalls0 = jnp.zeros(shape[:1], jnp.int32)
-    carry = (flat0, costs(flat0), jax.vmap(lbfgs.init)(flat0), stalls0, jnp.asarray(0, jnp.int32))
-    (z, c, _, _, count), _ = jax.lax.scan(body, carry, None, length=settings.n_iters)
-    return z.reshape(shape), c, count
+    r = shape[0]
+    # NaN terms until a trial is accepted: a candidate with no finite trial has a NaN cost.
+    carry = (flat0, jnp.full((r,), jnp.inf, z0.dtype),
+             jnp.full((r, len(TERM_NAMES)), jnp.nan, z0.dtype), jax.vmap(lbfgs.init)(flat0),
+             jnp.zeros((r,), jnp.int32), jnp.asarray(0, jnp.int32))
+    (z, c, terms, _, _, count), _ = jax.lax.scan(body, carry, None, length=settings.n_iters)
+    return z.reshape(shape), c, terms, count
 
 
 def _solve(problem: MPCProblem, state: MPCState, key: jax.Array, settings: MPCSettings):
-    cost_settings = settings.cost
     cands = candidates(problem, state, key, settings)
-    costs = _finite_cost(total_cost(cands, problem, problem.weights, cost_settings))
+    cand_terms, costs = _stacked_terms(cands, problem, settings)
     n_refine = min(settings.n_refine, cands.shape[0])
     # The warm start (row 0) is always refined, the cheapest others fill the remaining slots: it
     # is where a receding-horizon solver (and Ipopt in the cross-check) starts.
@@ -361,23 +393,25 @@ def _solve(problem: MPCProblem, state: MPCState, key: jax.Array, settings: MPCSe
     # 50 % of cross-check problems within 1 % of Ipopt). The raw candidates stay in the pool.
     z0 = encode(cands[top], problem.u_prev, settings, settings.refine_tanh_max)
     if settings.n_iters > 0 and settings.optimizer == "lbfgs":
-        z_best, c_best, iterations = _refine_lbfgs(z0, problem, settings)
-    elif settings.n_iters > 0:
-        z_best, c_best = _refine(z0, problem, settings)
-        iterations = jnp.asarray(settings.n_iters, jnp.int32)
+        z_best, c_best, t_best, iterations = _refine_lbfgs(z0, problem, settings)
     else:
-        iterations = jnp.asarray(0, jnp.int32)
-        z_best, c_best = z0, _finite_cost(
-            total_cost(decode(z0, problem.u_prev, settings), problem, problem.weights,
-                       cost_settings))
+        if settings.n_iters > 0:
+            z_best, _ = _refine(z0, problem, settings)
+        else:
+            z_best = z0
+        iterations = jnp.asarray(settings.n_iters, jnp.int32)
+        t_best, c_best = _stacked_terms(decode(z_best, problem.u_prev, settings), problem,
+                                        settings)
     # The decoded refined sequences vs the raw candidates (encode clips tanh at 0.999).
     refined = decode(z_best, problem.u_prev, settings)
     pool = jnp.concatenate([refined, cands[top]], axis=0)
     pool_cost = jnp.concatenate([c_best, costs[top]])
+    pool_terms = jnp.concatenate([t_best, cand_terms[top]])
     best = jnp.argmin(pool_cost)
     controls = pool[best]
-    terms = cost_terms(controls, problem, problem.weights, cost_settings)
+    terms = dict(zip(TERM_NAMES, pool_terms[best], strict=True))
     cost = sum(terms.values())
+    cost_settings = settings.cost
 
     fallback = cands[2:5]
     motions = jnp.concatenate([controls[None], fallback], axis=0)
