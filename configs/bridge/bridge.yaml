@@ -41,6 +41,7 @@ xla_threads: 1             # XLA intra-op threads (the step still runs on XLA's 
 realtime_priority: 0       # 1..99 = SCHED_FIFO for the control path (needs CAP_SYS_NICE); 0 = off
 startup_nice: -10          # nice while starting, bridge + planner process (needs CAP_SYS_NICE); 0 = off
 planner_nice: 10           # the planner process after its first plan: the control loop wins the CPU
+loop_nice: -10             # control path (control, serial, XLA threads) + session while running; 0 = off
 gc_freeze: true            # gc.freeze() the start-up heap: collections only scan new objects
 slow_cycle_fraction: 0.5   # ticks whose command left later than this many periods go in the stats
 cpu_async_dispatch: true   # JAX default (false: synchronous dispatch; no gain measured here)

@@ -12,6 +12,12 @@ JAX import included) to its first controller command, with the bridge's own brea
 same measured here from spawning the process. Targets (issue): 20 Hz with jitter p99 <= 2 ms
 and 0 deadline misses; 50 Hz sustained; start-up <= 2 s.
 
+Peer: while the bridge's loop runs, a bare loop at the same rate that does no work runs on a
+thread here (:class:`_BareLoop`, same deadline bookkeeping): its misses and jitter are what the
+machine alone costs a fixed-rate loop at that moment (on the 2-core development VM its vCPUs
+stall for tens of ms several times a second, see docs/bridge.md "Timing"), printed beside the
+bridge's as a ratio and kept as ``bare_loop_same_time``.
+
     python experiments/benchmarks/bridge.py                      # configs/bench/bridge.yaml
     python experiments/benchmarks/bridge.py rates.20.duration_s=60   # the full 60 s figure
 """
@@ -64,6 +70,49 @@ class _Proc:
         self.p.wait(timeout=10)
 
 
+class _BareLoop:
+    """The peer of each run: a loop at the same rate that does no work (its "command" is
+    written the moment it wakes), on its own thread in this harness process at normal priority,
+    running while the bridge runs. Its misses and jitter are what this machine alone costs a
+    fixed-rate loop at the same moment (the VM's vCPUs stall for tens of ms at times; a
+    SCHED_FIFO thread sleeping 1 ms measured wake-ups up to 60-80 ms on this 2-core VM), so the
+    bridge's figures can be read against them. Same bookkeeping as the bridge (LoopTimer)."""
+
+    def __init__(self, rate: float) -> None:
+        from jaxwheel.bridge.timing import LoopTimer, StealClock
+
+        self.period = 1.0 / rate
+        self.timer = LoopTimer(self.period, time.monotonic() + self.period)
+        self.steal = StealClock()
+        self.steal_s = 0.0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="bare-loop", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        steal0 = self.steal.read()
+        while not self._stop.is_set():
+            delay = self.timer.wait_time(time.monotonic())
+            if delay > 0:
+                time.sleep(delay)
+            start = time.monotonic()
+            self.timer.begin(start)
+            self.timer.end(start, start)
+        self.steal_s = self.steal.read() - steal0
+
+    def stop(self) -> dict:
+        self._stop.set()
+        self._thread.join(timeout=5)
+        self.steal.close()
+        summary = self.timer.summary()
+        summary.pop("slow_cycles")
+        return {"ticks": summary["ticks"], "period_jitter_ms": summary["period_jitter_ms"],
+                "start_lateness_ms": summary["start_lateness_ms"],
+                "deadline_misses": summary["deadline_misses"],
+                "deadline_miss_kinds": summary["deadline_miss_kinds"],
+                "machine_steal_s": round(self.steal_s, 2)}
+
+
 def _free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
@@ -98,6 +147,7 @@ def run_rate(rate: float, duration: float, artifact: Path, work: Path, cfg: Dict
                         f"goal=[{b[0]},{b[1]},{b[2]}]", f"max_run_s={duration}",
                         f"stats_path={stats_path}", *cfg.bridge_overrides])
         first_cmd_wall = None
+        bare = None
         goals = [a, b]
         n_goal = 1
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -108,10 +158,12 @@ def run_rate(rate: float, duration: float, artifact: Path, work: Path, cfg: Dict
                 continue
             if ev.get("event") == "first_command" and first_cmd_wall is None:
                 first_cmd_wall = time.monotonic() - spawn
+                bare = _BareLoop(rate)  # (from here the bridge's loop runs at its rate)
             if ev.get("event") == "arrived":
                 n_goal += 1
                 sock.sendto(json.dumps({"goal": goals[n_goal % 2]}).encode(),
                             ("127.0.0.1", goal_port))
+        bare_stats = bare.stop() if bare is not None else None
         bridge.p.wait(timeout=60)
         if not stats_path.exists():
             raise RuntimeError(f"bridge at {rate:g} Hz wrote no stats (exit {bridge.p.returncode}):"
@@ -119,6 +171,7 @@ def run_rate(rate: float, duration: float, artifact: Path, work: Path, cfg: Dict
         stats = json.loads(stats_path.read_text())
         stats["spawn_to_first_command_s"] = first_cmd_wall
         stats["goals_sent"] = n_goal
+        stats["bare_loop"] = bare_stats
         return stats
     finally:
         if bridge is not None:
@@ -166,6 +219,8 @@ def run(cfg: DictConfig) -> dict:
             "jax_compile_events_in_loop": st["jax_compile_events_in_loop"],
             "gc": st["gc"], "load_average_before": load_before, "load_average_after":
                 os.getloadavg(),
+            "loop_nice": st.get("loop_nice"),
+            "bare_loop_same_time": st["bare_loop"],
         }
         out["rates"][f"{rate:g}"] = summary
         target = float(rc.jitter_p99_target_ms)
@@ -175,6 +230,14 @@ def run(cfg: DictConfig) -> dict:
               f"{st['deadline_misses']} {st['deadline_miss_kinds']}, controller latency p50 "
               f"{lat['p50']:.2f} ms p99 {lat['p99']:.2f} ms max {lat['max']:.2f} ms "
               f"({lat['p99'] / period_ms:.2f}x the period), stops {st['stop_counts']}")
+        bare = st["bare_loop"]
+        if bare is not None:
+            bj = bare["period_jitter_ms"]
+            print(f"bridge {rate:g} Hz peer, a bare {rate:g} Hz loop (no work) in the harness at "
+                  f"the same time: jitter p99 {bj['p99']:.3f} ms (bridge/bare "
+                  f"{jit['p99'] / max(bj['p99'], 1e-9):.2f}x), deadline misses "
+                  f"{bare['deadline_misses']} {bare['deadline_miss_kinds']}, start lateness max "
+                  f"{bare['start_lateness_ms']['max']:.1f} ms, steal {bare['machine_steal_s']:.2f} s")
         print(f"bridge {rate:g} Hz late ticks: {len(misses)} recorded; with hypervisor steal "
               f"{summary['late_ticks_with_machine_steal']}, slow controller "
               f"{summary['late_ticks_with_slow_controller']}, late wake-up "

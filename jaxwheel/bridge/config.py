@@ -196,6 +196,11 @@ class BridgeConfig:
     startup_timeout_s: float = 30.0  # give up if the chair has not answered by then
     startup_nice: int = -10  # nice value while starting (bridge + planner; needs CAP_SYS_NICE)
     planner_nice: int = 10  # the planner process's nice value after its first plan
+    # While the loop runs: nice of the control path (control thread, serial reader, XLA's
+    # runtime threads, which run the exported program) and of the bridge's session (scheduler
+    # autogroup); the other bridge threads go back to their nice from before start-up.
+    # 0 = normal priority. Needs CAP_SYS_NICE (refused: logged, normal priority).
+    loop_nice: int = -10
     gc_freeze: bool = True  # after start-up: collect once, then gc.freeze() the long-lived heap
     slow_cycle_fraction: float = 0.5  # ticks whose command went out later than this many
     #                                  periods after their scheduled start are logged in the stats
@@ -204,7 +209,7 @@ class BridgeConfig:
         for name in ("control_rate_hz", "serial_timeout_s", "frame_stale_s", "plan_rate_hz",
                      "switch_interval_s", "startup_timeout_s", "slow_cycle_fraction"):
             _positive(name, getattr(self, name))
-        for name in ("startup_nice", "planner_nice"):
+        for name in ("startup_nice", "planner_nice", "loop_nice"):
             require(-20 <= getattr(self, name) <= 19, name,
                     f"must be -20..19, got {getattr(self, name)}")
         require(10 <= self.stream_interval_ms <= 65535, "stream_interval_ms",
@@ -276,6 +281,21 @@ def load_config(schema: type, path: str | None = None, overrides: list[str] | No
     except OmegaConfBaseException as exc:
         where = path or schema.__name__
         raise ConfigError(f"{where}: {exc.msg if hasattr(exc, 'msg') else exc}") from None
+
+
+def schema_object(schema: type, node: Any, group: str) -> Any:
+    """``node`` (a dict or DictConfig, e.g. a manifest's ``controller`` section) validated against
+    ``schema`` like :func:`jaxwheel.config.to_object` does for ``group``, without its registry:
+    that imports every package's config module (the planner's numba, the simulator), ~0.2 s on
+    the bridge's start-up path for two schemas it already knows."""
+    try:
+        if isinstance(node, schema):
+            return node
+        return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(schema), node))
+    except OmegaConfBaseException as exc:
+        raise ConfigError(f"{group}: {exc.msg if hasattr(exc, 'msg') else exc}") from None
+    except ConfigError as exc:
+        raise ConfigError(f"{group}.{exc}") from None
 
 
 def default_config_path(name: str) -> str:

@@ -127,12 +127,16 @@ _route_lock = threading.RLock()
 
 
 def example_inputs(sdf_shape: tuple[int, int], resolution: float = 0.05):
-    """A map of the exported shape and a short straight path (values do not matter)."""
+    """An obstacle-free map of the exported shape and a short straight path (values do not
+    matter: export and warm-up need the shapes and dtypes only)."""
     from jaxwheel.control.interface import ControlInput
-    from jaxwheel.maps.grid import OccupancyGrid
-    from jaxwheel.maps.sdf import signed_distance_field
+    from jaxwheel.maps.sdf import SignedDistanceField
 
-    sdf = signed_distance_field(OccupancyGrid(np.zeros(sdf_shape, np.int8), resolution))
+    # Built directly, not by signed_distance_field: that imports scipy.ndimage (0.1-0.3 s of
+    # the bridge's start-up, which warms the controller with these inputs).
+    free = np.float32(resolution * sum(sdf_shape))  # farther than anything on the map
+    sdf = SignedDistanceField(values=np.full(tuple(sdf_shape), free, np.float32),
+                              origin=np.zeros(3, np.float32), resolution=np.float32(resolution))
     path = np.array([[1.0, 1.0, 0.0], [3.0, 1.0, 0.0]])
     return ControlInput(pose=np.array([1.0, 1.0, 0.0]), velocity=np.zeros(2), path=path,
                         goal=path[-1], sdf=sdf)
@@ -256,14 +260,23 @@ class Program:
         self._call = jax.jit(exported.call)
         self.device = jax.devices()[0]
         self.last_run_s = math.nan  # dispatch until the outputs were ready, of the last call
+        # Per input: (the caller's jax.Array, its committed copy) from the last call. The
+        # controller passes the same immutable arrays every cycle (weights, map field, moving
+        # obstacles, PRNG key): they are put on the device once, not per call.
+        self._placed: list[tuple[object, object] | None] = [None] * len(self.avals)
 
     def __call__(self, *args):
         leaves, tree = jax.tree.flatten(args)
         if len(leaves) != len(self.avals):
             raise ArtifactError(f"{self.name}: called with {len(leaves)} arrays, the exported "
                                 f"program takes {len(self.avals)}")
-        fixed = []
+        fixed: list = [None] * len(leaves)
+        to_place, where = [], []
         for i, (leaf, aval) in enumerate(zip(leaves, self.avals, strict=True)):
+            placed = self._placed[i]
+            if placed is not None and placed[0] is leaf:
+                fixed[i] = placed[1]  # (shape and dtype were checked when it was placed)
+                continue
             # Host values convert with numpy (no XLA conversion program per dtype and call);
             # device arrays of the right dtype pass through.
             if isinstance(leaf, jax.Array):
@@ -273,9 +286,16 @@ class Program:
             if arr.shape != aval.shape:
                 raise ArtifactError(f"{self.name}: input {i} has shape {arr.shape}, the exported "
                                     f"program expects {aval.shape}")
-            fixed.append(arr)
+            if isinstance(arr, jax.Array) and arr.committed and arr.devices() == {self.device}:
+                fixed[i] = arr  # e.g. the previous step's outputs (the MPC warm start)
+            else:
+                to_place.append(arr)
+                where.append(i)
         # Committed to one device: mixing committed and uncommitted inputs compiles twice.
-        fixed = jax.device_put(fixed, self.device)
+        for i, arr in zip(where, jax.device_put(to_place, self.device), strict=True):
+            fixed[i] = arr
+            leaf = leaves[i]
+            self._placed[i] = (leaf, arr) if isinstance(leaf, jax.Array) else None
         start = time.perf_counter()
         # The caller reads the outputs at once anyway; waiting here times the run itself.
         out = jax.block_until_ready(self._call(*jax.tree.unflatten(tree, fixed)))
@@ -284,11 +304,13 @@ class Program:
 
 
 def _make_deployed_controller(manifest: dict, programs: dict, period: float):
-    from jaxwheel.config import to_object
+    from jaxwheel.bridge.config import schema_object
+    from jaxwheel.control.config import ControllerConfig
     from jaxwheel.control.controller import SlerpMPCController
+    from jaxwheel.robot.params import WheelchairParams
 
-    ctrl_cfg = to_object(manifest["controller"], "controller")
-    robot = to_object(manifest["robot"], "robot")
+    ctrl_cfg = schema_object(ControllerConfig, manifest["controller"], "controller")
+    robot = schema_object(WheelchairParams, manifest["robot"], "robot")
     step, pack = programs["step"], programs["pack"]
     # Static keyword arguments (settings, via taus, method) are baked into the programs.
     routes = {HOOKS["step"]: lambda *args, **static: step(*args),

@@ -47,7 +47,7 @@ def _worker(conn, geometry, prior_yaml, planner_node, xla_threads: int, nice: in
     from jaxwheel.config import set_thread_env
 
     set_thread_env(xla_threads)
-    from jaxwheel.config import to_object
+    from jaxwheel.bridge.config import schema_object
     from jaxwheel.maps.config import MapperConfig
     from jaxwheel.maps.costmap import inflate_costmap
     from jaxwheel.maps.grid import GridGeometry, OccupancyGrid
@@ -60,8 +60,10 @@ def _worker(conn, geometry, prior_yaml, planner_node, xla_threads: int, nice: in
     if not isinstance(geometry, GridGeometry):  # (resolution, origin, shape): no JAX in the parent
         geometry = GridGeometry(*geometry)
     robot_node, planner_cfg_node = planner_node
-    robot = to_object(robot_node, "robot") if robot_node else WheelchairParams()
-    planner_cfg = to_object(planner_cfg_node, "planner") if planner_cfg_node else PlannerConfig()
+    robot = schema_object(WheelchairParams, robot_node, "robot") if robot_node \
+        else WheelchairParams()
+    planner_cfg = schema_object(PlannerConfig, planner_cfg_node, "planner") if planner_cfg_node \
+        else PlannerConfig()
     mapper = OccupancyMapper(geometry, MapperConfig())
     prior_data = None
     if prior_yaml:

@@ -69,15 +69,20 @@ def _read_autogroup_nice() -> int | None:
         return None
 
 
+def _set_autogroup_nice(value: int | None) -> None:
+    """With scheduler autogroups (CPU time is shared between sessions first, then between the
+    threads of a session), the nice of this session's group; raises OSError if refused."""
+    path = _autogroup_path()
+    if path is not None and value is not None:
+        with open(path, "w") as f:
+            f.write(f"{int(value)}\n")
+
+
 def _set_startup_nice(value: int, autogroup: int | None) -> None:
     """This thread's nice (inherited by the threads and the planner process started later)
-    and, with scheduler autogroups (CPU time is shared between sessions first), the session's;
-    raises OSError if refused."""
+    and the session's autogroup nice; raises OSError if refused."""
     os.setpriority(os.PRIO_PROCESS, 0, value)
-    path = _autogroup_path()
-    if path is not None and autogroup is not None:
-        with open(path, "w") as f:
-            f.write(f"{int(autogroup)}\n")
+    _set_autogroup_nice(autogroup)
 
 
 _NICE_BEFORE_STARTUP = (os.getpriority(os.PRIO_PROCESS, 0), _read_autogroup_nice())
@@ -227,6 +232,9 @@ class Bridge:
         self._sub: ScanSubscriber | None = None
         self._goal_sock: socket.socket | None = None
         self._realtime_tids: set[int] = set()
+        self._niced_tids: set[int] = set()  # control-path threads at loop_nice
+        self._serial_tid: int | None = None
+        self.loop_nice_applied: bool | None = None  # None: loop_nice = 0 (not asked for)
         self.machine_steal_s = 0.0  # hypervisor steal (all CPUs) while the loop ran
         self.compile_events = 0  # JAX trace/lower/compile events once the loop runs
         self.compiles: list[dict] = []
@@ -315,7 +323,50 @@ class Bridge:
                 f"({', '.join(sorted({n for _, n in todo}))})")
         return len(todo)
 
+    def prioritize_control_path(self) -> int:
+        """``loop_nice`` for the control path: the calling (control) thread, the serial reader
+        (odometry) and XLA's runtime threads (the exported program runs on them while the
+        control thread waits), plus the session's autogroup. Idempotent (XLA may start threads
+        later); returns how many threads were newly set.
+
+        Why: at nice 0 the control thread and XLA's thread wait behind other processes' time
+        slices: on the 2-core development VM some slow cycles (runqueue waits of tens of ms) had
+        another session's two compute threads, the planner and the simulator on both cores
+        (perf). Most of its slow cycles are the VM losing its vCPUs, which no priority helps
+        (docs/bridge.md, Timing). A nice value only weights the fair scheduler, so unlike
+        SCHED_FIFO it cannot starve the chair simulator or the planner."""
+        nice = self.cfg.loop_nice
+        if nice == 0 or self.loop_nice_applied is False:  # off, or refused once already
+            return 0
+        python_threads = {t.native_id for t in threading.enumerate()}
+        tids = [tid for tid, name in native_threads(("",))
+                if tid not in python_threads
+                and not any(part in name for part in NOT_REALTIME_THREADS)]
+        tids.append(threading.get_native_id())
+        if self._serial_tid is not None:
+            tids.append(self._serial_tid)
+        todo = [tid for tid in tids if tid not in self._niced_tids]
+        try:
+            if self.loop_nice_applied is None:
+                _set_autogroup_nice(nice)
+            for tid in todo:
+                try:
+                    os.setpriority(os.PRIO_PROCESS, tid, nice)
+                except ProcessLookupError:  # the thread ended meanwhile
+                    continue
+                self._niced_tids.add(tid)
+        except OSError as exc:
+            if self.loop_nice_applied is None:
+                log(f"loop_nice={nice} not granted ({exc}); normal priority")
+            self.loop_nice_applied = False
+            return 0
+        if self.loop_nice_applied is None:
+            log(f"control path at nice {nice}: {len(todo)} threads and the session")
+        self.loop_nice_applied = True
+        return len(todo)
+
     def serial_thread(self) -> None:
+        self._serial_tid = threading.get_native_id()
         self.set_realtime("serial", 0)
         while self.running:
             if not self.link.connected:
@@ -593,6 +644,7 @@ class Bridge:
                 _set_startup_nice(_NICE_BEFORE_STARTUP[0], _NICE_BEFORE_STARTUP[1])
             except OSError:
                 pass
+        self.prioritize_control_path()
         self.set_realtime("control", 0)
         self.realtime_runtime_threads()
         self.mark("control_loop")
@@ -653,8 +705,9 @@ class Bridge:
                     }
                 timer.end(sent, done, link_down=sent is None and not self.link.connected,
                           details=details)
-                if details is not None:
-                    self.realtime_runtime_threads()  # (a thread XLA started since?)
+                if details is not None:  # (a thread XLA started since?)
+                    self.prioritize_control_path()
+                    self.realtime_runtime_threads()
                 if done >= next_status:
                     next_status += cfg.status_interval_s
                     self.emit(self.status(done))
@@ -702,6 +755,10 @@ class Bridge:
         stats = {
             "control_rate_hz": self.cfg.control_rate_hz,
             "duration_s": elapsed,
+            # CLOCK_MONOTONIC of t = 0 in the records ("t" of slow cycles): lines them up with
+            # system traces (perf -k CLOCK_MONOTONIC, ftrace)
+            "t0_monotonic_s": self.t0,
+            "loop_nice": self.cfg.loop_nice if self.loop_nice_applied else 0,
             **loop,
             "controller_latency_ms": percentiles([1e3 * x for x in self.latencies]),
             "commands_sent": self.commands_sent,

@@ -54,6 +54,37 @@ def test_artifact_gives_the_in_process_controllers_commands(deployed):
     np.testing.assert_allclose(got, want, atol=1e-5)
 
 
+def _drive_map_change(controller, sdfs, n_each=3):
+    """Closed-loop cycles on one map, then on another (a new SDF object mid-run)."""
+    _, path = _inputs()
+    pose, vel, cmds = np.array([-2.0, 0.1, 0.0]), np.zeros(2), []
+    controller.reset()
+    for k in range(n_each * len(sdfs)):
+        out = controller.compute(ControlInput(pose=pose, velocity=vel, path=path, goal=path[-1],
+                                              sdf=sdfs[k // n_each], time=0.05 * k))
+        cmds.append(np.asarray(out.command, float))
+        vel = cmds[-1]
+        pose = pose + 0.05 * np.array([vel[0] * np.cos(pose[2]), vel[0] * np.sin(pose[2]), vel[1]])
+    return np.array(cmds)
+
+
+def test_artifact_follows_a_new_map_like_the_in_process_controller(deployed):
+    # The programs keep the device copies of inputs passed again unchanged (the same array
+    # objects); a new map must reach the step, not the copy of the old one.
+    from jaxwheel.control import make_controller
+
+    sdf_a, _ = _inputs()
+    d = np.zeros((120, 120), np.int8)
+    d[58:64, 34:46] = 100  # a wall just ahead of the chair
+    sdf_b = signed_distance_field(OccupancyGrid(d, 0.05, (-3.0, -3.0, 0.0)))
+    reference = make_controller(deployed.controller_cfg, deployed.robot, dt=0.05)
+    got = _drive_map_change(deployed.controller, [sdf_a, sdf_b])
+    want = _drive_map_change(reference, [sdf_a, sdf_b])
+    np.testing.assert_allclose(got, want, atol=1e-5)
+    same_map = _drive_map_change(reference, [sdf_a, sdf_a])
+    assert np.abs(same_map[3:] - want[3:]).max() > 1e-3  # the new map changed the commands
+
+
 def test_deployed_controller_never_traces_python_controller_code(deployed, monkeypatch):
     import jaxwheel.control.controller as ctrl
     import jaxwheel.control.mpc as mpc

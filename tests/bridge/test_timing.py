@@ -202,3 +202,64 @@ def test_early_start_up_priority_matches_the_config_default():
 
     default = BridgeConfig(watchdog=WatchdogConfig(scan_stale_s=0.0)).startup_nice
     assert runtime.DEFAULT_STARTUP_NICE == default
+
+
+def test_loop_nice_sets_the_control_path_and_the_session(monkeypatch):
+    """The control thread (the caller), the serial reader and XLA's threads get loop_nice, the
+    session's autogroup too; other threads keep theirs. A positive nice needs no privilege; the
+    autogroup write is intercepted (it would lower the whole test session)."""
+    import os
+    import threading
+
+    from jaxwheel.bridge import runtime
+
+    groups = []
+    monkeypatch.setattr(runtime, "_set_autogroup_nice", groups.append)
+    bridge = _bridge(loop_nice=7)
+    ready, done, result = threading.Event(), threading.Event(), {}
+
+    def idle(name):
+        result[name] = threading.get_native_id()
+        ready.set()
+        done.wait(5)
+
+    serial = threading.Thread(target=idle, args=("serial",))
+    other = threading.Thread(target=idle, args=("other",))
+    for t in (serial, other):
+        ready.clear()
+        t.start()
+        ready.wait(5)
+    bridge._serial_tid = result["serial"]
+    xla_like = result["other"]
+    # Only the threads of this test: XLA's own threads of the test process stay untouched.
+    monkeypatch.setattr(runtime, "native_threads", lambda parts: [])
+
+    def control():
+        result["before"] = os.getpriority(os.PRIO_PROCESS, 0)
+        result["set"] = bridge.prioritize_control_path()
+        result["again"] = bridge.prioritize_control_path()
+        result["control"] = os.getpriority(os.PRIO_PROCESS, 0)
+
+    t = threading.Thread(target=control)
+    t.start()
+    t.join(5)
+    try:
+        assert result["set"] == 2 and result["again"] == 0  # control + serial, once
+        assert result["control"] == 7 != result["before"]
+        assert os.getpriority(os.PRIO_PROCESS, result["serial"]) == 7
+        assert os.getpriority(os.PRIO_PROCESS, xla_like) == result["before"]  # not listed
+        assert groups == [7] and bridge.loop_nice_applied
+    finally:
+        done.set()
+        serial.join(5)
+        other.join(5)
+
+
+def test_loop_nice_zero_changes_nothing(monkeypatch):
+    from jaxwheel.bridge import runtime
+
+    groups = []
+    monkeypatch.setattr(runtime, "_set_autogroup_nice", groups.append)
+    bridge = _bridge(loop_nice=0)
+    assert bridge.prioritize_control_path() == 0
+    assert groups == [] and bridge.loop_nice_applied is None
