@@ -51,14 +51,17 @@ class _SensorModel(NamedTuple):
 
 
 def _sensor_model(cfg: MapperConfig) -> _SensorModel:
-    f = lambda v: jnp.float32(v)
-    return _SensorModel(
-        hit=f(_logit(cfg.prob_hit)),
-        miss=f(_logit(cfg.prob_miss)),
-        prior=f(_logit(cfg.prob_prior)),
-        lo=f(_logit(cfg.clamp_min_prob)),
-        hi=f(_logit(cfg.clamp_max_prob)),
-    )
+    return _sensor_model_of(cfg.prob_hit, cfg.prob_miss, cfg.prob_prior, cfg.clamp_min_prob,
+                            cfg.clamp_max_prob)
+
+
+@functools.lru_cache(maxsize=32)
+def _sensor_model_of(hit: float, miss: float, prior: float, lo: float, hi: float) -> _SensorModel:
+    # numpy scalars, built once per config: jnp scalars would be one eager XLA conversion each
+    # per scan (~35 us apiece, measured), while jit takes numpy inputs on its fast path.
+    f = np.float32
+    return _SensorModel(hit=f(_logit(hit)), miss=f(_logit(miss)), prior=f(_logit(prior)),
+                        lo=f(_logit(lo)), hi=f(_logit(hi)))
 
 
 def mapper_init(shape: tuple[int, int], cfg: MapperConfig | None = None) -> MapperState:
@@ -123,15 +126,15 @@ def mapper_update(
         )
     reach = min(cfg.max_range, range_max)
     n_lines = max_crossings(geometry.shape, geometry.resolution, reach)
-    f32 = jnp.float32
+    f32 = np.float32  # host arrays: converted by jit's dispatch, no eager XLA op per input
     log_odds = _update(
         state.log_odds,
-        jnp.asarray(geometry.origin, f32),
+        np.asarray(geometry.origin, f32),
         f32(geometry.resolution),
-        jnp.asarray(sensor_pose, f32),
-        jnp.asarray(angles, f32),
-        jnp.asarray(ranges, f32),
-        jnp.asarray([range_min, min(range_max, 1e30), cfg.max_range], f32),
+        np.asarray(sensor_pose, f32),
+        np.asarray(angles, f32),
+        np.asarray(ranges, f32),
+        np.asarray([range_min, min(range_max, 1e30), cfg.max_range], f32),
         _sensor_model(cfg),
         n_lines=n_lines,
     )
