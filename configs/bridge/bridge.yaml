@@ -10,6 +10,7 @@ stream_interval_ms: 20     # data set 1 from the chair every 20 ms
 serial_timeout_s: 0.02
 frame_stale_s: 0.1
 plan_rate_hz: 2.0          # mapping + A* off the control thread
+blocked_check_m: 4.0       # m of a final manoeuvre checked for new obstacles (only then replanned)
 scan_host: 127.0.0.1       # loopback only
 scan_port: 0               # the LiDAR publisher's port (0 = none; then watchdog.scan_stale_s: 0)
 initial_pose: [0.0, 0.0, 0.0] # where odometry starts (the odom frame = the map frame here)

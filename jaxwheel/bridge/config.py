@@ -172,6 +172,9 @@ class BridgeConfig:
     serial_timeout_s: float = 0.02  # read timeout of the serial reader thread
     frame_stale_s: float = 0.1  # a partial frame older than this is dropped as truncated
     plan_rate_hz: float = 2.0  # mapping + A* replanning, off the control thread
+    # m of a heading-aware final manoeuvre ahead of the chair checked for new obstacles: only
+    # then is a manoeuvre being driven replanned (planner_worker.ManoeuvreKeeper)
+    blocked_check_m: float = 4.0
     scan_host: str = "127.0.0.1"
     scan_port: int = 0  # 0 = no scans (then watchdog.scan_stale_s must be 0)
     initial_pose: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # odometry start
@@ -215,6 +218,7 @@ class BridgeConfig:
         require(10 <= self.stream_interval_ms <= 65535, "stream_interval_ms",
                 f"must be 10..65535 (protocol), got {self.stream_interval_ms}")
         _non_negative("max_run_s", self.max_run_s)
+        _non_negative("blocked_check_m", self.blocked_check_m)
         _non_negative("debug_controller_delay_s", self.debug_controller_delay_s)
         _non_negative("status_interval_s", self.status_interval_s)
         _loopback("scan_host", self.scan_host)

@@ -33,6 +33,61 @@ class PlanRequest(NamedTuple):
     plan_first: bool  # a new goal: plan on the current map before inserting the scans
 
 
+class ManoeuvreKeeper:
+    """Replanning with the planner's heading-aware final approach, as the simulator does.
+
+    A manoeuvre (reverse arcs and in-place turns to arrive facing the goal heading) being
+    driven is not replanned on the clock: each replan starts from a different pose and may pick
+    a different manoeuvre, and the chair would dither. It is replanned (committed, see
+    ``jaxwheel.planning.plan``) only when a newly mapped obstacle lies within the inscribed
+    radius of the next ``blocked_check_m`` of it; a replan that finds no manoeuvre then keeps
+    the current one. A new goal (sequence number) always plans afresh.
+    """
+
+    def __init__(self, robot, planner_cfg, blocked_check_m: float) -> None:
+        from jaxwheel.robot import inscribed_radius
+
+        self.robot = robot
+        self.planner_cfg = planner_cfg
+        self.blocked_check_m = float(blocked_check_m)
+        self.inscribed = float(inscribed_radius(robot))
+        self.seq: int | None = None
+        self.path = None  # the jaxwheel.planning Path being driven
+
+    def on_manoeuvre(self, seq: int, pose) -> bool:
+        path = self.path
+        if path is None or self.seq != seq or path.approach_start < 0:
+            return False
+        poses = np.asarray(path.poses, dtype=float)
+        nearest = int(np.argmin(np.hypot(poses[:, 0] - pose[0], poses[:, 1] - pose[1])))
+        return nearest >= path.approach_start
+
+    def blocked(self, pose, sdf_values, grid) -> bool:
+        """An obstacle within the inscribed radius of the current path ahead of ``pose``."""
+        poses = np.asarray(self.path.poses, dtype=float)
+        ahead = poses[int(np.argmin(np.hypot(poses[:, 0] - pose[0], poses[:, 1] - pose[1]))):]
+        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(ahead[:, :2], axis=0).T))])
+        ahead = ahead[along <= self.blocked_check_m]
+        rc = grid.geometry.world_to_cell(ahead[:, :2])
+        rc = rc[grid.geometry.in_bounds(rc)]  # (off the map: not an obstacle of this map)
+        clear = sdf_values[rc[:, 0], rc[:, 1]]  # nearest cell
+        return bool(np.any(clear < self.inscribed - 0.5 * float(grid.resolution)))
+
+    def plan(self, seq: int, costmap, grid, sdf_values, pose, goal):
+        """The path to drive (a jaxwheel.planning Path); raises NoPathError."""
+        from jaxwheel.planning import plan
+
+        committed = self.on_manoeuvre(seq, pose)
+        if committed and not self.blocked(pose, sdf_values, grid):
+            return self.path
+        new = plan(costmap, pose, goal, self.planner_cfg, robot=self.robot,
+                   approach_committed=committed)
+        if not (committed and new.approach_start < 0 and not self.blocked(pose, sdf_values,
+                                                                          grid)):
+            self.seq, self.path = seq, new
+        return self.path
+
+
 class PlanReply(NamedTuple):
     seq: int
     path: np.ndarray | None  # (M, 3) or None
@@ -53,17 +108,18 @@ def _worker(conn, geometry, prior_yaml, planner_node, xla_threads: int, nice: in
     from jaxwheel.maps.grid import GridGeometry, OccupancyGrid
     from jaxwheel.maps.mapper import OccupancyMapper
     from jaxwheel.maps.sdf import signed_distance_field
-    from jaxwheel.planning import NoPathError, plan
+    from jaxwheel.planning import NoPathError
     from jaxwheel.planning.config import PlannerConfig
     from jaxwheel.robot import WheelchairParams
 
     if not isinstance(geometry, GridGeometry):  # (resolution, origin, shape): no JAX in the parent
         geometry = GridGeometry(*geometry)
-    robot_node, planner_cfg_node = planner_node
+    robot_node, planner_cfg_node, blocked_check_m = planner_node
     robot = schema_object(WheelchairParams, robot_node, "robot") if robot_node \
         else WheelchairParams()
     planner_cfg = schema_object(PlannerConfig, planner_cfg_node, "planner") if planner_cfg_node \
         else PlannerConfig()
+    keeper = ManoeuvreKeeper(robot, planner_cfg, blocked_check_m)
     mapper = OccupancyMapper(geometry, MapperConfig())
     prior_data = None
     if prior_yaml:
@@ -107,14 +163,16 @@ def _worker(conn, geometry, prior_yaml, planner_node, xla_threads: int, nice: in
                 insert(req.scans)
             grid = current_grid()
             path, error = None, ""
+            sdf_values = np.asarray(signed_distance_field(grid).values, np.float32)
             if req.goal is not None:
                 try:
                     costmap = inflate_costmap(grid, robot, planner_cfg.costmap)
-                    path = plan(costmap, req.pose, req.goal, planner_cfg).poses
+                    pose, goal = np.asarray(req.pose, float), np.asarray(req.goal, float)
+                    path = np.asarray(keeper.plan(req.seq, costmap, grid, sdf_values, pose,
+                                                  goal).poses)
                 except NoPathError as exc:
                     error = str(exc)
-            sdf = signed_distance_field(grid)
-            reply = PlanReply(req.seq, path, np.asarray(sdf.values, np.float32), error,
+            reply = PlanReply(req.seq, path, sdf_values, error,
                               1e3 * (time.perf_counter() - start))
         except Exception:  # noqa: BLE001 - report, keep serving
             reply = PlanReply(req.seq, None, np.zeros(geometry.shape, np.float32),
@@ -139,11 +197,12 @@ class PlannerProcess:
     shape); :meth:`send` a request, :meth:`poll_reply` for the answer."""
 
     def __init__(self, geometry, prior_yaml, robot_node, planner_node, xla_threads: int,
-                 nice: int | None = None) -> None:
+                 nice: int | None = None, blocked_check_m: float = 4.0) -> None:
         ctx = mp.get_context("spawn")  # no fork of a process with threads and JAX
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=_worker, name="jaxwheel-planner", daemon=True,
-                                args=(child, geometry, prior_yaml, (robot_node, planner_node),
+                                args=(child, geometry, prior_yaml,
+                                      (robot_node, planner_node, blocked_check_m),
                                       xla_threads, nice))
         self.proc.start()
         child.close()

@@ -807,7 +807,7 @@ def start_planner(cfg: BridgeConfig, robot_node: dict | None) -> PlannerProcess:
         planner_node = OmegaConf.to_container(node)
     geometry = (cfg.map.resolution, tuple(cfg.map.origin), cfg.map_shape)
     return PlannerProcess(geometry, cfg.map.prior_map_yaml, robot_node, planner_node,
-                          cfg.xla_threads, cfg.planner_nice)
+                          cfg.xla_threads, cfg.planner_nice, cfg.blocked_check_m)
 
 
 def main(argv: list[str] | None = None) -> int:
