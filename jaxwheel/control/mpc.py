@@ -48,7 +48,6 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 
 from jaxwheel.control.config import OPTIMIZERS  # noqa: F401  (re-exported)
 from jaxwheel.control.cost import (
@@ -268,6 +267,8 @@ def _finite_cost(c):
 
 def _refine(z0, problem: MPCProblem, settings: MPCSettings):
     """Unrolled Adam on the batch z0 (R, N, 2); returns the best iterate of each and its cost."""
+    import optax  # (here: the deployed bridge loads this module but never traces a solve)
+
     optimizer = optax.adam(settings.learning_rate, eps_root=_EPS_ROOT)
 
     def batch_cost(z):
@@ -319,6 +320,8 @@ def _refine_lbfgs(z0, problem: MPCProblem, settings: MPCSettings):
     # Step 0 (the current point) is a trial too: in the first iteration it evaluates z0 (whose
     # cost starts unknown); later it only wins when no step lowers the cost (not accepted).
     alphas = jnp.asarray((0.0, *settings.lbfgs_steps), z0.dtype)
+    import optax  # (here: optax's import takes ~0.12 s of the deployed bridge's start-up)
+
     lbfgs = optax.scale_by_lbfgs(memory_size=settings.lbfgs_memory)
 
     def costs(flat):  # (..., 2N) -> (...)
