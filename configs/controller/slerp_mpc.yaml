@@ -38,6 +38,7 @@ n_samples: 256
 n_refine: 4
 optimizer: lbfgs             # lbfgs | adam
 n_iters: 40
+n_iters_warm: 0              # iterations when warm-started (0: n_iters; a speed knob, see config.py)
 refine_tol: 1.0e-4           # stalled candidates end their refinement early (run time only)
 refine_prune: 1.0            # candidates costing 2x the best do not hold the early stop back
 learning_rate: 0.15          # adam only

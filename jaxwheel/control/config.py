@@ -99,6 +99,14 @@ class ControllerConfig:
     # 94 % within 1 % of Ipopt at ~2x the step time of adam x 25, which reached 5 %).
     optimizer: str = "lbfgs"
     n_iters: int = 40  # iterations per refined candidate (unrolled, differentiable)
+    # lbfgs only: at most this many iterations when the solve is warm-started (the previous
+    # cycle's solution is valid; 0: n_iters, the default). A speed knob, off by default because
+    # it costs optimality (measured, see docs/experiments.md): with 8 the closed-loop bench's
+    # solve fell from 3.2 to 2.35 ms (median) with every cost within 0.6 % of the full run and
+    # paper_corridor still 8/8, but on bench.py's warm-started Ipopt problems 85 % instead of
+    # 95 % came within 1 % of Ipopt. Cold solves (first cycle, after a stop, the Ipopt
+    # cross-check) always keep n_iters.
+    n_iters_warm: int = 0
     # lbfgs only: a candidate has stalled when an iteration lowers its cost by less than this
     # (relative); once every refined candidate stalled twice in a row the remaining iterations
     # are skipped at run time (0: only when no trial step lowers the cost at all)
@@ -200,6 +208,8 @@ class ControllerConfig:
         require(
             0 <= self.refine_tol < 1, "refine_tol", f"must be in [0, 1), got {self.refine_tol}"
         )
+        require(self.n_iters_warm >= 0, "n_iters_warm",
+                f"must be >= 0 (0: n_iters), got {self.n_iters_warm}")
         require(self.refine_prune >= 0, "refine_prune",
                 f"must be >= 0 (inf: off), got {self.refine_prune}")
         require(self.lbfgs_memory >= 1, "lbfgs_memory", f"must be >= 1, got {self.lbfgs_memory}")

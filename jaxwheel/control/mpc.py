@@ -90,6 +90,7 @@ class MPCSettings:
     lbfgs_steps: tuple[float, ...] = (1.0, 0.5, 0.25, 0.1, 0.03)  # trial step sizes, in parallel
     refine_tanh_max: float = 0.6  # refinement starts with |tanh z| <= this (see _solve)
     refine_tol: float = 1e-4  # lbfgs: relative decrease below which a candidate has stalled
+    n_iters_warm: int | None = None  # lbfgs: iterations when warm-started (None: n_iters)
     refine_prune: float = float("inf")  # lbfgs: candidates this much (relative) above the best
     # one's cost do not hold the early stop back (see _refine_lbfgs)
     sample_std_v: float = 0.2
@@ -303,7 +304,7 @@ def _stacked_terms(controls, problem: MPCProblem, settings: MPCSettings):
     return stacked, _finite_cost(sum(terms.values()))
 
 
-def _refine_lbfgs(z0, problem: MPCProblem, settings: MPCSettings):
+def _refine_lbfgs(z0, problem: MPCProblem, settings: MPCSettings, warm=False):
     """``n_iters`` L-BFGS iterations (optax.scale_by_lbfgs per candidate) on z0 (R, N, 2), each with
     a parallel line search: the cost at every trial step size of ``lbfgs_steps`` is evaluated as
     one batch and the best is taken if it lowers the cost (a fixed amount of work: jit-able and
@@ -373,6 +374,8 @@ def _refine_lbfgs(z0, problem: MPCProblem, settings: MPCSettings):
         c = carry[1]
         dominated = c > jnp.min(c) + settings.refine_prune * jnp.abs(jnp.min(c))
         done = jnp.all((carry[4] >= 2) | dominated)
+        if settings.n_iters_warm is not None:  # a warm start needs few iterations (see config)
+            done = done | (warm & (carry[5] >= settings.n_iters_warm))
         return jax.lax.cond(done, lambda k: k, iteration, carry), None
 
     r = shape[0]
@@ -396,7 +399,8 @@ def _solve(problem: MPCProblem, state: MPCState, key: jax.Array, settings: MPCSe
     # 50 % of cross-check problems within 1 % of Ipopt). The raw candidates stay in the pool.
     z0 = encode(cands[top], problem.u_prev, settings, settings.refine_tanh_max)
     if settings.n_iters > 0 and settings.optimizer == "lbfgs":
-        z_best, c_best, t_best, iterations = _refine_lbfgs(z0, problem, settings)
+        z_best, c_best, t_best, iterations = _refine_lbfgs(z0, problem, settings,
+                                                           warm=state.valid)
     else:
         if settings.n_iters > 0:
             z_best, _ = _refine(z0, problem, settings)
