@@ -1,5 +1,6 @@
 """Hydra plumbing: every schema registers, YAML defaults validate, bad values name their field."""
 
+import os
 import subprocess
 import sys
 
@@ -46,3 +47,26 @@ def test_cli_bad_override_exits_nonzero_with_one_line(repo_dir):
     assert proc.returncode != 0
     assert "nonexistent" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_set_thread_env_gives_xla_one_runtime_thread(tmp_path):
+    # XLA:CPU sizes its runtime pool from NPROC (the XLA_FLAGS alone do not limit it): a fresh
+    # process after set_thread_env(1) runs its programs on a single tf_XLAEigen thread.
+    import textwrap
+
+    probe = textwrap.dedent('''
+        import os
+        from jaxwheel.config import set_thread_env
+        set_thread_env(1)
+        import jax, jax.numpy as jnp
+        jax.block_until_ready(jax.jit(lambda x: jnp.sin(x) @ x.T)(jnp.ones((256, 256))))
+        names = []
+        for tid in os.listdir("/proc/self/task"):
+            with open(f"/proc/self/task/{tid}/comm") as f:
+                names.append(f.read().strip())
+        print(sum(n.startswith("tf_XLAEigen") for n in names), os.environ["NPROC"])
+    ''')
+    env = {k: v for k, v in os.environ.items() if k not in ("NPROC", "JAXWHEEL_THREADS")}
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True,
+                         check=True, cwd=tmp_path)
+    assert out.stdout.split() == ["1", "1"]
