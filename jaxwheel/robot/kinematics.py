@@ -32,6 +32,13 @@ def _sinc(a: jax.Array) -> jax.Array:
     return jnp.where(small, series, jnp.sin(a_safe) / a_safe)
 
 
+def arc_displacement(dist: jax.Array, turn: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(forward, lateral) displacement in the start heading's frame after an arc of length
+    ``dist`` turning by ``turn`` rad: (dist sin(a)/a, dist (1 - cos a)/a), the latter written
+    sin(a/2) sinc(a/2) because 1 - cos(a) cancels to 0 in float32 for |a| < ~3e-4."""
+    return dist * _sinc(turn), dist * jnp.sin(0.5 * turn) * _sinc(0.5 * turn)
+
+
 def unicycle_step(state: jax.Array, control: jax.Array, dt: jax.Array | float) -> jax.Array:
     """Exact discretisation: follow the constant-(v, w) arc for dt.
 
@@ -45,8 +52,7 @@ def unicycle_step(state: jax.Array, control: jax.Array, dt: jax.Array | float) -
     v, w = control[..., 0], control[..., 1]
     turn = w * dt
     dist = v * dt
-    forward = dist * _sinc(turn)
-    lateral = dist * jnp.sin(0.5 * turn) * _sinc(0.5 * turn)
+    forward, lateral = arc_displacement(dist, turn)
     c, s = jnp.cos(theta), jnp.sin(theta)
     return jnp.stack(
         [x + c * forward - s * lateral, y + s * forward + c * lateral, wrap_angle(theta + turn)],

@@ -41,6 +41,7 @@ from jaxwheel.control.interface import (
 from jaxwheel.control.safety import brake_command
 from jaxwheel.maps.sdf import SignedDistanceField
 from jaxwheel.robot import WheelchairParams, footprint_circles
+from jaxwheel.robot.kinematics import arc_displacement
 
 
 def wrap(angle):
@@ -87,18 +88,12 @@ def arc_poses(pose: jax.Array, v, w, times: jax.Array) -> jax.Array:
     v = jnp.asarray(v)[..., None]
     w = jnp.asarray(w)[..., None]
     turn = w * times
-    small = jnp.abs(turn) < 1e-4
-    w_safe = jnp.where(jnp.abs(w) < 1e-9, 1.0, w)
     th0 = pose[2]
+    forward, lateral = arc_displacement(v * times, turn)
+    c, s = jnp.cos(th0), jnp.sin(th0)
+    dx = c * forward - s * lateral
+    dy = s * forward + c * lateral
     th = th0 + turn
-    # x = (v/w)(sin(th) - sin(th0)), y = -(v/w)(cos(th) - cos(th0)), series for small turns.
-    dx_arc = v / w_safe * (jnp.sin(th) - jnp.sin(th0))
-    dy_arc = -v / w_safe * (jnp.cos(th) - jnp.cos(th0))
-    mid = th0 + 0.5 * turn
-    dx_lin = v * times * jnp.cos(mid)
-    dy_lin = v * times * jnp.sin(mid)
-    dx = jnp.where(small, dx_lin, dx_arc)
-    dy = jnp.where(small, dy_lin, dy_arc)
     return jnp.stack([pose[0] + dx, pose[1] + dy, th], axis=-1)
 
 
