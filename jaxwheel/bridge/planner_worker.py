@@ -40,8 +40,7 @@ class ManoeuvreKeeper:
     driven is not replanned on the clock: each replan starts from a different pose and may pick
     a different manoeuvre, and the chair would dither. It is replanned (committed, see
     ``jaxwheel.planning.plan``) only when a newly mapped obstacle lies within the inscribed
-    radius of the next ``blocked_check_m`` of it; a replan that finds no manoeuvre then keeps
-    the current one. A new goal (sequence number) always plans afresh.
+    radius of its next ``blocked_check_m``. A new goal (sequence number) always plans afresh.
     """
 
     def __init__(self, robot, planner_cfg, blocked_check_m: float) -> None:
@@ -55,36 +54,30 @@ class ManoeuvreKeeper:
         self.path = None  # the jaxwheel.planning Path being driven
 
     def on_manoeuvre(self, seq: int, pose) -> bool:
-        path = self.path
-        if path is None or self.seq != seq or path.approach_start < 0:
-            return False
-        poses = np.asarray(path.poses, dtype=float)
-        nearest = int(np.argmin(np.hypot(poses[:, 0] - pose[0], poses[:, 1] - pose[1])))
-        return nearest >= path.approach_start
+        from jaxwheel.planning.path import on_manoeuvre
+
+        return self.path is not None and self.seq == seq and on_manoeuvre(self.path, pose)
 
     def blocked(self, pose, sdf_values, grid) -> bool:
         """An obstacle within the inscribed radius of the current path ahead of ``pose``."""
-        poses = np.asarray(self.path.poses, dtype=float)
-        ahead = poses[int(np.argmin(np.hypot(poses[:, 0] - pose[0], poses[:, 1] - pose[1]))):]
-        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(ahead[:, :2], axis=0).T))])
-        ahead = ahead[along <= self.blocked_check_m]
-        rc = grid.geometry.world_to_cell(ahead[:, :2])
-        rc = rc[grid.geometry.in_bounds(rc)]  # (off the map: not an obstacle of this map)
-        clear = sdf_values[rc[:, 0], rc[:, 1]]  # nearest cell
-        return bool(np.any(clear < self.inscribed - 0.5 * float(grid.resolution)))
+        from jaxwheel.planning.path import blocked_ahead
 
-    def plan(self, seq: int, costmap, grid, sdf_values, pose, goal):
-        """The path to drive (a jaxwheel.planning Path); raises NoPathError."""
+        return blocked_ahead(self.path.poses, pose, sdf_values, grid, self.inscribed,
+                             self.blocked_check_m)
+
+    def plan(self, seq: int, grid, sdf_values, pose, goal):
+        """The path to drive (a jaxwheel.planning Path) on the occupancy ``grid`` whose signed
+        distance field is ``sdf_values``; raises NoPathError."""
+        from jaxwheel.maps.costmap import inflate_costmap
         from jaxwheel.planning import plan
 
         committed = self.on_manoeuvre(seq, pose)
         if committed and not self.blocked(pose, sdf_values, grid):
             return self.path
-        new = plan(costmap, pose, goal, self.planner_cfg, robot=self.robot,
-                   approach_committed=committed)
-        if not (committed and new.approach_start < 0 and not self.blocked(pose, sdf_values,
-                                                                          grid)):
-            self.seq, self.path = seq, new
+        costmap = inflate_costmap(grid, self.robot, self.planner_cfg.costmap)
+        self.path = plan(costmap, pose, goal, self.planner_cfg, robot=self.robot,
+                         approach_committed=committed)
+        self.seq = seq
         return self.path
 
 
@@ -104,7 +97,6 @@ def _worker(conn, geometry, prior_yaml, planner_node, xla_threads: int, nice: in
     set_thread_env(xla_threads)
     from jaxwheel.bridge.config import schema_object
     from jaxwheel.maps.config import MapperConfig
-    from jaxwheel.maps.costmap import inflate_costmap
     from jaxwheel.maps.grid import GridGeometry, OccupancyGrid
     from jaxwheel.maps.mapper import OccupancyMapper
     from jaxwheel.maps.sdf import signed_distance_field
@@ -166,10 +158,8 @@ def _worker(conn, geometry, prior_yaml, planner_node, xla_threads: int, nice: in
             sdf_values = np.asarray(signed_distance_field(grid).values, np.float32)
             if req.goal is not None:
                 try:
-                    costmap = inflate_costmap(grid, robot, planner_cfg.costmap)
                     pose, goal = np.asarray(req.pose, float), np.asarray(req.goal, float)
-                    path = np.asarray(keeper.plan(req.seq, costmap, grid, sdf_values, pose,
-                                                  goal).poses)
+                    path = np.asarray(keeper.plan(req.seq, grid, sdf_values, pose, goal).poses)
                 except NoPathError as exc:
                     error = str(exc)
             reply = PlanReply(req.seq, path, sdf_values, error,

@@ -325,16 +325,11 @@ def _refine_lbfgs(z0, problem: MPCProblem, settings: MPCSettings, warm=False):
 
     lbfgs = optax.scale_by_lbfgs(memory_size=settings.lbfgs_memory)
 
-    def costs(flat):  # (..., 2N) -> (...)
-        z = flat.reshape(flat.shape[:-1] + shape[1:])
-        return _finite_cost(total_cost(decode(z, problem.u_prev, settings), problem,
-                                       problem.weights, settings.cost))
-
     def trial_terms(flat):  # (..., 2N) -> (..., T), (...)
         z = flat.reshape(flat.shape[:-1] + shape[1:])
         return _stacked_terms(decode(z, problem.u_prev, settings), problem, settings)
 
-    grad = jax.grad(lambda f: jnp.sum(costs(f)))
+    grad = jax.grad(lambda f: jnp.sum(trial_terms(f)[1]))
     tol = settings.refine_tol
 
     def iteration(carry):

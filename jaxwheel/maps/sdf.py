@@ -53,6 +53,17 @@ def signed_distance_field(
     )
 
 
+def sdf_lookup(values: np.ndarray, window, xy: np.ndarray) -> np.ndarray:
+    """Nearest-cell SDF values (of ``window``, an OccupancyGrid) at world points (numpy); points
+    outside it get +inf."""
+    rc = window.geometry.world_to_cell(np.asarray(xy, dtype=float))
+    inside = window.geometry.in_bounds(rc)
+    out = np.full(rc.shape[:-1], np.inf)
+    if np.any(inside):
+        out[inside] = values[rc[inside, 0], rc[inside, 1]]
+    return out
+
+
 def sdf_query(sdf: SignedDistanceField, points: jnp.ndarray) -> jnp.ndarray:
     """Signed distance (metres) at world points (..., 2), bilinear and differentiable; pure JAX."""
     ox, oy, yaw = sdf.origin[0], sdf.origin[1], sdf.origin[2]

@@ -208,3 +208,29 @@ def polyline_passable(traversal: np.ndarray, points: np.ndarray, step: float) ->
     costs = _polyline_costs(np.ascontiguousarray(traversal, dtype=np.float64), points,
                             float(step))
     return bool(np.all(np.isfinite(costs)))
+
+
+def nearest_pose_index(poses: np.ndarray, xy) -> int:
+    """Index of the path pose (M, 3+) nearest to the point ``xy`` (position only)."""
+    poses = np.asarray(poses, dtype=float)
+    return int(np.argmin(np.hypot(poses[:, 0] - xy[0], poses[:, 1] - xy[1])))
+
+
+def on_manoeuvre(path: Path, xy) -> bool:
+    """Whether the chair at ``xy`` is on the heading-aware final manoeuvre of ``path``."""
+    return path.approach_start >= 0 and nearest_pose_index(path.poses, xy) >= path.approach_start
+
+
+def blocked_ahead(poses: np.ndarray, xy, sdf_values: np.ndarray, grid, clearance: float,
+                  distance: float) -> bool:
+    """Whether the next ``distance`` metres of a path (poses (M, 3+)) from the pose nearest to
+    ``xy`` pass within ``clearance`` of an obstacle: nearest-cell values of the signed distance
+    field ``sdf_values`` of ``grid`` (an OccupancyGrid; points off it are not blocked), with
+    half a cell of slack (the simulator's and the bridge's blocked-path replanning)."""
+    from jaxwheel.maps.sdf import sdf_lookup
+
+    poses = np.asarray(poses, dtype=float)
+    ahead = poses[nearest_pose_index(poses, xy):]
+    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(ahead[:, :2], axis=0).T))])
+    clear = sdf_lookup(sdf_values, grid, ahead[along <= distance, :2])
+    return bool(np.any(clear < clearance - 0.5 * grid.resolution))

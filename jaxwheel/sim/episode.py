@@ -46,7 +46,7 @@ from jaxwheel.sim.collision import (
     footprint_clearance,
 )
 from jaxwheel.sim.config import GoalToleranceConfig, SimConfig
-from jaxwheel.sim.local_map import crop_window, local_sdf, sdf_lookup, window_size_cells
+from jaxwheel.sim.local_map import crop_window, local_sdf, window_size_cells
 from jaxwheel.sim.outcomes import at_goal, goal_errors, path_length, rms_jerk
 from jaxwheel.sim.record import (
     OUTCOME_COLLISION,
@@ -309,6 +309,8 @@ class Navigator:
         people: list | None = None,
         keep_scans: bool = True,
     ) -> EpisodeRecord:
+        from jaxwheel.planning.path import on_manoeuvre as path_on_manoeuvre
+
         wall0 = time.perf_counter()
         cpu0 = time.process_time()
         sim = self.sim
@@ -460,9 +462,8 @@ class Navigator:
             # A manoeuvre being driven is not replanned on the clock (each replan starts from
             # a different pose and may pick a different manoeuvre: the chair would dither);
             # only when it is blocked or the controller asks.
-            on_manoeuvre = approach_active and path_poses is not None and int(np.argmin(
-                np.hypot(path_poses[:, 0] - pose_est[0], path_poses[:, 1] - pose_est[1]))) >= (
-                path.approach_start)
+            on_manoeuvre = approach_active and path is not None and path_on_manoeuvre(path,
+                                                                                      pose_est)
             if on_manoeuvre:
                 due = False
             if need_plan or due or ((blocked or requested) and early_ok):
@@ -672,16 +673,10 @@ class Navigator:
 
     def _blocked(self, path_poses, pose, sdf_values, sdf_window) -> bool:
         """A newly seen obstacle within the inscribed radius of the path ahead of the chair."""
-        d = np.hypot(path_poses[:, 0] - pose[0], path_poses[:, 1] - pose[1])
-        i0 = int(np.argmin(d))
-        ahead = path_poses[i0:]
-        seg = np.hypot(*np.diff(ahead[:, :2], axis=0).T)
-        along = np.concatenate([[0.0], np.cumsum(seg)])
-        ahead = ahead[along <= self.sim.blocked_check_distance_m]
-        if ahead.shape[0] == 0:
-            return False
-        clear = sdf_lookup(sdf_values, sdf_window, ahead[:, :2])
-        return bool(np.any(clear < self.inscribed - 0.5 * sdf_window.resolution))
+        from jaxwheel.planning.path import blocked_ahead  # (numba: imported when planning)
+
+        return blocked_ahead(path_poses, pose, sdf_values, sdf_window, self.inscribed,
+                             self.sim.blocked_check_distance_m)
 
     @staticmethod
     def _log_step(log, t, pose_true, pose_est, command, vel_true, vel_meas, status, goal_index,

@@ -46,12 +46,3 @@ def local_sdf(
     sdf = signed_distance_field(window, occupied_threshold=occupied_threshold)
     return sdf, np.asarray(sdf.values), window
 
-
-def sdf_lookup(values: np.ndarray, window: OccupancyGrid, xy: np.ndarray) -> np.ndarray:
-    """Nearest-cell SDF values at world points (numpy); points outside the window get +inf."""
-    rc = window.geometry.world_to_cell(np.asarray(xy, dtype=float))
-    inside = window.geometry.in_bounds(rc)
-    out = np.full(rc.shape[:-1], np.inf)
-    if np.any(inside):
-        out[inside] = values[rc[inside, 0], rc[inside, 1]]
-    return out

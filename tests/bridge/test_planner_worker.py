@@ -9,7 +9,6 @@ import pytest
 
 from jaxwheel.bridge.planner_worker import ManoeuvreKeeper
 from jaxwheel.control.reference import REVERSE, segment_motions
-from jaxwheel.maps.costmap import inflate_costmap
 from jaxwheel.maps.grid import OccupancyGrid
 from jaxwheel.maps.sdf import signed_distance_field
 from jaxwheel.planning import PlannerConfig
@@ -35,8 +34,7 @@ def bay_world(blocked_at: float | None = None) -> OccupancyGrid:
 
 
 def inputs(grid):
-    sdf = np.asarray(signed_distance_field(grid).values, np.float32)
-    return inflate_costmap(grid, ROBOT, CFG.costmap), grid, sdf
+    return grid, np.asarray(signed_distance_field(grid).values, np.float32)
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +62,7 @@ def test_a_manoeuvre_being_driven_is_kept_until_blocked(first):
     ahead = poses[path.approach_start + 2:]
     x_block = float(ahead[len(ahead) // 2, 0])
     blocked = inputs(bay_world(blocked_at=x_block))
-    assert keeper.blocked(on, blocked[2], blocked[1])
+    assert keeper.blocked(on, blocked[1], blocked[0])
     replanned = keeper.plan(0, *blocked, on, GOAL)
     assert replanned is not path
     # A new goal sequence plans afresh.
