@@ -21,7 +21,11 @@ settings.register_profile(
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
 )
-settings.load_profile("jaxwheel")
+# CI (.ci/run) runs the same examples every time (a red CI must be reproducible); locally each
+# run draws new ones, and the .hypothesis database replays any failure found.
+settings.register_profile("ci", parent=settings.get_profile("jaxwheel"), derandomize=True,
+                          database=None, print_blob=True)
+settings.load_profile(os.environ.get("JAXWHEEL_HYPOTHESIS_PROFILE", "jaxwheel"))
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
