@@ -388,7 +388,11 @@ def _solve(problem: MPCProblem, state: MPCState, key: jax.Array, settings: MPCSe
     n_refine = min(settings.n_refine, cands.shape[0])
     # The warm start (row 0) is always refined, the cheapest others fill the remaining slots: it
     # is where a receding-horizon solver (and Ipopt in the cross-check) starts.
-    _, top = jax.lax.top_k((-costs).at[0].set(jnp.inf), n_refine)
+    # Without a valid warm start row 0 is the reference follower, row 1 a copy of it: the copy
+    # takes no slot.
+    rank = (-costs).at[0].set(jnp.inf)
+    rank = rank.at[1].set(jnp.where(state.valid, rank[1], -jnp.inf))
+    _, top = jax.lax.top_k(rank, n_refine)
     # Start the refinement away from tanh saturation: projected candidates often sit on the rate
     # limits (|tanh z| -> 1), where the gradient vanishes and L-BFGS stalls (measured: 95 % vs
     # 50 % of cross-check problems within 1 % of Ipopt). The raw candidates stay in the pool.
