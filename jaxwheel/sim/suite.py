@@ -54,7 +54,7 @@ def parse_pose(value: Any, where: str) -> np.ndarray:
     except (TypeError, ValueError):
         raise ConfigError(f"{where}: must be three numbers [x, y, theta], got {value!r}") from None
     if not np.all(np.isfinite(pose)):
-        raise ConfigError(f"{where}: must be finite, got {list(pose)}")
+        raise ConfigError(f"{where}: must be finite, got {pose.tolist()}")
     return pose
 
 

@@ -73,7 +73,7 @@ def test_unparsable_map(capsys, tmp_path):
 @pytest.mark.parametrize("overrides, needle", [
     (["start=[0.1,1.5,0.0]", "goal=[3.0,1.5,0.0]"], "start"),  # rear overhang in the wall
     (["start=[1.0,1.5,0.0]", "goal=[30.0,1.5,0.0]"], "off the map"),
-    (["start=[nan,1.5,0.0]", "goal=[3.0,1.5,0.0]"], "start"),
+    (["start=[nan,1.5,0.0]", "goal=[3.0,1.5,0.0]"], "start: must be finite, got [nan, 1.5, 0.0]"),
     (["start=[1.0,1.5,0.0]", "goal=[3.0,1.5,0.0]", "controller.name=nonexistent"], "nonexistent"),
 ])
 def test_bad_inputs_exit_with_one_line(capsys, world, overrides, needle):
