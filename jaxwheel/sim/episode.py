@@ -170,6 +170,32 @@ class _Scanner:
         )
 
 
+class _StageClock:
+    """Wall time per stage of the navigation loop (summary ``stage_ms``), counted after the
+    first control step (whose time is mostly compilation)."""
+
+    STAGES = ("scan", "mapping", "sdf", "planning", "controller", "physics")
+
+    def __init__(self) -> None:
+        self.total = dict.fromkeys(self.STAGES, 0.0)
+        self.counting = False
+        self._t = 0.0
+
+    def start(self) -> None:
+        self._t = time.perf_counter()
+
+    def stop(self, stage: str) -> None:
+        if self.counting:
+            self.total[stage] += time.perf_counter() - self._t
+
+    def per_step_ms(self, steady_wall_s: float, steps: int) -> dict[str, float]:
+        if steps <= 0:
+            return {}
+        out = {k: 1e3 * v / steps for k, v in self.total.items()}
+        out["other"] = max(1e3 * steady_wall_s / steps - sum(out.values()), 0.0)
+        return out
+
+
 class _KnownMap:
     """The planner's and MPC's map: the true map (map_known) or the mapper's estimate.
 
@@ -383,6 +409,7 @@ class Navigator:
         status = "ok"
         out = None
         first_step_wall = first_step_cpu = 0.0
+        clock = _StageClock()
 
         while True:
             t = step * dt
@@ -431,26 +458,33 @@ class Navigator:
 
             # 1-2. scan and map.
             if step % sim.scan_every == 0:
+                clock.start()
                 sensor_true = self.scanner.sensor_pose(pose_true)
                 ranges = self.scanner.scan(scan_key, step, sensor_true)
                 if crowd is not None and len(people_xy):
                     ranges = crowd.occlude_scan(ranges, self.scanner.angles, sensor_true, people_xy,
                                                 sim.lidar.range_max, sim.lidar.range_min)
+                clock.stop("scan")
                 if keep_scans:
                     scans_t.append(t)
                     scans_r.append(ranges.astype(np.float32))
                     scans_p.append(sensor_true)
+                clock.start()
                 sensor_est = self.scanner.sensor_pose(pose_est)
                 self.known.update(ranges, sensor_est)
                 if crowd is not None:
                     # The tracker sees what the chair sees: its pose estimate and its own map.
                     crowd.observe(t, ranges, self.scanner.angles, sensor_est, self.known.grid,
                                   sim.lidar.range_min, sim.lidar.range_max)
+                clock.stop("mapping")
 
+            clock.start()
             known = self.known.grid
             sdf, sdf_values, sdf_window = self._local_sdf(known, pose_est, win)
+            clock.stop("sdf")
 
             # 3. replan when due, blocked, requested or after a new goal.
+            clock.start()
             due = t - last_plan_t >= sim.replan_period_s - 1e-9
             blocked = False
             if path_poses is not None and sim.replan_on_blocked:
@@ -504,6 +538,7 @@ class Navigator:
                         effective = np.array([*path_poses[-1, :2], target[2]])
                         events.append((t, f"goal {goal_index} inside an obstacle: planner moved it "
                                           f"to ({effective[0]:.2f}, {effective[1]:.2f})"))
+            clock.stop("planning")
             give_up = None  # why the current goal cannot be reached (then: next goal or stop)
             if path is None and no_path_since is not None and t - no_path_since >= sim.no_path_timeout_s:
                 give_up = f"no path to goal {goal_index}: {no_path_msg}"
@@ -530,7 +565,9 @@ class Navigator:
                     obstacle_radii=obstacle_radii,
                 )
                 t0 = time.perf_counter()
+                clock.start()
                 out = self.controller.compute(inp)
+                clock.stop("controller")
                 if not out.solve_ms:
                     out.solve_ms = 1e3 * (time.perf_counter() - t0)
             command = np.asarray(out.command, dtype=float).reshape(2)
@@ -583,6 +620,7 @@ class Navigator:
                 break
 
             # 5. the chair moves.
+            clock.start()
             state, info, collides, clearance = physics(
                 params, state, command.astype(np.float32), chair_key, step, checker.cgrid
             )
@@ -590,9 +628,11 @@ class Navigator:
             vel_true = np.asarray(info.velocity_true, dtype=float)
             vel_meas = np.asarray(info.velocity_measured, dtype=float)
             pose_est = np.asarray(info.pose_estimate, dtype=float)
+            clock.stop("physics")
             if step == 0:
                 first_step_wall = time.perf_counter() - wall0
                 first_step_cpu = time.process_time() - cpu0
+                clock.counting = True
             step += 1
 
         wall = time.perf_counter() - wall0
@@ -625,6 +665,7 @@ class Navigator:
             first_step_wall_s=float(first_step_wall),
             realtime_factor_cpu=float((t - dt) / steady_cpu) if step > 1 and steady_cpu > 0 else float("nan"),
             replans=int(replans),
+            stage_ms=clock.per_step_ms(steady, step - 1),
             rms_jerk=rms_jerk(record.velocity_true[:, 0], dt),
         )
         return record

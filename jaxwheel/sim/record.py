@@ -145,6 +145,10 @@ class EpisodeSummary:
     # machine it says what the loop would do with the CPU to itself.
     realtime_factor_cpu: float = float("nan")
     replans: int = 0
+    # Where the wall time goes: mean ms per control step of each stage of the loop (scan,
+    # mapping, sdf, planning, controller, physics, other = the loop's own bookkeeping), after
+    # the first step (see realtime_factor).
+    stage_ms: dict[str, float] = field(default_factory=dict)
     rms_jerk: float = float("nan")  # comfort: RMS of d(accel)/dt of the true forward velocity
 
     def to_dict(self) -> dict[str, Any]:

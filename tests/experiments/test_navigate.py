@@ -39,6 +39,12 @@ def test_end_to_end_run_writes_every_output(world, tmp_path):
     assert summary["goal_position_error_m"] <= 0.10 and summary["goal_heading_error_rad"] <= 0.10
     assert summary["min_clearance_m"] > 0 and summary["control_steps"] > 0
     assert set(summary["solve_ms"]) == {"median", "p99", "max"}
+    # The stage times account for the loop's wall time after the first step.
+    stages = summary["stage_ms"]
+    assert set(stages) == {"scan", "mapping", "sdf", "planning", "controller", "physics", "other"}
+    assert min(stages.values()) >= 0 and stages["controller"] > 0 and stages["scan"] > 0
+    steady_ms = 1e3 * (summary["wall_time_s"] - summary["first_step_wall_s"])
+    assert sum(stages.values()) * (summary["control_steps"] - 1) <= 1.01 * steady_ms
     # The path the chair drove is at least the straight-line distance.
     assert summary["path_length_m"] >= 3.0 - 0.1
     csv = (out / "trajectory.csv").read_text().splitlines()
