@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import pytransform3d.transformations as pt
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from jaxwheel.robot import rollout, unicycle_step, unicycle_step_rk4, wrap_angle
@@ -188,3 +188,20 @@ def test_wrap_angle_edges_and_identity():
     assert float(wrap_angle(jnp.float32(-np.pi))) == pytest.approx(np.pi)
     inside = jnp.array([0.1, -3.0, 3.1, 1e-8], dtype=jnp.float32)
     np.testing.assert_array_equal(np.asarray(wrap_angle(inside)), np.asarray(inside))
+
+
+@given(turn=st.floats(-3.0, 3.0), dist=st.floats(-2.0, 2.0))
+@example(turn=1.04e-4, dist=0.85)  # the baselines' arc that once lost its 44 um lateral offset
+def test_arc_displacement_float32_matches_float64_closed_form(turn, dist):
+    """In float32, (1 - cos a) / a would cancel to 0 for |a| < ~3e-4; the sinc form does not."""
+    from jaxwheel.robot.kinematics import arc_displacement
+
+    fwd, lat = arc_displacement(jnp.float32(dist), jnp.float32(turn))
+    a = float(np.float32(turn))
+    d = float(np.float32(dist))
+    # float64 references, with their own series below 1e-8 (never reached by float32 inputs
+    # other than 0).
+    ref_fwd = d * (np.sin(a) / a if a != 0 else 1.0)
+    ref_lat = d * (2 * np.sin(a / 2) ** 2 / a if a != 0 else 0.0)
+    np.testing.assert_allclose(float(fwd), ref_fwd, rtol=2e-6, atol=1e-7)
+    np.testing.assert_allclose(float(lat), ref_lat, rtol=2e-5, atol=1e-9)
