@@ -17,7 +17,7 @@ from conftest import (
     grid_sdf,
     straight_path,
 )
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from jaxwheel.control import make_controller
@@ -37,6 +37,7 @@ _rollout = jax.jit(rollout, static_argnums=2)
 @given(
     v=st.floats(-0.5, 0.5), w=st.floats(-2.0, 2.0), theta=st.floats(-3.1, 3.1),
 )
+@example(v=0.5, w=6.103515625e-05, theta=0.0)  # float32 1 - cos(w t) cancelled to 0 here
 def test_arc_poses_match_the_unicycle_rollout(v, w, theta):
     """Constant-(v, w) arcs equal robot.rollout (the exact unicycle step, scanned)."""
     pose = jnp.array([0.3, -0.2, theta], jnp.float32)
