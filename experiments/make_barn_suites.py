@@ -1,11 +1,12 @@
 """Write the BARN suite files with the challenge's success rules and reference path lengths.
 
-    python experiments/make_barn_suites.py            # configs/suites/barn50.json, barn300.json
+    python experiments/make_barn_suites.py   # configs/suites/barn50.json, barn_tune50.json, barn300.json
 
 ``barn50.json`` is the challenge's test sample: the 50 worlds with equally spaced indices
 0, 6, 12, ..., 294 (the challenge's ``test.sh``: ``n = i * 6`` for i in 0..49), which is how its
-published DWA reference was measured (50 worlds x 10 runs). ``barn300.json`` holds all 300 worlds.
-Both carry the challenge's rules at the top level (1 m goal radius, any heading, 100 s) and each
+published DWA reference was measured (50 worlds x 10 runs). ``barn_tune50.json`` holds the
+disjoint worlds 3, 9, ..., 297, for choosing parameters without touching the test sample;
+``barn300.json`` holds all 300 worlds. All carry the challenge's rules at the top level (1 m goal radius, any heading, 100 s) and each
 entry's reference path length (``reference_path_m``, :func:`jaxwheel.sim.barn.reference_path_length`),
 which the suite loader ignores and ``experiments/aggregate.py`` uses for the BARN score.
 Map paths are relative to the suite file (``configs/suites`` -> ``../../../shared/barn/maps``).
@@ -19,7 +20,12 @@ import os
 from pathlib import Path
 
 from jaxwheel.config import CONFIG_DIR
-from jaxwheel.sim.barn import CHALLENGE_SAMPLE, BarnScoreConfig, reference_path_length
+from jaxwheel.sim.barn import (
+    CHALLENGE_SAMPLE,
+    TUNING_SAMPLE,
+    BarnScoreConfig,
+    reference_path_length,
+)
 
 BARN_DIR = Path(CONFIG_DIR).parent.parent / "shared" / "barn"
 # The challenge's protocol (shared/barn/README.md).
@@ -55,7 +61,8 @@ def main() -> None:
     parser.add_argument("--out-dir", default=str(Path(CONFIG_DIR) / "suites"))
     args = parser.parse_args()
     out_dir = Path(args.out_dir)
-    for name, indices in (("barn50.json", CHALLENGE_SAMPLE), ("barn300.json", range(300))):
+    for name, indices in (("barn50.json", CHALLENGE_SAMPLE), ("barn_tune50.json", TUNING_SAMPLE),
+                          ("barn300.json", range(300))):
         path = out_dir / name
         doc = barn_suite(indices, path)
         path.write_text(json.dumps(doc, indent=1) + "\n")

@@ -179,3 +179,5 @@ PUBLISHED_DWA = {"success": 0.88, "collision": 0.048, "timeout": 0.072, "score":
 
 # The challenge's test sample: 50 worlds with equal spacing, indices 0, 6, ..., 294 (its test.sh).
 CHALLENGE_SAMPLE = tuple(range(0, 300, 6))
+# A disjoint tuning sample (3, 9, ..., 297): choose parameters here, report on CHALLENGE_SAMPLE.
+TUNING_SAMPLE = tuple(range(3, 300, 6))

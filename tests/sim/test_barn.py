@@ -106,6 +106,7 @@ def test_score_episodes_and_report():
 
 
 @pytest.mark.parametrize("name, indices", [("barn50.json", list(range(0, 300, 6))),
+                                           ("barn_tune50.json", list(range(3, 300, 6))),
                                            ("barn300.json", list(range(300)))])
 def test_barn_suites_follow_the_challenge(name, indices):
     path = f"{SUITES}/{name}"
