@@ -14,6 +14,6 @@ progress: false
 hydra:
   sweeper:
     params:
-      controller: slerp_mpc,mppi,dwa
+      controller: slerp_mpc,slerp_mpc_barn,mppi,dwa
   sweep:
     dir: multirun/evaluate/${now:%Y-%m-%d_%H-%M-%S}_barn
