@@ -6,9 +6,10 @@
 0, 6, 12, ..., 294 (the challenge's ``test.sh``: ``n = i * 6`` for i in 0..49), which is how its
 published DWA reference was measured (50 worlds x 10 runs). ``barn_tune50.json`` holds the
 disjoint worlds 3, 9, ..., 297, for choosing parameters without touching the test sample;
-``barn300.json`` holds all 300 worlds. All carry the challenge's rules at the top level (1 m goal radius, any heading, 100 s) and each
-entry's reference path length (``reference_path_m``, :func:`jaxwheel.sim.barn.reference_path_length`),
-which the suite loader ignores and ``experiments/aggregate.py`` uses for the BARN score.
+``barn300.json`` holds all 300 worlds. All carry the challenge's rules at the top level (1 m goal
+radius, any heading, 100 s) and each entry's reference path length (``reference_path_m``,
+:func:`jaxwheel.sim.barn.reference_path_length`), which the suite loader ignores and
+``experiments/aggregate.py`` uses for the BARN score.
 Map paths are relative to the suite file (``configs/suites`` -> ``../../../shared/barn/maps``).
 """
 
