@@ -57,6 +57,7 @@ from jaxwheel.sim.record import (
     EpisodeSummary,
     PlanSnapshot,
     ScanRecord,
+    collapse_events,
     solve_stats,
 )
 
@@ -667,6 +668,7 @@ class Navigator:
             replans=int(replans),
             stage_ms=clock.per_step_ms(steady, step - 1),
             rms_jerk=rms_jerk(record.velocity_true[:, 0], dt),
+            events=collapse_events(events, dt),
         )
         return record
 

@@ -150,6 +150,10 @@ class EpisodeSummary:
     # the first step (see realtime_factor).
     stage_ms: dict[str, float] = field(default_factory=dict)
     rms_jerk: float = float("nan")  # comfort: RMS of d(accel)/dt of the true forward velocity
+    # What happened on the way (replans, safe stops, goals, a person walking into the stopped
+    # chair): [{"t_s", "until_s", "event"}], an event repeated on consecutive steps collapsed
+    # into one entry lasting from t_s to until_s (see collapse_events).
+    events: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return _clean(asdict(self))
@@ -157,6 +161,20 @@ class EpisodeSummary:
     @property
     def reached(self) -> bool:
         return self.outcome == OUTCOME_REACHED
+
+
+def collapse_events(events: list[tuple[float, str]], dt: float) -> list[dict[str, Any]]:
+    """(t, text) events -> [{"t_s", "until_s", "event"}]: the same text at consecutive control
+    steps (t within 1.5 dt of the previous) is one entry, e.g. a person leaning on the chair
+    for several steps."""
+    out: list[dict[str, Any]] = []
+    for t, text in events:
+        last = out[-1] if out else None
+        if last is not None and last["event"] == text and t - last["until_s"] <= 1.5 * dt:
+            last["until_s"] = float(t)
+        else:
+            out.append({"t_s": float(t), "until_s": float(t), "event": str(text)})
+    return out
 
 
 def solve_stats(solve_ms: np.ndarray) -> dict[str, float]:

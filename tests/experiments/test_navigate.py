@@ -45,6 +45,12 @@ def test_end_to_end_run_writes_every_output(world, tmp_path):
     assert min(stages.values()) >= 0 and stages["controller"] > 0 and stages["scan"] > 0
     steady_ms = 1e3 * (summary["wall_time_s"] - summary["first_step_wall_s"])
     assert sum(stages.values()) * (summary["control_steps"] - 1) <= 1.01 * steady_ms
+    # What happened on the way: at least the goal, in time order, within the episode.
+    events = summary["events"]
+    assert any(e["event"] == "goal 0 reached" for e in events), events
+    times = [e["t_s"] for e in events]
+    assert times == sorted(times) and all(e["t_s"] <= e["until_s"] <= summary["sim_time_s"]
+                                          for e in events)
     # The path the chair drove is at least the straight-line distance.
     assert summary["path_length_m"] >= 3.0 - 0.1
     csv = (out / "trajectory.csv").read_text().splitlines()

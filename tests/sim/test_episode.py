@@ -105,6 +105,9 @@ def test_person_walking_into_the_stopped_chair_is_no_collision():
     rec = nav.run(GRID, [1.5, 1.5, 0.0], [[5.0, 1.5, 0.0]])
     assert rec.summary.outcome == "timeout"
     assert any("walked into" in e for _, e in rec.events)
+    # The summary says so too, once per contact (not once per step of it).
+    contacts = [e for e in rec.summary.events if "walked into" in e["event"]]
+    assert len(contacts) == 1 and contacts[0]["until_s"] > contacts[0]["t_s"], contacts
     assert rec.people_xy.shape == (rec.steps, 1, 2)
 
 
