@@ -41,6 +41,8 @@ n_iters: 40
 n_iters_warm: 0              # iterations when warm-started (0: n_iters; a speed knob, see config.py)
 refine_tol: 1.0e-4           # stalled candidates end their refinement early (run time only)
 refine_prune: 1.0            # candidates costing 2x the best do not hold the early stop back
+refine_keep: 2               # warm starts: after refine_keep_after iterations only the refine_keep
+refine_keep_after: 5         # cheapest candidates hold the early stop back (0: off; see config.py)
 learning_rate: 0.15          # adam only
 lbfgs_memory: 10
 lbfgs_step_sizes: [1.0, 0.5, 0.25, 0.1, 0.03]

@@ -116,6 +116,15 @@ class ControllerConfig:
     # iterations from 24 to 18 (costs within 0.12 % of the full run), the cross-checks unchanged;
     # 0.3 (17 iterations) lost one of the 20 problems of bench.py's Ipopt section.
     refine_prune: float = 1.0
+    # lbfgs only, warm-started solves only: after refine_keep_after iterations only the
+    # refine_keep cheapest candidates hold the early stop back (refine_keep 0: off). In closed
+    # loop the cold candidates (samples, braking, turning) converge slowly and rarely win.
+    # Measured (2026-12-17): 2 after 5 cut the closed-loop bench's median iterations from 20 to
+    # 8 and its solve from 5.96 to 4.03 ms, every cost within 0.52 % of the full run; bench.py's
+    # warm-started Ipopt problems 92 % within 1 % of Ipopt, as without it (40 problems); 1
+    # after 5 (3.13 ms) fell to 85 %. Cold solves (first cycle, the Ipopt cross-check) unchanged.
+    refine_keep: int = 2
+    refine_keep_after: int = 5
     learning_rate: float = 0.15  # adam only: step in the bounded parametrisation (atanh units)
     lbfgs_memory: int = 10  # lbfgs only: curvature pairs kept
     # lbfgs only: trial step sizes of the line search, all evaluated at once (the best is taken)
@@ -212,6 +221,10 @@ class ControllerConfig:
                 f"must be >= 0 (0: n_iters), got {self.n_iters_warm}")
         require(self.refine_prune >= 0, "refine_prune",
                 f"must be >= 0 (inf: off), got {self.refine_prune}")
+        require(self.refine_keep >= 0, "refine_keep",
+                f"must be >= 0 (0: off), got {self.refine_keep}")
+        require(self.refine_keep_after >= 0, "refine_keep_after",
+                f"must be >= 0, got {self.refine_keep_after}")
         require(self.lbfgs_memory >= 1, "lbfgs_memory", f"must be >= 1, got {self.lbfgs_memory}")
         steps = list(self.lbfgs_step_sizes)
         require(

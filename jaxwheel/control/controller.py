@@ -148,6 +148,8 @@ def mpc_settings(cfg: ControllerConfig, robot: WheelchairParams) -> MPCSettings:
         refine_tanh_max=float(cfg.refine_tanh_max),
         refine_tol=float(cfg.refine_tol),
         refine_prune=float(cfg.refine_prune),
+        refine_keep=int(cfg.refine_keep),
+        refine_keep_after=int(cfg.refine_keep_after),
         n_iters_warm=int(cfg.n_iters_warm) if cfg.n_iters_warm > 0 else None,
         sample_std_v=float(cfg.sample_std_v),
         sample_std_w=float(cfg.sample_std_w),

@@ -17,7 +17,8 @@ shape and static ``settings``. One solve:
    ``lbfgs_steps`` evaluated as one batch, the best kept if it lowers the cost, else the memory
    restarts); ``"adam"``: ``optax.adam``. L-BFGS ends early, at run time, once every refined
    candidate has stalled (lowered its cost by less than ``refine_tol``, relative) in two
-   successive iterations or costs more than ``refine_prune`` (relative) above the best
+   successive iterations, costs more than ``refine_prune`` (relative) above the best, or, on a
+   warm start after ``refine_keep_after`` iterations, is not among the ``refine_keep`` cheapest
    (``lax.cond`` inside the fixed-length scan: still differentiable); the warm start is always
    among the refined candidates. The best iterate of each candidate is kept and the cheapest of
    those and of the raw candidates is the solution; its cost terms come from the evaluation
@@ -93,6 +94,8 @@ class MPCSettings:
     n_iters_warm: int | None = None  # lbfgs: iterations when warm-started (None: n_iters)
     refine_prune: float = float("inf")  # lbfgs: candidates this much (relative) above the best
     # one's cost do not hold the early stop back (see _refine_lbfgs)
+    refine_keep: int = 0  # lbfgs, warm starts: after refine_keep_after iterations only the
+    refine_keep_after: int = 0  # refine_keep cheapest candidates hold the early stop back (0: off)
     sample_std_v: float = 0.2
     sample_std_w: float = 0.2
     sample_knots: int = 4
@@ -365,9 +368,15 @@ def _refine_lbfgs(z0, problem: MPCProblem, settings: MPCSettings, warm=False):
         # Converged (every candidate stalled twice in a row, i.e. also after a memory restart):
         # the remaining iterations are skipped at run time; lax.cond keeps the fixed-length scan
         # reverse-differentiable, unlike a while_loop.
-        # Candidates far above the best (refine_prune) rarely overtake it: they need not stall.
+        # Candidates far above the best (refine_prune) rarely overtake it: they need not stall;
+        # nor, on a warm start, those outside the refine_keep cheapest after refine_keep_after
+        # iterations (the multi-start's cold candidates, which converge slowly and rarely win).
         c = carry[1]
         dominated = c > jnp.min(c) + settings.refine_prune * jnp.abs(jnp.min(c))
+        if 0 < settings.refine_keep < c.shape[0]:
+            rank = jnp.argsort(jnp.argsort(c))
+            dominated = dominated | (warm & (carry[5] >= settings.refine_keep_after)
+                                     & (rank >= settings.refine_keep))
         done = jnp.all((carry[4] >= 2) | dominated)
         if settings.n_iters_warm is not None:  # a warm start needs few iterations (see config)
             done = done | (warm & (carry[5] >= settings.n_iters_warm))

@@ -200,3 +200,20 @@ def test_gradient_wrt_weights_matches_finite_differences(ctl, sdf):
             np.testing.assert_allclose(np.asarray(getattr(jac, name)), fd, rtol=2e-3, atol=1e-7,
                                        err_msg=name)
         assert abs(float(jac.lambda_[0])) > 0  # the cost does depend on the weights
+
+
+def test_refine_keep_shortens_warm_started_solves_only(ctl, sdf):
+    """refine_keep lets the leaders alone hold the early stop back, on warm starts only."""
+    problem = problem_at(ctl, sdf, [2.0, 1.0, 0.0], straight_path(0.0, 10.0, 1.0), (0.2, 0.0))
+    off = dataclasses.replace(ctl.settings, refine_keep=0, n_iters=40)
+    on = dataclasses.replace(off, refine_keep=1, refine_keep_after=0)
+    key = jax.random.PRNGKey(1)
+    cold_off, state = solve_mpc(problem, init_state(N), key, off)
+    cold_on, _ = solve_mpc(problem, init_state(N), key, on)
+    np.testing.assert_array_equal(np.asarray(cold_on.controls), np.asarray(cold_off.controls))
+    assert int(cold_on.iterations) == int(cold_off.iterations)
+    # The next cycle, warm-started from the first one's solution.
+    warm_off, _ = solve_mpc(problem, state, key, off)
+    warm_on, _ = solve_mpc(problem, state, key, on)
+    assert int(warm_on.iterations) < int(warm_off.iterations)
+    assert float(warm_on.cost) <= 1.01 * float(warm_off.cost)
