@@ -94,6 +94,8 @@ class MPCSettings:
     n_iters_warm: int | None = None  # lbfgs: iterations when warm-started (None: n_iters)
     refine_prune: float = float("inf")  # lbfgs: candidates this much (relative) above the best
     # one's cost do not hold the early stop back (see _refine_lbfgs)
+    refine_block: int = 5  # lbfgs: iterations per block of the loop (a converged solve skips
+    # the remaining blocks; any size gives the same result)
     refine_keep: int = 0  # lbfgs, warm starts: after refine_keep_after iterations only the
     refine_keep_after: int = 0  # refine_keep cheapest candidates hold the early stop back (0: off)
     sample_std_v: float = 0.2
@@ -364,12 +366,10 @@ def _refine_lbfgs(z0, problem: MPCProblem, settings: MPCSettings, warm=False):
             lstate, fresh)
         return z, c, terms, lstate, stalls, count + 1
 
-    def body(carry, _):
-        # Converged (every candidate stalled twice in a row, i.e. also after a memory restart):
-        # the remaining iterations are skipped at run time; lax.cond keeps the fixed-length scan
-        # reverse-differentiable, unlike a while_loop.
-        # Candidates far above the best (refine_prune) rarely overtake it: they need not stall;
-        # nor, on a warm start, those outside the refine_keep cheapest after refine_keep_after
+    def converged(carry):
+        # Every candidate stalled twice in a row (i.e. also after a memory restart). Candidates
+        # far above the best (refine_prune) rarely overtake it: they need not stall; nor, on a
+        # warm start, those outside the refine_keep cheapest after refine_keep_after
         # iterations (the multi-start's cold candidates, which converge slowly and rarely win).
         c = carry[1]
         dominated = c > jnp.min(c) + settings.refine_prune * jnp.abs(jnp.min(c))
@@ -377,17 +377,32 @@ def _refine_lbfgs(z0, problem: MPCProblem, settings: MPCSettings, warm=False):
             rank = jnp.argsort(jnp.argsort(c))
             dominated = dominated | (warm & (carry[5] >= settings.refine_keep_after)
                                      & (rank >= settings.refine_keep))
-        done = jnp.all((carry[4] >= 2) | dominated)
+        done = jnp.all((carry[4] >= 2) | dominated) | (carry[5] >= settings.n_iters)
         if settings.n_iters_warm is not None:  # a warm start needs few iterations (see config)
             done = done | (warm & (carry[5] >= settings.n_iters_warm))
-        return jax.lax.cond(done, lambda k: k, iteration, carry), None
+        return done
+
+    # Once converged the remaining iterations are skipped at run time; lax.cond inside
+    # fixed-length scans keeps the loop reverse-differentiable, unlike a while_loop. The
+    # iterations run in blocks (a scan of blocks, each a scan of iterations) so that a solve
+    # that converged skips whole blocks: a skipped iteration still costs ~11 us (measured).
+    def step(carry, _):
+        return jax.lax.cond(converged(carry), lambda k: k, iteration, carry), None
+
+    def run_block(carry):
+        return jax.lax.scan(step, carry, None, length=block)[0]
+
+    def block_step(carry, _):
+        return jax.lax.cond(converged(carry), lambda k: k, run_block, carry), None
 
     r = shape[0]
     # NaN terms until a trial is accepted: a candidate with no finite trial has a NaN cost.
     carry = (flat0, jnp.full((r,), jnp.inf, z0.dtype),
              jnp.full((r, len(TERM_NAMES)), jnp.nan, z0.dtype), jax.vmap(lbfgs.init)(flat0),
              jnp.zeros((r,), jnp.int32), jnp.asarray(0, jnp.int32))
-    (z, c, terms, _, _, count), _ = jax.lax.scan(body, carry, None, length=settings.n_iters)
+    block = max(1, min(settings.refine_block, settings.n_iters))
+    n_blocks = -(-settings.n_iters // block)
+    (z, c, terms, _, _, count), _ = jax.lax.scan(block_step, carry, None, length=n_blocks)
     return z.reshape(shape), c, terms, count
 
 

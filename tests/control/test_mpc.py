@@ -217,3 +217,17 @@ def test_refine_keep_shortens_warm_started_solves_only(ctl, sdf):
     warm_on, _ = solve_mpc(problem, state, key, on)
     assert int(warm_on.iterations) < int(warm_off.iterations)
     assert float(warm_on.cost) <= 1.01 * float(warm_off.cost)
+
+
+def test_blocks_of_iterations_change_nothing_but_speed(ctl, sdf):
+    """refine_block only groups the iterations (a converged solve skips whole blocks); 4 does
+    not divide n_iters = 15, so the last block must stop at n_iters."""
+    problem = problem_at(ctl, sdf, [2.0, 1.0, 0.0], straight_path(0.0, 10.0, 1.0), (0.2, 0.0))
+    key = jax.random.PRNGKey(2)
+    outs = []
+    for block in (1, 4):
+        settings = dataclasses.replace(ctl.settings, refine_block=block, refine_keep=0)
+        _, state = solve_mpc(problem, init_state(N), key, settings)
+        outs.append(solve_mpc(problem, state, key, settings)[0])
+    np.testing.assert_array_equal(np.asarray(outs[0].controls), np.asarray(outs[1].controls))
+    assert int(outs[0].iterations) == int(outs[1].iterations) <= ctl.settings.n_iters
