@@ -166,8 +166,15 @@ def manoeuvre_reference(
         j = i
         while j < len(kind) and kind[j] == ROTATE:
             j += 1
-        if j > i and j < len(kind) and abs(float(np.sum(dtheta[i:j]))) <= min_stop_turn:
+        turn = abs(float(np.sum(dtheta[i:j])))
+        if j > i and j < len(kind) and turn <= min_stop_turn:
             keep[i:j] = False  # vertices i+1..j go (keep[k] is vertex k+1): i links to j+1
+        elif j > i + 1 and turn < math.pi:
+            # Successive in-place turns become one by their net angle (the planner's lattice
+            # can turn one way and back, -2.95 -> -3.11 -> -2.63 rad: a reference that turns
+            # back and forth within the horizon stalled the chair in turtlebot3_world). The
+            # run sweeps every heading between its ends, so the direct turn is collision-free.
+            keep[i:j - 1] = False  # vertices i+1..j-1 go: i links to j
         i = max(j, i + 1)
     if not np.all(keep):
         path = np.concatenate([path[:1], path[1:][keep]])

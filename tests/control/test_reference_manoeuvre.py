@@ -139,3 +139,19 @@ def test_reverse_reference_respects_its_limits(length, reverse_speed, heading, s
     np.testing.assert_allclose(wrap(ref.poses[:, 2] - heading), 0.0, atol=1e-9)
     assert ref.remaining == pytest.approx((1 - start_frac) * length * SPEED / reverse_speed,
                                           abs=1e-6)
+
+
+def test_in_place_turns_one_way_and_back_are_driven_as_their_net_turn():
+    """0 -> -0.2 -> 0.6 rad on the spot (the planner's lattice makes such turns) is one turn by
+    +0.6: the reference never turns back towards -0.2. Turning both ways within the horizon
+    stalled a chair in turtlebot3_world (the MPC smoothed it into standing still)."""
+    fwd = straight_path(0.0, 1.0, 0.0)
+    turn = np.concatenate([rotation((1.0, 0.0), 0.0, -0.2, 5), rotation((1.0, 0.0), -0.2, 0.6)[1:]])
+    leave = np.column_stack([1.0 + np.linspace(0.0, 1.0, 21) * math.cos(0.6),
+                             np.linspace(0.0, 1.0, 21) * math.sin(0.6), np.full(21, 0.6)])
+    path = np.concatenate([fwd, turn[1:], leave[1:]])
+    for heading in (0.0, 0.3):
+        ref = build_reference(path, np.array([1.0, 0.0, heading]), path[-1], N, DT, SPEED,
+                              DECEL, BLEND, turn_rate=0.2)
+        assert np.all(np.diff(ref.poses[:, 2]) >= -1e-9), ref.poses[:, 2]
+        assert ref.poses[-1, 2] > heading + 0.1  # under way towards 0.6 at 0.2 rad/s
