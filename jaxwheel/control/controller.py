@@ -68,7 +68,7 @@ from jaxwheel.control.reference import build_reference, wrap
 from jaxwheel.control.safety import brake_command
 from jaxwheel.control.via_points import via_points, via_steps
 from jaxwheel.errors import ConfigError
-from jaxwheel.maps.sdf import SignedDistanceField
+from jaxwheel.maps.sdf import SignedDistanceField, to_device
 from jaxwheel.robot import WheelchairParams, footprint_circles
 
 ControllerFactory = Callable[[ControllerConfig, WheelchairParams, float], LocalController]
@@ -285,13 +285,12 @@ class SlerpMPCController:
             self._sdf_ok = bool(np.all(np.isfinite(values))) and _finite(
                 sdf.origin, sdf.resolution
             )
-            self._field = pack_sdf(
-                SignedDistanceField(
-                    values=jnp.asarray(values, jnp.float32),
-                    origin=jnp.asarray(sdf.origin, jnp.float32),
-                    resolution=jnp.asarray(sdf.resolution, jnp.float32),
-                )
-            )
+            # float32 device arrays first: the exported pack program takes exactly these.
+            self._field = pack_sdf(SignedDistanceField(
+                values=to_device(sdf.values, jnp.float32),
+                origin=to_device(sdf.origin, jnp.float32),
+                resolution=to_device(sdf.resolution, jnp.float32),
+            ))
             self._sdf_bounds = sdf_extent(sdf)
             self._sdf_ref = sdf
         return self._field

@@ -37,7 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxwheel.maps.sdf import SignedDistanceField
+from jaxwheel.maps.sdf import SignedDistanceField, to_device
 
 TERM_NAMES = (
     "tracking",
@@ -136,9 +136,9 @@ class CostSettings:
 def pack_sdf(sdf: SignedDistanceField, dtype=jnp.float32) -> ObstacleField:
     """The :class:`ObstacleField` of a :class:`SignedDistanceField` (once per map update)."""
     return ObstacleField(
-        values=jnp.asarray(sdf.values, dtype),
-        origin=jnp.asarray(sdf.origin, dtype),
-        resolution=jnp.asarray(sdf.resolution, dtype),
+        values=to_device(sdf.values, dtype),
+        origin=to_device(sdf.origin, dtype),
+        resolution=to_device(sdf.resolution, dtype),
     )
 
 

@@ -155,8 +155,14 @@ class MapperConfig:
     occupied_prob: float = 0.65
     free_prob: float = 0.35
     max_range: float = 10.0  # m; beyond this a beam neither clears nor marks (unreliable)
+    # The simulator's scan insertion: "numba" (jaxwheel.maps.scan_insertion: in place, each beam
+    # walked to its own range, ~0.1-0.5 ms a scan) or "jax" (jaxwheel.maps.mapper: pure, a
+    # static number of crossings per beam on a window around the sensor, ~1 ms). Same model.
+    backend: str = "numba"
 
     def __post_init__(self) -> None:
+        require(self.backend in ("numba", "jax"), "backend",
+                f"must be 'numba' or 'jax', got {self.backend!r}")
         for name in ("prob_hit", "prob_miss", "prob_prior", "clamp_min_prob", "clamp_max_prob"):
             value = getattr(self, name)
             require(0 < value < 1, name, f"must be in (0, 1), got {value}")

@@ -122,6 +122,39 @@ def _squared_edt(mask: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True)
+def _signed_distance(occupied: np.ndarray, resolution: float) -> np.ndarray:
+    """Cell-centre distance to the nearest obstacle cell minus half a cell (float32 metres),
+    negative inside obstacles (the distance to the nearest free cell); both sets non-empty."""
+    outside = _squared_edt(occupied)
+    inside = _squared_edt(~occupied)
+    h, w = occupied.shape
+    out = np.empty((h, w), dtype=np.float32)
+    half = 0.5 * resolution
+    for r in range(h):
+        for c in range(w):
+            if occupied[r, c]:
+                out[r, c] = -(np.sqrt(np.float64(inside[r, c])) * resolution - half)
+            else:
+                out[r, c] = np.sqrt(np.float64(outside[r, c])) * resolution - half
+    return out
+
+
+def signed_distance(occupied: np.ndarray, resolution: float) -> np.ndarray:
+    """Signed distance (float32 metres) of each cell centre to the nearest obstacle's edge.
+
+    Free cells: the exact Euclidean distance between cell centres to the nearest True cell
+    minus half a cell; True cells: minus (the distance to the nearest free cell minus half a
+    cell). Equals the same built from ``scipy.ndimage.distance_transform_edt`` (tested), ~4x
+    faster on the MPC's 120 x 120 windows. Needs at least one True and one False cell.
+    """
+    occupied = np.ascontiguousarray(np.asarray(occupied, dtype=bool))
+    if occupied.ndim != 2 or not occupied.any() or occupied.all():
+        raise ValueError("signed_distance: needs a 2-D mask with both obstacle and free cells, "
+                         f"got shape {occupied.shape}")
+    return _signed_distance(occupied, float(resolution))
+
+
+@numba.njit(cache=True, nogil=True)
 def _inflate(
     obstacles: np.ndarray, unknown: np.ndarray, table: np.ndarray, cutoff: int, keep_unknown: bool
 ) -> np.ndarray:

@@ -1,7 +1,7 @@
 """Signed distance field for the MPC: metres to the nearest obstacle, differentiable in JAX.
 
-Built once per map update with scipy's exact Euclidean distance transform (outside the grid,
-numpy); queried inside jit by bilinear interpolation of the values at cell centres.
+Built once per map update with an exact Euclidean distance transform (outside jit: numba,
+equal to scipy's); queried inside jit by bilinear interpolation of the values at cell centres.
 Positive in free space, negative inside obstacles. Outside the grid the field is clamped to its
 border values (the MPC's local-map state bounds keep predictions inside anyway).
 """
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -35,22 +36,33 @@ def signed_distance_field(
     Distances are between cell centres minus half a cell, so a cell next to an obstacle has
     distance ~0.5 * resolution (the obstacle's edge), and obstacle cells are negative.
     """
-    from scipy import ndimage  # imported here: the controller needs only the field type
+    # (imported here: the controller needs only the field type, and numba's import is slow)
+    from jaxwheel.maps.costmap import signed_distance
 
     occ = grid.occupied_mask(occupied_threshold, unknown_is_occupied=unknown_is_obstacle)
     res = float(grid.resolution)
     if not occ.any():
         big = res * float(sum(occ.shape))
         values = np.full(occ.shape, big, dtype=dtype)
+    elif occ.all():
+        values = np.full(occ.shape, -0.5 * res, dtype=dtype)
     else:
-        outside = ndimage.distance_transform_edt(~occ) * res
-        inside = ndimage.distance_transform_edt(occ) * res if (~occ).any() else np.full(occ.shape, res)
-        values = np.where(occ, -(inside - 0.5 * res), outside - 0.5 * res).astype(dtype)
+        values = signed_distance(occ, res).astype(dtype, copy=False)
     return SignedDistanceField(
-        values=jnp.asarray(values),
-        origin=jnp.asarray(grid.origin, dtype=dtype),
-        resolution=jnp.asarray(res, dtype=dtype),
+        values=to_device(values, dtype),
+        origin=to_device(grid.origin, dtype),
+        resolution=to_device(res, dtype),
     )
+
+
+def to_device(a, dtype) -> jax.Array:
+    """``jnp.asarray(a, dtype)`` without an eager XLA op: jax arrays (and tracers) of that dtype
+    pass through, host data is cast by numpy and transferred (per SDF rebuild in the closed loop
+    three ``jnp.asarray`` took ~0.14 ms, measured)."""
+    dtype = jax.dtypes.canonicalize_dtype(dtype)
+    if isinstance(a, jax.Array):
+        return a if a.dtype == dtype else a.astype(dtype)
+    return jax.device_put(np.asarray(a, dtype))
 
 
 def sdf_lookup(values: np.ndarray, window, xy: np.ndarray) -> np.ndarray:

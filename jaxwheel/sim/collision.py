@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numba
 import numpy as np
 
 from jaxwheel.maps.grid import OccupancyGrid
@@ -145,8 +146,57 @@ def footprint_clearance(
     return collides, clearance
 
 
+@numba.njit(cache=True, nogil=True)
+def _clearance_kernel(occupied, pad, gx, gy, th, centre_x, hl, hw, res, half, window_m):
+    """:func:`footprint_clearance` for one pose in the grid frame (float64), looping over the
+    occupied cells of the window only; a collision returns at once (clearance 0)."""
+    c, s = math.cos(th), math.sin(th)
+    cx, cy = gx + c * centre_x, gy + s * centre_x
+    col0 = int(math.floor(cx / res)) - half
+    row0 = int(math.floor(cy / res)) - half
+    ext_x = hl * abs(c) + hw * abs(s)
+    ext_y = hl * abs(s) + hw * abs(c)
+    cell_on_ax = 0.5 * res * (abs(c) + abs(s))
+    half_cell = 0.5 * res
+    corners = np.empty((4, 2))
+    for k, (sx, sy) in enumerate(((-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0))):
+        corners[k, 0] = cx + sx * hl * c - sy * hw * s
+        corners[k, 1] = cy + sx * hl * s + sy * hw * c
+    best = math.inf
+    size = 2 * half + 1
+    for i in range(size):
+        r = row0 + i
+        for j in range(size):
+            col = col0 + j
+            if not occupied[r + pad, col + pad]:
+                continue
+            ccx, ccy = (col + 0.5) * res, (r + 0.5) * res
+            dx, dy = ccx - cx, ccy - cy
+            separated = (abs(dx) > ext_x + half_cell or abs(dy) > ext_y + half_cell
+                         or abs(dx * c + dy * s) > hl + cell_on_ax
+                         or abs(-dx * s + dy * c) > hw + cell_on_ax)
+            if not separated:
+                return True, 0.0
+            for k in range(4):  # rectangle corners to the cell's square
+                ex = max(abs(corners[k, 0] - ccx) - half_cell, 0.0)
+                ey = max(abs(corners[k, 1] - ccy) - half_cell, 0.0)
+                best = min(best, ex * ex + ey * ey)
+            for lr in (r, r + 1):  # the cell's corners to the rectangle
+                for lc in (col, col + 1):
+                    lx, ly = lc * res - cx, lr * res - cy
+                    along = max(abs(lx * c + ly * s) - hl, 0.0)
+                    across = max(abs(-lx * s + ly * c) - hw, 0.0)
+                    best = min(best, along * along + across * across)
+    return False, min(math.sqrt(best), window_m)
+
+
 class CollisionChecker:
-    """``check(pose) -> (collides, clearance)`` against one true map, jitted once per window size."""
+    """``check(pose) -> (collides, clearance)`` against one true map.
+
+    ``check`` runs the numba kernel (float64; the closed loop calls it every step), equal to
+    the JAX :func:`footprint_clearance` (float32) up to rounding (tested); ``check_batch`` the
+    JAX function under ``vmap``.
+    """
 
     def __init__(self, grid: OccupancyGrid, robot: WheelchairParams, window_m: float, threshold: int = 50):
         self.rect = chassis_rectangle(robot)
@@ -154,9 +204,32 @@ class CollisionChecker:
         self.half = window_cells(self.rect, float(grid.resolution), self.window_m)
         self.cgrid = collision_grid(grid, self.half, threshold)
         self._fn = _compiled(self.rect, self.half, self.window_m)
+        self._occupied = np.asarray(self.cgrid.occupied)
+        self._origin = tuple(float(v) for v in grid.origin)
+        self._resolution = float(grid.resolution)
 
     def check(self, pose) -> tuple[bool, float]:
-        collides, clearance = self._fn(self.cgrid, jnp.asarray(pose, jnp.float32))
+        x, y, th = (float(v) for v in pose)
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+            raise ValueError(f"CollisionChecker.check: pose must be finite, got {(x, y, th)}")
+        ox, oy, oyaw = self._origin
+        c0, s0 = math.cos(oyaw), math.sin(oyaw)
+        dx, dy = x - ox, y - oy
+        gx, gy = c0 * dx + s0 * dy, -s0 * dx + c0 * dy
+        rect = self.rect
+        res, half = self._resolution, self.half
+        # Far off the map the window would leave the padded array: all cells there are the
+        # outside of the map, which counts as occupied.
+        h, w = self._occupied.shape
+        cx, cy = gx + math.cos(th - oyaw) * rect.centre_x, gy + math.sin(th - oyaw) * rect.centre_x
+        col0, row0 = math.floor(cx / res) - half, math.floor(cy / res) - half
+        pad = half + 1
+        if not (0 <= row0 + pad and row0 + pad + 2 * half + 1 <= h
+                and 0 <= col0 + pad and col0 + pad + 2 * half + 1 <= w):
+            return True, 0.0
+        collides, clearance = _clearance_kernel(self._occupied, pad, gx, gy, th - oyaw,
+                                                rect.centre_x, rect.half_length, rect.half_width,
+                                                res, half, self.window_m)
         return bool(collides), float(clearance)
 
     def check_batch(self, poses) -> tuple[np.ndarray, np.ndarray]:

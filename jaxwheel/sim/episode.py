@@ -43,7 +43,6 @@ from jaxwheel.sim.collision import (
     CollisionChecker,
     chassis_rectangle,
     disc_clearance,
-    footprint_clearance,
 )
 from jaxwheel.sim.config import GoalToleranceConfig, SimConfig
 from jaxwheel.sim.local_map import crop_window, local_sdf, window_size_cells
@@ -225,9 +224,18 @@ class _KnownMap:
         self.prior = float(np.asarray(mapper_init((1, 1), self.sim.mapper).log_odds)[0, 0])
         self.log_odds = np.full((h, w), self.prior, np.float32)
         self.data = np.full((h, w), -1, np.int8)
+        self.inserter = None
+        if self.sim.mapper.backend == "numba":
+            from jaxwheel.maps.scan_insertion import ScanInserter
+
+            self.inserter = ScanInserter(true_grid.geometry, self.sim.mapper, self.angles,
+                                         self.sim.lidar.range_min, self.sim.lidar.range_max)
 
     def update(self, ranges: np.ndarray, sensor_pose: np.ndarray) -> None:
         if self.sim.map_known:
+            return
+        if self.inserter is not None:  # in place on the whole map: only touched cells change
+            self.inserter.insert(self.log_odds, self.data, sensor_pose, ranges)
             return
         from jaxwheel.maps.grid import GridGeometry
         from jaxwheel.maps.mapper import MapperState, mapper_to_grid, mapper_update
@@ -289,21 +297,26 @@ class Navigator:
         self.inscribed = float(inscribed_radius(robot))
 
     def _physics(self, checker: CollisionChecker):
-        """One jitted call per control step: chair dynamics, then collision of the new pose."""
+        """The chair's dynamics (one jitted call per control step), then the exact collision
+        test of the new pose (numba: ~6 us, where the jitted window test took ~0.5 ms)."""
         sim = self.sim
-        rect, half, window = checker.rect, checker.half, checker.window_m
         dt, sub, loc = sim.dt, sim.chair.substeps, sim.chair.localization
-        key = (half, window, tuple(rect), dt, sub, loc)
+        key = (dt, sub, loc)
         if key not in _PHYSICS_FNS:
 
-            def physics(params, state, command, base_key, step, cgrid):
+            def dynamics(params, state, command, base_key, step):
                 k = jax.random.fold_in(base_key, step)
-                state, info = chair_step(params, state, command, k, dt, sub, loc)
-                collides, clearance = footprint_clearance(cgrid, state.pose, rect, half, window)
-                return state, info, collides, clearance
+                return chair_step(params, state, command, k, dt, sub, loc)
 
-            _PHYSICS_FNS[key] = jax.jit(physics)
-        return _PHYSICS_FNS[key]
+            _PHYSICS_FNS[key] = jax.jit(dynamics)
+        dynamics = _PHYSICS_FNS[key]
+
+        def physics(params, state, command, base_key, step):
+            state, info = dynamics(params, state, command, base_key, step)
+            collides, clearance = checker.check(np.asarray(state.pose))
+            return state, info, collides, clearance
+
+        return physics
 
     # ------------------------------------------------------------------ planning
     def _plan(self, grid: OccupancyGrid, pose: np.ndarray, goal: np.ndarray,
@@ -623,7 +636,7 @@ class Navigator:
             # 5. the chair moves.
             clock.start()
             state, info, collides, clearance = physics(
-                params, state, command.astype(np.float32), chair_key, step, checker.cgrid
+                params, state, command.astype(np.float32), chair_key, step
             )
             collides, clearance = bool(collides), float(clearance)
             vel_true = np.asarray(info.velocity_true, dtype=float)

@@ -10,7 +10,7 @@ from scipy import ndimage
 
 from jaxwheel.errors import ConfigError
 from jaxwheel.maps.config import CostmapConfig
-from jaxwheel.maps.costmap import distance_transform, inflate_costmap
+from jaxwheel.maps.costmap import distance_transform, inflate_costmap, signed_distance
 from jaxwheel.maps.grid import OccupancyGrid
 
 
@@ -125,6 +125,22 @@ def test_distance_transform_equals_scipy(seed, density):
         assert np.all(np.isinf(got))
     else:
         np.testing.assert_allclose(got, ndimage.distance_transform_edt(~mask) * 0.05, rtol=1e-12)
+
+
+@given(st.integers(0, 10_000), st.floats(0.01, 0.6))
+def test_signed_distance_equals_scipy(seed, density):
+    rng = np.random.default_rng(seed)
+    mask = rng.random((int(rng.integers(1, 40)), int(rng.integers(1, 40)))) < density
+    if not mask.any() or mask.all():
+        with pytest.raises(ValueError, match="both obstacle and free"):
+            signed_distance(mask, 0.05)
+        return
+    got = signed_distance(mask, 0.05)
+    outside = ndimage.distance_transform_edt(~mask) * 0.05
+    inside = ndimage.distance_transform_edt(mask) * 0.05
+    ref = np.where(mask, -(inside - 0.025), outside - 0.025).astype(np.float32)
+    assert got.dtype == np.float32
+    np.testing.assert_array_equal(got, ref)
 
 
 def test_shared_map_inflation_matches_scipy_reference(shared_maps):

@@ -93,3 +93,26 @@ def test_disc_clearance():
                        np.array([[1.735, 0.0], [0.0, 0.777], [0.2, 0.0]]), np.array([0.5, 0.25, 0.3]))
     np.testing.assert_allclose(d[:2], [0.5, 0.25], atol=1e-9)
     assert d[2] < 0
+
+
+@pytest.mark.parametrize("origin", [(-1.0, -1.0, 0.0), (0.3, -0.2, 0.4)])
+def test_host_check_equals_the_jax_window_test(origin):
+    """``check`` (numba, float64) against ``check_batch`` (JAX footprint_clearance, float32) on
+    poses all over a map with a rotated origin too, off the map included."""
+    rng = np.random.default_rng(4)
+    data = np.zeros((120, 120), np.int8)
+    data[rng.random(data.shape) < 0.002] = 100
+    data[50:54, 20:70] = 100
+    grid = OccupancyGrid(data, RES, origin)
+    ck = CollisionChecker(grid, ROBOT, window_m=0.6)
+    local = np.stack([rng.uniform(-0.3, 6.3, 1500), rng.uniform(-0.3, 6.3, 1500)], -1)
+    c, s = np.cos(origin[2]), np.sin(origin[2])
+    xy = np.asarray(origin[:2]) + local @ np.array([[c, s], [-s, c]])
+    poses = np.concatenate([xy, rng.uniform(-4, 4, (1500, 1))], -1)
+    ref_hit, ref_clear = ck.check_batch(poses)
+    got = np.array([ck.check(p) for p in poses])
+    assert 0.1 < ref_hit.mean() < 0.9
+    np.testing.assert_array_equal(got[:, 0].astype(bool), ref_hit)
+    np.testing.assert_allclose(got[:, 1], ref_clear, atol=2e-5)
+    with pytest.raises(ValueError, match="finite"):
+        ck.check([np.nan, 0.0, 0.0])

@@ -213,11 +213,7 @@ class BaselineController:
         if sdf is not self._sdf_ref:
             values = np.asarray(sdf.values)
             self._sdf_ok = finite(values, sdf.origin, sdf.resolution)
-            self._field = pack_sdf(SignedDistanceField(
-                values=jnp.asarray(values, jnp.float32),
-                origin=jnp.asarray(sdf.origin, jnp.float32),
-                resolution=jnp.asarray(sdf.resolution, jnp.float32),
-            ))
+            self._field = pack_sdf(sdf, jnp.float32)
             self._sdf_ref = sdf
         return self._field
 
