@@ -111,8 +111,14 @@ class LidarConfig:
     mount_height: float = 0.8  # m above the floor (robot lidar_z; for the 3-D cloud band)
     floor_margin: float = 0.05  # m; points below this height are floor, ignored
     max_obstacle_height: float = 1.0  # m; points above the chair (0.945 m high) are ignored
+    # The simulator's ray caster: "numba" (jaxwheel.maps.raycast_host, float64, ~0.1-0.4 ms a
+    # scan) or "jax" (jaxwheel.maps.lidar.raycast_prepared, float32). Same ranges up to
+    # rounding; the range noise is the same JAX draw either way.
+    backend: str = "numba"
 
     def __post_init__(self) -> None:
+        require(self.backend in ("numba", "jax"), "backend",
+                f"must be 'numba' or 'jax', got {self.backend!r}")
         require(self.n_beams >= 1, "n_beams", f"must be >= 1, got {self.n_beams}")
         require(0 < self.fov_deg <= 360, "fov_deg", f"must be in (0, 360], got {self.fov_deg}")
         require(self.range_min >= 0, "range_min", f"must be >= 0 m, got {self.range_min}")

@@ -117,6 +117,9 @@ def pad_grid(grid: OccupancyGrid, bucket: int) -> OccupancyGrid:
 # Compiled functions shared by every Navigator in the process (keyed by their static numbers).
 _SCAN_FNS: dict[tuple, Any] = {}
 _PHYSICS_FNS: dict[tuple, Any] = {}
+_NOISE_FNS: dict[tuple, Any] = {}
+# Steps of range noise drawn per call (720 beams x 128 steps: ~1 ms, so ~8 us a step).
+_NOISE_CHUNK = 128
 
 
 class _Scanner:
@@ -135,10 +138,27 @@ class _Scanner:
         import jax.numpy as jnp
 
         res = float(grid.resolution)
+        cfg = self.cfg
+        self._noise = None
+        if cfg.backend == "numba":
+            from jaxwheel.maps.raycast_host import HostRaycaster
+
+            self.host = HostRaycaster(grid.occupied_mask(), res)
+            self.grid_origin = tuple(float(v) for v in grid.origin)
+            if (cfg.n_beams, cfg.noise_std > 0) not in _NOISE_FNS:
+                n_beams = cfg.n_beams
+
+                def noise(base_key, steps):  # each step's draw is fold_in(key, step)'s
+                    return jax.vmap(lambda s: jax.random.normal(
+                        jax.random.fold_in(base_key, s), (n_beams,), jnp.float32))(steps)
+
+                _NOISE_FNS[(cfg.n_beams, cfg.noise_std > 0)] = jax.jit(noise)
+            self._noise_fn = _NOISE_FNS[(cfg.n_beams, cfg.noise_std > 0)]
+            return
+        self.host = None
         # The true map is static: its distance field is built once per episode (fast raycast).
         self.occ = self._lidar.prepare_raycast(grid.occupied_mask(), res)
         self.origin = jnp.asarray(grid.origin, jnp.float32)
-        cfg = self.cfg
         key = (res, cfg.n_beams, cfg.fov_deg, cfg.angle_min_deg, cfg.range_min, cfg.range_max,
                cfg.noise_std)
         if key not in _SCAN_FNS:
@@ -165,9 +185,27 @@ class _Scanner:
         return np.array([x + c * mx - s * my, y + s * mx + c * my, yaw])
 
     def scan(self, base_key, step: int, sensor_pose) -> np.ndarray:
-        return np.asarray(
-            self._scan(base_key, step, self.occ, self.origin, np.asarray(sensor_pose, np.float32))
-        )
+        if self.host is None:
+            return np.asarray(self._scan(base_key, step, self.occ, self.origin,
+                                         np.asarray(sensor_pose, np.float32)))
+        cfg = self.cfg
+        # The pose as float32, as the JAX scan gets it (the same rays up to rounding).
+        pose = np.asarray(sensor_pose, np.float32).astype(np.float64)
+        r = self.host.cast(self.grid_origin, pose, self.angles, cfg.range_min, cfg.range_max)
+        if cfg.noise_std <= 0:
+            return r
+        n = self._noise_chunk(base_key, step)
+        noisy = np.clip(r + np.float32(cfg.noise_std) * n, cfg.range_min, cfg.range_max)
+        return np.where(r >= cfg.range_max, np.float32(cfg.range_max), noisy).astype(np.float32)
+
+    def _noise_chunk(self, base_key, step: int) -> np.ndarray:
+        """The range noise of ``step``: drawn _NOISE_CHUNK steps at a time in one jitted call."""
+        first = step - step % _NOISE_CHUNK
+        cached = self._noise
+        if cached is None or cached[0] is not base_key or cached[1] != first:
+            steps = np.arange(first, first + _NOISE_CHUNK, dtype=np.uint32)
+            self._noise = (base_key, first, np.asarray(self._noise_fn(base_key, steps)))
+        return self._noise[2][step - first]
 
 
 class _StageClock:
