@@ -56,6 +56,7 @@ from jaxwheel.control.interface import (
     ControlOutput,
     LocalController,
     stop_output,
+    to_host,
 )
 from jaxwheel.control.mpc import (
     STATUS_CODES,
@@ -473,7 +474,7 @@ class SlerpMPCController:
             taus=tuple(float(t) for t in cfg.via_taus),
             method=cfg.via_method,
         )
-        result = _StepResult(*jax.device_get(step_out))
+        result = _StepResult(*to_host(step_out))
         status = int(result.scalars[0])
         common = dict(
             prediction=np.asarray(result.states, dtype=float),

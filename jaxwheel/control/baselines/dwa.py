@@ -29,6 +29,7 @@ from jaxwheel.control.baselines.common import (
 )
 from jaxwheel.control.baselines.config import DwaConfig
 from jaxwheel.control.controller import register_controller
+from jaxwheel.control.interface import to_host
 from jaxwheel.robot import WheelchairParams
 
 _LETHAL_COST = 252.0  # inflation layer cost at the footprint (INSCRIBED_INFLATED_OBSTACLE - 1)
@@ -155,7 +156,7 @@ class DwaController(BaselineController):
 
     def _step(self, pose, velocity, goal, window: PathWindow, field) -> StepResult:
         f32 = np.float32
-        command, ok, traj, cost, n_ok = jax.device_get(dwa_step(
+        command, ok, traj, cost, n_ok = to_host(dwa_step(
             pose.astype(f32), velocity.astype(f32), window.poses.astype(f32),
             np.int32(window.valid), f32(window.remaining), field, s=self.settings,
         ))

@@ -36,6 +36,7 @@ from jaxwheel.control.baselines.common import (
 from jaxwheel.control.baselines.config import MppiConfig
 from jaxwheel.control.controller import register_controller
 from jaxwheel.control.cost import predict_states
+from jaxwheel.control.interface import to_host
 from jaxwheel.robot import WheelchairParams
 
 # Config fields read by the critics (static: part of the compiled function's key).
@@ -228,7 +229,7 @@ class MppiController(BaselineController):
             np.int32(window.valid), goal.astype(f32), field,
             self.key, np.int32(self.cycle), np.float32(self.cfg.temperature), s=self.settings,
         )
-        command, ok, prediction, expected, ess = jax.device_get(
+        command, ok, prediction, expected, ess = to_host(
             (command, ok, prediction, expected, ess))
         self.effective_samples = float(ess)
         message = "" if ok else "every sampled trajectory collides"

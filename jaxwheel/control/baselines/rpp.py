@@ -36,6 +36,7 @@ from jaxwheel.control.baselines.common import (
 )
 from jaxwheel.control.baselines.config import RppConfig
 from jaxwheel.control.controller import register_controller
+from jaxwheel.control.interface import to_host
 from jaxwheel.robot import WheelchairParams
 
 
@@ -182,7 +183,7 @@ class RppController(BaselineController):
 
     def _step(self, pose, velocity, goal, window: PathWindow, field) -> StepResult:
         f32 = np.float32
-        command, ok, poses, carrot = jax.device_get(rpp_step(
+        command, ok, poses, carrot = to_host(rpp_step(
             pose.astype(f32), velocity.astype(f32), f32(self.last_command[1]),
             window.poses.astype(f32), np.int32(window.valid), f32(window.remaining), field,
             s=self.settings,

@@ -53,6 +53,7 @@ from jaxwheel.control.baselines.common import (
 )
 from jaxwheel.control.baselines.config import TebConfig
 from jaxwheel.control.controller import register_controller
+from jaxwheel.control.interface import to_host
 from jaxwheel.robot import WheelchairParams
 
 
@@ -327,7 +328,7 @@ class TebController(BaselineController):
         f32 = np.float32
         key = self.tracker._key
         use_warm = bool(self.cfg.warm_start and self.have_band and key == self._path_key)
-        command, feasible, band, dts, cost = jax.device_get(teb_step(
+        command, feasible, band, dts, cost = to_host(teb_step(
             pose.astype(f32), velocity.astype(f32), window.poses.astype(f32),
             np.int32(window.valid), f32(window.remaining), self.band, self.dts,
             np.bool_(use_warm), field, s=self.settings,
