@@ -8,6 +8,7 @@ rosbag2 (MCAP) log into the Hydra run directory and prints a one-line result.
 """
 
 import os
+from pathlib import Path
 
 from jaxwheel.config import set_thread_env
 
@@ -56,7 +57,16 @@ def main(cfg: DictConfig) -> dict:
 
     quiet_jax_logging()
     enable_compilation_cache()
+    name_after_map(cfg, HydraConfig.get().overrides.task)
     return run(cfg)
+
+
+def name_after_map(cfg: DictConfig, overrides) -> None:
+    """``map.path=...`` on the command line without ``name=`` or ``scenario=``: the episode is
+    named after the map file, not after the default scenario (paper_corridor) it replaced."""
+    keys = {str(o).split("=", 1)[0].lstrip("+~") for o in overrides}
+    if "map.path" in keys and not keys & {"name", "scenario"}:
+        cfg.name = Path(str(cfg.map.path)).stem
 
 
 if __name__ == "__main__":

@@ -102,3 +102,16 @@ def test_cli_exit_code_and_single_stderr_line(tmp_path):
     assert proc.returncode == 2
     err = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert len(err) == 1 and "missing.yaml" in err[0], proc.stderr
+
+
+def test_a_run_on_another_map_is_named_after_it(tmp_path):
+    navigate = load_app("navigate")
+    over = [f"map.path={tmp_path}/turtlebot3_world.yaml", "start=[0,0,0]", "goal=[1,0,0]"]
+    cfg = compose_app("navigate", over)
+    navigate.name_after_map(cfg, over)
+    assert cfg.name == "turtlebot3_world"  # not the default scenario's "paper_corridor"
+    for extra in (["name=mine"], ["scenario=lab_loop"]):
+        cfg = compose_app("navigate", over + extra)
+        before = cfg.name
+        navigate.name_after_map(cfg, over + extra)
+        assert cfg.name == before
