@@ -9,7 +9,11 @@ Ray casting: jaxwheel's jitted ``raycast`` (exact; also ``raycast_prepared``, th
 ranges on a precomputed distance field) against a plain NumPy peer that marches each
 beam in steps of ``peer_step_cells`` (one vectorised NumPy call per beam), on a 400 x 400 crop
 of a shared map from random free poses. Compile time is the first call; the median is over
-``runs`` scans per pose. The two agree up to the peer's step (reported).
+``runs`` scans per pose. The two agree up to the peer's step (reported). The simulator's numba
+caster (``raycast_host``) is timed on the same poses against ``raycast_prepared``.
+
+Scan insertion: the JAX ``mapper_update`` against the simulator's numba ``ScanInserter`` on the
+same scans of that crop (and the number of cells whose log-odds differ after all of them).
 
     python experiments/benchmarks/maps.py                 # defaults: configs/bench/maps.yaml
     python experiments/benchmarks/maps.py raycast.runs=50
@@ -174,6 +178,21 @@ def bench_raycast(cfg: DictConfig, rng: np.random.Generator) -> dict:
             prepared_times.append(time.perf_counter() - t)
     t_prepared = 1e3 * float(np.median(prepared_times))
 
+    # The simulator's numba caster (float64) on the same poses, against raycast_prepared.
+    from jaxwheel.maps.raycast_host import HostRaycaster
+
+    caster = HostRaycaster(occ, res)
+    caster.cast((0.0, 0.0, 0.0), poses[0], angles, cfg.range_min, cfg.range_max)  # compile/load
+    host_times, host_diff = [], 0.0
+    for pose in poses:
+        got = caster.cast((0.0, 0.0, 0.0), pose, angles, cfg.range_min, cfg.range_max)
+        host_diff = max(host_diff, float(np.abs(got - np.asarray(scan_prepared(pose))).max()))
+        for _ in range(int(cfg.runs)):
+            t = time.perf_counter()
+            caster.cast((0.0, 0.0, 0.0), pose, angles, cfg.range_min, cfg.range_max)
+            host_times.append(time.perf_counter() - t)
+    t_host = 1e3 * float(np.median(host_times))
+
     peer_times, diffs = [], []
     for pose in poses[: int(cfg.peer_poses)]:
         t = time.perf_counter()
@@ -205,6 +224,8 @@ def bench_raycast(cfg: DictConfig, rng: np.random.Generator) -> dict:
         "prepare_map_s": prepare_s,
         "prepared_max_abs_diff_vs_exact_m": prepared_diff,
         "prepared_meets_target": t_prepared <= 1.0,
+        "host_ms": t_host,
+        "host_max_abs_diff_vs_prepared_m": host_diff,
         "jax_backend": jax.default_backend(),
     }
     print(
@@ -220,12 +241,74 @@ def bench_raycast(cfg: DictConfig, rng: np.random.Generator) -> dict:
         f"{1e3 * prepare_s:.1f} ms once per map), {t_ours / t_prepared:.1f}x the exact raycast "
         f"in this run; max |diff| vs exact {prepared_diff:.2g} m (target <= 1 ms)"
     )
+    print(
+        f"raycast_host (numba, the simulator's) {cfg.n_beams} beams on {hh}x{ww}: median "
+        f"{t_host:.3f} ms, {t_prepared / t_host:.1f}x raycast_prepared in this run; max |diff| "
+        f"vs it {host_diff:.2g} m"
+    )
+    return out
+
+
+def bench_scan_insertion(cfg: DictConfig, rng: np.random.Generator) -> dict:
+    """One scan into the log-odds map: the JAX mapper (on the mapper's window, as the simulator
+    used it) against the simulator's numba ScanInserter (in place), same scans."""
+    import jax
+
+    from jaxwheel.maps.config import MapperConfig
+    from jaxwheel.maps.grid import GridGeometry
+    from jaxwheel.maps.lidar import max_crossings, prepare_raycast, raycast_prepared
+    from jaxwheel.maps.mapper import mapper_init, mapper_update
+    from jaxwheel.maps.scan_insertion import ScanInserter
+
+    grid = load_map(_resolve(cfg.map))
+    r0, c0, hh, ww = (int(v) for v in cfg.crop)
+    occ = np.ascontiguousarray(grid.data[r0 : r0 + hh, c0 : c0 + ww] >= 50)
+    res = float(grid.resolution)
+    angles = (-math.pi + 2 * math.pi / cfg.n_beams * np.arange(cfg.n_beams)).astype(np.float32)
+    mapper = MapperConfig()
+    geom = GridGeometry(res, (0.0, 0.0, 0.0), (hh, ww))
+    rmap = prepare_raycast(occ, res)
+    free = np.argwhere(~occ[20:-20, 20:-20]) + 20
+    scans = []
+    for r, c in free[rng.choice(len(free), size=int(cfg.n_poses), replace=False)]:
+        pose = np.array([(c + 0.5) * res, (r + 0.5) * res, rng.uniform(-math.pi, math.pi)],
+                        np.float32)
+        scans.append((pose, np.asarray(raycast_prepared(rmap, (0.0, 0.0, 0.0), pose, angles,
+                                                        cfg.range_min, cfg.range_max))))
+    state = mapper_init((hh, ww), mapper)
+    inserter = ScanInserter(geom, mapper, angles, cfg.range_min, cfg.range_max)
+    log_odds = np.asarray(state.log_odds).copy()
+    data = np.full((hh, ww), -1, np.int8)
+    jax_times, host_times = [], []
+    for i, (pose, ranges) in enumerate(scans * 2):  # the first pass warms both up
+        t = time.perf_counter()
+        state = mapper_update(state, pose, angles, ranges, geom, mapper, cfg.range_min,
+                              cfg.range_max)
+        jax.block_until_ready(state)
+        t_jax = time.perf_counter() - t
+        t = time.perf_counter()
+        inserter.insert(log_odds, data, pose, ranges)
+        t_host = time.perf_counter() - t
+        if i >= len(scans):
+            jax_times.append(t_jax)
+            host_times.append(t_host)
+    differ = int(np.count_nonzero(np.asarray(state.log_odds) != log_odds))
+    out = {"grid": [hh, ww], "n_beams": int(cfg.n_beams),
+           "crossings_per_beam_jax": 2 * max_crossings((hh, ww), res, mapper.max_range),
+           "jax_ms": 1e3 * float(np.median(jax_times)),
+           "host_ms": 1e3 * float(np.median(host_times)),
+           "cells_differing": differ}
+    print(f"scan insertion {cfg.n_beams} beams on {hh}x{ww}: JAX mapper_update median "
+          f"{out['jax_ms']:.3f} ms, numba ScanInserter {out['host_ms']:.3f} ms "
+          f"({out['jax_ms'] / out['host_ms']:.1f}x); after {2 * len(scans)} scans "
+          f"{differ} of {hh * ww} cells differ (float32 vs float64 at cell corners)")
     return out
 
 
 def run(cfg: DictConfig) -> dict:
     rng = np.random.default_rng(int(cfg.seed))
-    return {"inflation": bench_inflation(cfg.inflation), "raycast": bench_raycast(cfg.raycast, rng)}
+    return {"inflation": bench_inflation(cfg.inflation), "raycast": bench_raycast(cfg.raycast, rng),
+            "scan_insertion": bench_scan_insertion(cfg.raycast, rng)}
 
 
 if __name__ == "__main__":
