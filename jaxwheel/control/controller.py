@@ -191,7 +191,7 @@ class _StepResult(NamedTuple):
     command: np.ndarray
     states: np.ndarray
     terms: np.ndarray  # in TERM_NAMES order
-    scalars: np.ndarray  # status, clearance, clearance now, cost
+    scalars: np.ndarray  # status, clearance, clearance now, cost, safety margin used
     fallback_commands: np.ndarray  # (3, 2) first commands of brake, rotate left, rotate right
     fallback_safe: np.ndarray  # (3,) bool
     via: np.ndarray
@@ -217,7 +217,7 @@ def controller_step(
     result, new_state = _solve(problem, mpc_state, jax.random.fold_in(key, cycle), settings)
     scalars = jnp.stack([
         result.status.astype(result.cost.dtype), result.clearance, result.clearance_now,
-        result.cost,
+        result.cost, problem.margins[1].astype(result.cost.dtype),
     ])
     out = (
         result.command,
@@ -505,7 +505,8 @@ class SlerpMPCController:
             f"no progress for {cfg.stuck_time_s:g} s"
             if status == STATUS_CODES["ok"]
             else f"predicted clearance {float(result.scalars[1]):.3f} m < "
-            f"{cfg.safety_margin:g} m within {cfg.safety_horizon_s:g} s"
+            f"{float(result.scalars[4]):.3f} m within {cfg.safety_horizon_s:g} s"
+            # (the margin used: near the goal it is capped at the goal's own clearance)
         )
         if self._fail(reason):
             return self._stop(STATUS_STOPPED, self.stop_reason, request_replan=True, **common)

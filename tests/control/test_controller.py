@@ -146,6 +146,9 @@ def test_walled_off_ends_in_a_safe_stop_and_a_new_goal_restarts(robot):
     assert STATUS_RECOVERING in statuses or STATUS_INFEASIBLE in statuses
     assert any(o.request_replan for o in outs)
     assert outs[-1].message
+    # Far from the goal the safety margin the message names is the configured one.
+    braking = [o.message for o in outs if o.status == STATUS_INFEASIBLE]
+    assert all(f"< {cfg.safety_margin:.3f} m within" in m for m in braking), braking
     np.testing.assert_array_equal(outs[-1].command, 0.0)
     assert not inside_box(footprint_points(poses, robot), (2.2, 2.5, 0.0, 6.0)).any()
     # Latched until reset (a new goal).
