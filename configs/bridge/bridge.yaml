@@ -7,6 +7,7 @@ port: ""                   # /dev/ttyUSB0 on the chair, or the simulator's pty /
 artifact: deploy_artifact  # written by jaxwheel-export
 control_rate_hz: 20.0      # must equal the artifact's
 stream_interval_ms: 20     # data set 1 from the chair every 20 ms
+odometry_max_wheel_speed_mps: 2.5  # faster wheel travel = a corrupt frame that passed the checksum
 serial_timeout_s: 0.02
 frame_stale_s: 0.1
 plan_rate_hz: 2.0          # mapping + A* off the control thread

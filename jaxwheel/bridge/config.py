@@ -169,6 +169,9 @@ class BridgeConfig:
     artifact: str = ""  # directory written by jaxwheel-export
     control_rate_hz: float = 20.0
     stream_interval_ms: int = 20  # data set 1 interval requested from the chair
+    # A data set 1 whose wheel travel since the last exceeds this speed (m/s; the CR2 tops out at
+    # 6 km/h = 1.7 m/s) is a corrupt frame that passed the 8-bit checksum: not integrated.
+    odometry_max_wheel_speed_mps: float = 2.5
     serial_timeout_s: float = 0.02  # read timeout of the serial reader thread
     frame_stale_s: float = 0.1  # a partial frame older than this is dropped as truncated
     plan_rate_hz: float = 2.0  # mapping + A* replanning, off the control thread
@@ -215,6 +218,7 @@ class BridgeConfig:
         for name in ("startup_nice", "planner_nice", "loop_nice"):
             require(-20 <= getattr(self, name) <= 19, name,
                     f"must be -20..19, got {getattr(self, name)}")
+        _positive("odometry_max_wheel_speed_mps", self.odometry_max_wheel_speed_mps)
         require(10 <= self.stream_interval_ms <= 65535, "stream_interval_ms",
                 f"must be 10..65535 (protocol), got {self.stream_interval_ms}")
         _non_negative("max_run_s", self.max_run_s)

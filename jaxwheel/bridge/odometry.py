@@ -22,31 +22,52 @@ from jaxwheel.bridge.protocol import KMH_PER_MPS, wrap_angle
 
 class WheelOdometry:
     """Incremental odometry; the first sample (and the first after :meth:`reset_reference`) only
-    sets the reference angles, so a reconnect (the chair's angles may have moved) never jumps."""
+    sets the reference angles, so a reconnect (the chair's angles may have moved) never jumps.
 
-    def __init__(self, wheel_radius: float, tread: float, pose=(0.0, 0.0, 0.0)) -> None:
+    With ``max_wheel_speed`` (m/s) and sample times, a sample whose wheel travel since the last
+    one exceeds ``max_wheel_speed * max(elapsed, min_interval)`` is not integrated (it only
+    becomes the new reference; ``rejected`` counts them): the 8-bit XOR checksum passes one
+    corrupt frame in 256, and a frame of garbage angles would turn the pose by up to ~2 rad and
+    leave the map built from it useless. A wrong reference costs the next sample too (rejected
+    the same way), then integration goes on from good angles.
+    """
+
+    def __init__(self, wheel_radius: float, tread: float, pose=(0.0, 0.0, 0.0),
+                 max_wheel_speed: float = math.inf, min_interval: float = 0.0) -> None:
         self.r = float(wheel_radius)
         self.b = float(tread)
         self.pose = np.array(pose, dtype=float)
         self.velocity = np.zeros(2)
         self._prev: tuple[float, float] | None = None
+        self._prev_time: float | None = None
+        self.max_wheel_speed = float(max_wheel_speed)
+        self.min_interval = float(min_interval)
         self.samples = 0
+        self.rejected = 0
 
     def reset_reference(self) -> None:
         self._prev = None
 
     def update(self, right_angle: float, left_angle: float, right_speed_kmh: float = 0.0,
-               left_speed_kmh: float = 0.0) -> np.ndarray:
+               left_speed_kmh: float = 0.0, now: float | None = None) -> np.ndarray:
         v_right = -right_speed_kmh / KMH_PER_MPS
         v_left = left_speed_kmh / KMH_PER_MPS
-        self.velocity = np.array([0.5 * (v_right + v_left), (v_right - v_left) / self.b])
         self.samples += 1
         if self._prev is None:
-            self._prev = (right_angle, left_angle)
+            self.velocity = np.array([0.5 * (v_right + v_left), (v_right - v_left) / self.b])
+            self._prev, self._prev_time = (right_angle, left_angle), now
             return self.pose.copy()
         ds_r = -self.r * wrap_angle(right_angle - self._prev[0])
         ds_l = self.r * wrap_angle(left_angle - self._prev[1])
-        self._prev = (right_angle, left_angle)
+        elapsed = (self.min_interval if now is None or self._prev_time is None
+                   else max(now - self._prev_time, self.min_interval))
+        self._prev, self._prev_time = (right_angle, left_angle), now
+        limit = self.max_wheel_speed * elapsed
+        if (max(abs(ds_r), abs(ds_l)) > limit
+                or max(abs(v_right), abs(v_left)) > self.max_wheel_speed):
+            self.rejected += 1  # implausible: a corrupt frame that passed the checksum
+            return self.pose.copy()
+        self.velocity = np.array([0.5 * (v_right + v_left), (v_right - v_left) / self.b])
         ds, dth = 0.5 * (ds_r + ds_l), (ds_r - ds_l) / self.b
         x, y, th = self.pose
         mid = th + 0.5 * dth

@@ -206,7 +206,9 @@ class Bridge:
         self.startup: dict[str, float] = {}  # event -> seconds since the process started
         self.mark("bridge_created")
         # Shared state (replaced whole, never mutated in place).
-        self.odo = WheelOdometry(self.robot.wheel_radius, self.robot.tread, cfg.initial_pose)
+        self.odo = WheelOdometry(self.robot.wheel_radius, self.robot.tread, cfg.initial_pose,
+                                 max_wheel_speed=cfg.odometry_max_wheel_speed_mps,
+                                 min_interval=1e-3 * cfg.stream_interval_ms)
         self.odom = (self.odo.pose.copy(), np.zeros(2))
         self.odom_time = -math.inf
         self.scan_time = -math.inf
@@ -256,7 +258,8 @@ class Bridge:
 
     # ------------------------------------------------------------------ inputs
     def _on_data_set_1(self, ds, now: float) -> None:
-        pose = self.odo.update(ds.right_angle, ds.left_angle, ds.right_speed_kmh, ds.left_speed_kmh)
+        pose = self.odo.update(ds.right_angle, ds.left_angle, ds.right_speed_kmh, ds.left_speed_kmh,
+                               now)
         self.odom = (pose, self.odo.velocity.copy())
         first = self.odom_time == -math.inf
         self.odom_time = now
@@ -770,6 +773,7 @@ class Bridge:
             "controller_status_counts": self.statuses,
             "serial_opens": self.link.opens,
             "frames": self.link.parser.stats.as_dict(),
+            "odometry_rejected": self.odo.rejected,  # implausible data set 1 samples
             "plans": self.plans,
             "plan_failures": self.plan_failures,
             "plan_ms": percentiles(self.plan_ms),

@@ -175,3 +175,37 @@ def test_integrate_motor_angles_on_a_circle():
     np.testing.assert_allclose(poses[-1][:2], expect[:2], atol=bound)
     assert abs(poses[-1][2] - expect[2]) < 1e-9
     assert np.abs(poses[-1][:2] - expect[:2]).max() > bound / 10  # the bound is not vacuous
+
+
+def test_odometry_drops_implausible_samples_a_checksum_let_through():
+    # The same arc as above at 50 Hz, with garbage angles spliced in every 37th sample (what a
+    # corrupt frame that passed the 8-bit checksum decodes to): the rejected samples only cost
+    # their own and the next sample's motion; unguarded, the pose is ruined.
+    v, w, dt, n = 0.4, 0.3, 0.02, 400
+    t = dt * np.arange(n)
+    wrap = lambda a: (a + math.pi) % (2 * math.pi) - math.pi  # noqa: E731
+    phi_r = wrap(-(v + w * B / 2) * t / R)
+    phi_l = wrap((v - w * B / 2) * t / R)
+    v_r_kmh = -(v + w * B / 2) * 3.6
+    v_l_kmh = (v - w * B / 2) * 3.6
+    rng = np.random.default_rng(0)
+    guarded = WheelOdometry(R, B, max_wheel_speed=2.5, min_interval=dt)
+    plain = WheelOdometry(R, B)
+    clean = WheelOdometry(R, B, max_wheel_speed=2.5, min_interval=dt)
+    bad = set(range(20, n, 37))
+    for i in range(n):
+        clean.update(phi_r[i], phi_l[i], v_r_kmh, v_l_kmh, now=t[i])
+        a_r, a_l = (rng.uniform(-math.pi, math.pi, 2) if i in bad else (phi_r[i], phi_l[i]))
+        guarded.update(a_r, a_l, v_r_kmh, v_l_kmh, now=t[i])
+        plain.update(a_r, a_l, v_r_kmh, v_l_kmh)
+    assert clean.rejected == 0  # real motion at 0.4 m/s is never dropped
+    assert guarded.rejected >= len(bad)  # each garbage sample and (mostly) the one after it
+    lost = 2 * len(bad) * (v + w * B / 2) * dt  # at most two samples of travel per bad frame
+    assert np.abs(guarded.pose[:2] - clean.pose[:2]).max() <= lost
+    assert abs(wrap(guarded.pose[2] - clean.pose[2])) <= 2 * len(bad) * w * dt + 1e-9
+    assert np.abs(plain.pose[:2] - clean.pose[:2]).max() > 5 * lost  # the guard matters
+    # A long gap (odometry frozen, the chair kept going) is motion, not corruption.
+    gap = WheelOdometry(R, B, max_wheel_speed=2.5, min_interval=dt)
+    gap.update(phi_r[0], phi_l[0], now=0.0)
+    gap.update(phi_r[30], phi_l[30], v_r_kmh, v_l_kmh, now=t[30])
+    assert gap.rejected == 0 and gap.pose[0] > 0.2
