@@ -52,9 +52,10 @@ class WheelOdometry:
                left_speed_kmh: float = 0.0, now: float | None = None) -> np.ndarray:
         v_right = -right_speed_kmh / KMH_PER_MPS
         v_left = left_speed_kmh / KMH_PER_MPS
+        velocity = np.array([0.5 * (v_right + v_left), (v_right - v_left) / self.b])
         self.samples += 1
         if self._prev is None:
-            self.velocity = np.array([0.5 * (v_right + v_left), (v_right - v_left) / self.b])
+            self.velocity = velocity
             self._prev, self._prev_time = (right_angle, left_angle), now
             return self.pose.copy()
         ds_r = -self.r * wrap_angle(right_angle - self._prev[0])
@@ -67,7 +68,7 @@ class WheelOdometry:
                 or max(abs(v_right), abs(v_left)) > self.max_wheel_speed):
             self.rejected += 1  # implausible: a corrupt frame that passed the checksum
             return self.pose.copy()
-        self.velocity = np.array([0.5 * (v_right + v_left), (v_right - v_left) / self.b])
+        self.velocity = velocity
         ds, dth = 0.5 * (ds_r + ds_l), (ds_r - ds_l) / self.b
         x, y, th = self.pose
         mid = th + 0.5 * dth

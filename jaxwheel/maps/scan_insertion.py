@@ -143,9 +143,6 @@ class ScanInserter:
         self._occupied_at = _logit(cfg.occupied_prob)
         self._free_at = _logit(cfg.free_prob)
 
-    def prior(self) -> np.float32:
-        return np.float32(_logit(self.cfg.prob_prior))
-
     def insert(self, log_odds: np.ndarray, data: np.ndarray, sensor_pose, ranges) -> int:
         geom = self.geometry
         if log_odds.shape != tuple(geom.shape) or data.shape != tuple(geom.shape):

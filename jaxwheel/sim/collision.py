@@ -154,6 +154,13 @@ def _clearance_kernel(occupied, pad, gx, gy, th, centre_x, hl, hw, res, half, wi
     cx, cy = gx + c * centre_x, gy + s * centre_x
     col0 = int(math.floor(cx / res)) - half
     row0 = int(math.floor(cy / res)) - half
+    size = 2 * half + 1
+    h, w = occupied.shape
+    if not (0 <= row0 + pad and row0 + pad + size <= h and 0 <= col0 + pad
+            and col0 + pad + size <= w):
+        # Far off the map the window leaves the padded array: every cell there is the outside
+        # of the map, which counts as occupied.
+        return True, 0.0
     ext_x = hl * abs(c) + hw * abs(s)
     ext_y = hl * abs(s) + hw * abs(c)
     cell_on_ax = 0.5 * res * (abs(c) + abs(s))
@@ -163,7 +170,6 @@ def _clearance_kernel(occupied, pad, gx, gy, th, centre_x, hl, hw, res, half, wi
         corners[k, 0] = cx + sx * hl * c - sy * hw * s
         corners[k, 1] = cy + sx * hl * s + sy * hw * c
     best = math.inf
-    size = 2 * half + 1
     for i in range(size):
         r = row0 + i
         for j in range(size):
@@ -217,19 +223,9 @@ class CollisionChecker:
         dx, dy = x - ox, y - oy
         gx, gy = c0 * dx + s0 * dy, -s0 * dx + c0 * dy
         rect = self.rect
-        res, half = self._resolution, self.half
-        # Far off the map the window would leave the padded array: all cells there are the
-        # outside of the map, which counts as occupied.
-        h, w = self._occupied.shape
-        cx, cy = gx + math.cos(th - oyaw) * rect.centre_x, gy + math.sin(th - oyaw) * rect.centre_x
-        col0, row0 = math.floor(cx / res) - half, math.floor(cy / res) - half
-        pad = half + 1
-        if not (0 <= row0 + pad and row0 + pad + 2 * half + 1 <= h
-                and 0 <= col0 + pad and col0 + pad + 2 * half + 1 <= w):
-            return True, 0.0
-        collides, clearance = _clearance_kernel(self._occupied, pad, gx, gy, th - oyaw,
+        collides, clearance = _clearance_kernel(self._occupied, self.half + 1, gx, gy, th - oyaw,
                                                 rect.centre_x, rect.half_length, rect.half_width,
-                                                res, half, self.window_m)
+                                                self._resolution, self.half, self.window_m)
         return bool(collides), float(clearance)
 
     def check_batch(self, poses) -> tuple[np.ndarray, np.ndarray]:

@@ -117,7 +117,7 @@ def pad_grid(grid: OccupancyGrid, bucket: int) -> OccupancyGrid:
 # Compiled functions shared by every Navigator in the process (keyed by their static numbers).
 _SCAN_FNS: dict[tuple, Any] = {}
 _PHYSICS_FNS: dict[tuple, Any] = {}
-_NOISE_FNS: dict[tuple, Any] = {}
+_NOISE_FNS: dict[int, Any] = {}
 # Steps of range noise drawn per call (720 beams x 128 steps: ~1 ms, so ~8 us a step).
 _NOISE_CHUNK = 128
 
@@ -145,15 +145,15 @@ class _Scanner:
 
             self.host = HostRaycaster(grid.occupied_mask(), res)
             self.grid_origin = tuple(float(v) for v in grid.origin)
-            if (cfg.n_beams, cfg.noise_std > 0) not in _NOISE_FNS:
-                n_beams = cfg.n_beams
+            n_beams = cfg.n_beams
+            if n_beams not in _NOISE_FNS:
 
                 def noise(base_key, steps):  # each step's draw is fold_in(key, step)'s
                     return jax.vmap(lambda s: jax.random.normal(
                         jax.random.fold_in(base_key, s), (n_beams,), jnp.float32))(steps)
 
-                _NOISE_FNS[(cfg.n_beams, cfg.noise_std > 0)] = jax.jit(noise)
-            self._noise_fn = _NOISE_FNS[(cfg.n_beams, cfg.noise_std > 0)]
+                _NOISE_FNS[n_beams] = jax.jit(noise)
+            self._noise_fn = _NOISE_FNS[n_beams]
             return
         self.host = None
         # The true map is static: its distance field is built once per episode (fast raycast).
