@@ -45,6 +45,7 @@ refine_keep: 2               # warm starts: after refine_keep_after iterations o
 refine_keep_after: 5         # cheapest candidates hold the early stop back (0: off; see config.py)
 learning_rate: 0.15          # adam only
 lbfgs_memory: 10
+lbfgs_form: compact          # compact | two_loop (optax's recursion): the same direction
 lbfgs_step_sizes: [1.0, 0.5, 0.25, 0.1, 0.03]
 refine_tanh_max: 0.6         # refinement starts away from tanh saturation
 sample_std_v: 0.2

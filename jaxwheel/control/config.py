@@ -21,6 +21,7 @@ from jaxwheel.errors import require
 
 VIA_METHODS = ("sclerp", "decoupled", "paper_appendix", "none")
 OPTIMIZERS = ("lbfgs", "adam")  # refinement of the best candidates (jaxwheel.control.mpc)
+LBFGS_FORMS = ("compact", "two_loop")  # how the L-BFGS direction is computed (same result)
 
 
 @dataclass
@@ -127,6 +128,11 @@ class ControllerConfig:
     refine_keep_after: int = 5
     learning_rate: float = 0.15  # adam only: step in the bounded parametrisation (atanh units)
     lbfgs_memory: int = 10  # lbfgs only: curvature pairs kept
+    # lbfgs only: how the direction is computed, the same direction either way (tested):
+    # compact (jaxwheel.control.lbfgs, a few small matrix products) or two_loop
+    # (optax.scale_by_lbfgs's recursion, two loops of lbfgs_memory steps; on XLA:CPU every loop
+    # step has a fixed cost: 2.81 vs 2.86 ms per closed-loop bench solve, measured)
+    lbfgs_form: str = "compact"
     # lbfgs only: trial step sizes of the line search, all evaluated at once (the best is taken)
     lbfgs_step_sizes: list[float] = field(default_factory=lambda: [1.0, 0.5, 0.25, 0.1, 0.03])
     # |tanh z| of the refinement's starting points is clipped to this: candidates on the rate
@@ -226,6 +232,8 @@ class ControllerConfig:
         require(self.refine_keep_after >= 0, "refine_keep_after",
                 f"must be >= 0, got {self.refine_keep_after}")
         require(self.lbfgs_memory >= 1, "lbfgs_memory", f"must be >= 1, got {self.lbfgs_memory}")
+        require(self.lbfgs_form in LBFGS_FORMS, "lbfgs_form",
+                f"must be one of {', '.join(LBFGS_FORMS)}, got {self.lbfgs_form!r}")
         steps = list(self.lbfgs_step_sizes)
         require(
             len(steps) >= 1 and all(math.isfinite(a) and a > 0 for a in steps),

@@ -65,7 +65,7 @@ from jaxwheel.control.mpc import (
     goal_margins,
     init_state,
 )
-from jaxwheel.control.reference import build_reference, wrap
+from jaxwheel.control.reference import PreparedPath, build_reference, prepare_path, wrap
 from jaxwheel.control.safety import brake_command
 from jaxwheel.control.via_points import via_points, via_steps
 from jaxwheel.errors import ConfigError
@@ -145,6 +145,7 @@ def mpc_settings(cfg: ControllerConfig, robot: WheelchairParams) -> MPCSettings:
         learning_rate=float(cfg.learning_rate),
         optimizer=str(cfg.optimizer),
         lbfgs_memory=int(cfg.lbfgs_memory),
+        lbfgs_form=str(cfg.lbfgs_form),
         lbfgs_steps=tuple(float(a) for a in cfg.lbfgs_step_sizes),
         refine_tanh_max=float(cfg.refine_tanh_max),
         refine_tol=float(cfg.refine_tol),
@@ -260,6 +261,7 @@ class SlerpMPCController:
         self._field: ObstacleField | None = None
         self._sdf_ok = True
         self._sdf_bounds = (np.full(2, -np.inf), np.full(2, np.inf))
+        self._path_cache: tuple[np.ndarray, np.ndarray, PreparedPath] | None = None
         self.reset()
 
     # --- state ----------------------------------------------------------------------------
@@ -295,6 +297,19 @@ class SlerpMPCController:
             self._sdf_bounds = sdf_extent(sdf)
             self._sdf_ref = sdf
         return self._field
+
+    def _prepared_path(self, path, pose: np.ndarray, goal: np.ndarray) -> PreparedPath:
+        """The reference's pose-independent work on ``path``, redone only when the path or the
+        goal changes (compared by value: a caller may refill one array)."""
+        path = np.asarray(path, dtype=float).reshape(-1, 3)
+        cached = self._path_cache
+        if (cached is not None and len(path) and cached[0].shape == path.shape
+                and np.array_equal(cached[0], path) and np.array_equal(cached[1], goal)):
+            return cached[2]
+        prepared = prepare_path(path, pose, goal, goal_heading=not self.cfg.turn_at_goal)
+        # (An empty path depends on the pose: pose -> goal; not kept.)
+        self._path_cache = (path.copy(), goal.copy(), prepared) if len(path) else None
+        return prepared
 
     def _moving(self, inp: ControlInput, pose: np.ndarray) -> MovingObstacles:
         if inp.obstacle_centres is None or len(inp.obstacle_centres) == 0:
@@ -433,7 +448,8 @@ class SlerpMPCController:
             )
 
         ref = build_reference(
-            inp.path, pose, goal, cfg.horizon, cfg.dt, cfg.nominal_speed, cfg.goal_decel,
+            self._prepared_path(inp.path, pose, goal), pose, goal, cfg.horizon, cfg.dt,
+            cfg.nominal_speed, cfg.goal_decel,
             cfg.heading_blend_distance, goal_heading=not cfg.turn_at_goal,
             reverse_speed=-float(self.robot.v_min), turn_rate=float(self.robot.w_max),
         )

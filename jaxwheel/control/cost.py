@@ -294,10 +294,54 @@ def _hinge2(x):
     return jnp.square(jnp.maximum(x, 0.0))
 
 
+def _moving_penalty(circles, moving: MovingObstacles, settings: CostSettings):
+    """Unweighted moving-disc cost (...) of the footprint circles' world positions (k = 1..N)."""
+    centres = moving.centres[:, 1:]  # (Km, N, 2)
+    total = 0.0
+    for cx, cy in circles:
+        dx = cx[..., None, :] - centres[:, :, 0]  # (..., Km, N)
+        dy = cy[..., None, :] - centres[:, :, 1]
+        clear = jnp.sqrt(dx * dx + dy * dy + 1e-12) - settings.circle_radius
+        clear = clear - moving.radii[:, None]
+        pen = moving.mask[:, None] * _hinge2(settings.moving_margin - clear)
+        total = total + jnp.sum(pen, axis=-2)
+    return _sum_last(total)
+
+
+def has_moving(problem: MPCProblem) -> jax.Array:
+    """() bool: any moving disc present (the moving term is skipped at run time otherwise)."""
+    return jnp.any(problem.moving.mask > 0)
+
+
+def moving_obstacle_cost(controls, problem: MPCProblem, weights: CostWeights,
+                         settings: CostSettings) -> jax.Array:
+    """The weighted ``moving_obstacle`` term alone (shape ``controls.shape[:-2]``), always
+    evaluated: for a gradient taken inside one ``lax.cond`` on :func:`has_moving` (a cond inside
+    a differentiated cost costs two conds and their residuals per gradient, ~25 us on the
+    solver's 4 x 30 refinement batch, measured)."""
+    r = rollout_soa(problem.x0, controls[..., 0], controls[..., 1], settings.dt,
+                    settings.w_abs_max)
+    circles = _circle_xy(r.x, r.y, r.cos, r.sin, settings)
+    return weights.moving_obstacle * _moving_penalty(circles, problem.moving, settings)
+
+
+# Up to this many sequences (leading batch size) the obstacle term looks all footprint circles up
+# in one bilinear lookup (the circles concatenated along the time axis): fewer, larger XLA
+# kernels, which is what a small batch's time is made of (the solver's 4 x 6 line-search trials
+# and 4-row gradient: ~0.1-0.2 ms of a 2.7 ms solve, measured). Larger batches (the candidates,
+# the 2000-rollout benchmark) are faster with one lookup per circle (5.9 vs 7.5 ms, measured).
+_OBSTACLE_CONCAT_MAX_BATCH = 64
+
+
 def cost_terms(
-    controls: jax.Array, problem: MPCProblem, weights: CostWeights, settings: CostSettings
+    controls: jax.Array, problem: MPCProblem, weights: CostWeights, settings: CostSettings,
+    include_moving: bool = True,
 ) -> dict[str, jax.Array]:
-    """Weighted cost terms, each of shape ``controls.shape[:-2]`` (leading axes broadcast)."""
+    """Weighted cost terms, each of shape ``controls.shape[:-2]`` (leading axes broadcast).
+
+    ``include_moving=False`` (static) leaves ``moving_obstacle`` at zero; the solver's gradient
+    adds :func:`moving_obstacle_cost`'s separately.
+    """
     v, w = controls[..., 0], controls[..., 1]
     r = rollout_soa(problem.x0, v, w, settings.dt, settings.w_abs_max)  # k = 1..N, (..., N)
     ref = problem.reference[1:]
@@ -316,34 +360,31 @@ def cost_terms(
 
     circles = _circle_xy(r.x, r.y, r.cos, r.sin, settings)
     margin = settings.obstacle_margin if problem.margins is None else problem.margins[0]
-    obstacle = 0.0
-    for cx, cy in circles:
+    if int(np.prod(controls.shape[:-2])) <= _OBSTACLE_CONCAT_MAX_BATCH:
+        cx = jnp.concatenate([c[0] for c in circles], axis=-1)  # (..., K N)
+        cy = jnp.concatenate([c[1] for c in circles], axis=-1)
         clearance = field_distance_xy(problem.field, cx, cy) - settings.circle_radius
-        obstacle = obstacle + _hinge2(margin - clearance)
+        obstacle = _hinge2(margin - clearance)
+    else:
+        obstacle = 0.0
+        for cx, cy in circles:
+            clearance = field_distance_xy(problem.field, cx, cy) - settings.circle_radius
+            obstacle = obstacle + _hinge2(margin - clearance)
     lo = problem.state_lo + settings.bounds_margin
     hi = problem.state_hi - settings.bounds_margin
     bounds = (_hinge2(lo[0] - r.x) + _hinge2(r.x - hi[0]) + _hinge2(lo[1] - r.y)
               + _hinge2(r.y - hi[1]))
 
-    def moving_cost(r):
-        centres = problem.moving.centres[:, 1:]  # (Km, N, 2)
-        total = 0.0
-        for cx, cy in circles:
-            dx = cx[..., None, :] - centres[:, :, 0]  # (..., Km, N)
-            dy = cy[..., None, :] - centres[:, :, 1]
-            clear = jnp.sqrt(dx * dx + dy * dy + 1e-12) - settings.circle_radius
-            clear = clear - problem.moving.radii[:, None]
-            pen = problem.moving.mask[:, None] * _hinge2(settings.moving_margin - clear)
-            total = total + jnp.sum(pen, axis=-2)
-        return _sum_last(total)
-
     batch = controls.shape[:-2]
-    moving = jax.lax.cond(
-        jnp.any(problem.moving.mask > 0),
-        moving_cost,
-        lambda r: jnp.zeros(batch, r.x.dtype),
-        r,
-    )
+    if include_moving:
+        moving = jax.lax.cond(
+            has_moving(problem),
+            lambda c: _moving_penalty(c, problem.moving, settings),
+            lambda c: jnp.zeros(batch, r.x.dtype),
+            circles,
+        )
+    else:
+        moving = jnp.zeros(batch, r.x.dtype)
     raw = {
         "tracking": _sum_last(pos_err),
         "effort_v": _sum_last(v * v),

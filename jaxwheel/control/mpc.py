@@ -13,7 +13,8 @@ shape and static ``settings``. One solve:
    batch axis; rollouts are cumulative sums, no sequential scan).
 3. The ``n_refine`` cheapest are refined by ``n_iters`` iterations in a bounded parametrisation,
    started with |tanh z| <= ``refine_tanh_max`` (away from saturation). ``optimizer="lbfgs"``
-   (default): ``optax.scale_by_lbfgs`` directions with a parallel line search (all
+   (default): L-BFGS directions (``optax.scale_by_lbfgs``'s, computed in the compact form of
+   :mod:`jaxwheel.control.lbfgs` unless ``lbfgs_form="two_loop"``) with a parallel line search (all
    ``lbfgs_steps`` evaluated as one batch, the best kept if it lowers the cost, else the memory
    restarts); ``"adam"``: ``optax.adam``. L-BFGS ends early, at run time, once every refined
    candidate has stalled (lowered its cost by less than ``refine_tol``, relative) in two
@@ -59,9 +60,12 @@ from jaxwheel.control.cost import (
     cost_terms,
     cumsum,
     footprint_clearance,
+    has_moving,
+    moving_obstacle_cost,
     predict_states,
     total_cost,
 )
+from jaxwheel.control.lbfgs import scale_by_lbfgs_compact
 from jaxwheel.control.safety import check_predictions
 
 STATUS_CODES = {"ok": 0, "infeasible": 1, "nan": 2}
@@ -87,7 +91,9 @@ class MPCSettings:
     n_iters: int = 40
     learning_rate: float = 0.15  # Adam only
     optimizer: str = "lbfgs"  # one of OPTIMIZERS
-    lbfgs_memory: int = 10  # curvature pairs of optax.scale_by_lbfgs
+    lbfgs_memory: int = 10  # curvature pairs of the L-BFGS memory
+    lbfgs_form: str = "compact"  # compact (jaxwheel.control.lbfgs) | two_loop (optax's own):
+    # the same direction, compact in fewer XLA kernels (see jaxwheel.control.lbfgs)
     lbfgs_steps: tuple[float, ...] = (1.0, 0.5, 0.25, 0.1, 0.03)  # trial step sizes, in parallel
     refine_tanh_max: float = 0.6  # refinement starts with |tanh z| <= this (see _solve)
     refine_tol: float = 1e-4  # lbfgs: relative decrease below which a candidate has stalled
@@ -302,9 +308,9 @@ def _refine(z0, problem: MPCProblem, settings: MPCSettings):
     return jnp.where(better[:, None, None], z, best_z), jnp.where(better, c, best_c)
 
 
-def _stacked_terms(controls, problem: MPCProblem, settings: MPCSettings):
+def _stacked_terms(controls, problem: MPCProblem, settings: MPCSettings, include_moving=True):
     """Weighted terms (..., T) in TERM_NAMES order and their finite total (...)."""
-    terms = cost_terms(controls, problem, problem.weights, settings.cost)
+    terms = cost_terms(controls, problem, problem.weights, settings.cost, include_moving)
     stacked = jnp.stack([terms[k] for k in TERM_NAMES], axis=-1)
     return stacked, _finite_cost(sum(terms.values()))
 
@@ -326,15 +332,27 @@ def _refine_lbfgs(z0, problem: MPCProblem, settings: MPCSettings, warm=False):
     # Step 0 (the current point) is a trial too: in the first iteration it evaluates z0 (whose
     # cost starts unknown); later it only wins when no step lowers the cost (not accepted).
     alphas = jnp.asarray((0.0, *settings.lbfgs_steps), z0.dtype)
-    import optax  # (here: optax's import takes ~0.12 s of the deployed bridge's start-up)
+    if settings.lbfgs_form == "compact":
+        lbfgs = scale_by_lbfgs_compact(memory_size=settings.lbfgs_memory)
+    else:
+        import optax  # (here: optax's import takes ~0.12 s of the deployed bridge's start-up)
 
-    lbfgs = optax.scale_by_lbfgs(memory_size=settings.lbfgs_memory)
+        lbfgs = optax.scale_by_lbfgs(memory_size=settings.lbfgs_memory)
 
-    def trial_terms(flat):  # (..., 2N) -> (..., T), (...)
-        z = flat.reshape(flat.shape[:-1] + shape[1:])
-        return _stacked_terms(decode(z, problem.u_prev, settings), problem, settings)
+    def controls_of(flat):  # (..., 2N) -> (..., N, 2)
+        return decode(flat.reshape(flat.shape[:-1] + shape[1:]), problem.u_prev, settings)
 
-    grad = jax.grad(lambda f: jnp.sum(trial_terms(f)[1]))
+    def trial_terms(flat, include_moving=True):  # (..., 2N) -> (..., T), (...)
+        return _stacked_terms(controls_of(flat), problem, settings, include_moving)
+
+    static_grad = jax.grad(lambda f: jnp.sum(trial_terms(f, include_moving=False)[1]))
+    moving_grad = jax.grad(lambda f: jnp.sum(
+        moving_obstacle_cost(controls_of(f), problem, problem.weights, settings.cost)))
+
+    def grad(flat):
+        # The moving term's gradient in its own cond: one cond per gradient, no residuals.
+        g = static_grad(flat)
+        return jax.lax.cond(has_moving(problem), lambda f: g + moving_grad(f), lambda f: g, flat)
     tol = settings.refine_tol
 
     def iteration(carry):

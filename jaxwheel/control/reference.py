@@ -223,8 +223,54 @@ def manoeuvre_reference(
                      segment=seg)
 
 
+class PreparedPath(NamedTuple):
+    """What the reference needs of a path that does not depend on the robot's pose
+    (:func:`prepare_path`): computed once per path and goal instead of once per control cycle
+    (the controller caches it; ~0.1 ms per cycle on a 300-pose path, measured)."""
+
+    poses: np.ndarray  # (M, 3) cleaned path: ends at the goal (see _clean_path)
+    manoeuvre: bool  # reverse segments or in-place rotations (is_manoeuvre)
+    start: np.ndarray  # (M - 1, 2) segment starts
+    delta: np.ndarray  # (M - 1, 2) segment vectors
+    length2: np.ndarray  # (M - 1,) squared segment lengths
+    arclength: np.ndarray  # (M,) arclength at each pose
+    unwrapped_heading: np.ndarray  # (M,) np.unwrap of the headings
+
+
+def prepare_path(path: np.ndarray, pose: np.ndarray, goal: np.ndarray,
+                 goal_heading: bool = True) -> PreparedPath:
+    """The pose-independent part of :func:`build_reference` for ``path`` and ``goal`` (same
+    arguments; ``pose`` is only used when ``path`` is empty: the path is then pose -> goal)."""
+    poses = _clean_path(path, np.asarray(pose, dtype=float), goal)
+    manoeuvre = is_manoeuvre(poses)
+    if not manoeuvre and not goal_heading:
+        last = poses[-1, :2] - poses[-2, :2]
+        if np.hypot(*last) > 1e-3:
+            poses[-1, 2] = np.arctan2(last[1], last[0])
+        else:
+            poses[-1, 2] = poses[-2, 2]
+    start = poses[:-1, :2]
+    delta = poses[1:, :2] - start
+    length2 = np.einsum("ij,ij->i", delta, delta)
+    arclength = np.concatenate([[0.0], np.cumsum(np.sqrt(length2))])
+    return PreparedPath(poses=poses, manoeuvre=manoeuvre, start=start, delta=delta,
+                        length2=length2, arclength=arclength,
+                        unwrapped_heading=np.unwrap(poses[:, 2]))
+
+
+def _project_prepared(path: PreparedPath, point: np.ndarray):
+    """:func:`project_onto_path` on a prepared path: (segment, fraction, distance)."""
+    t = np.clip(np.einsum("ij,ij->i", point - path.start, path.delta)
+                / np.maximum(path.length2, 1e-12), 0.0, 1.0)
+    closest = path.start + t[:, None] * path.delta
+    d = closest - point
+    dist2 = np.einsum("ij,ij->i", d, d)
+    i = int(np.argmin(dist2))
+    return i, float(t[i]), float(math.sqrt(dist2[i]))
+
+
 def build_reference(
-    path: np.ndarray,
+    path: np.ndarray | PreparedPath,
     pose: np.ndarray,
     goal: np.ndarray,
     horizon: int,
@@ -244,32 +290,30 @@ def build_reference(
     ``nominal_speed``) is the reference speed backwards and ``turn_rate`` (rad/s, default
     ``nominal_speed / heading_blend_distance``, the heading blend's own rate) the fastest heading
     change it asks for. Pass the robot's ``-v_min`` and ``w_max``.
+    ``path`` may be a :func:`prepare_path` of the same path, goal and ``goal_heading`` (the
+    same result, faster).
     """
     pose = np.asarray(pose, dtype=float)
-    path = _clean_path(path, pose, goal)
-    if is_manoeuvre(path):
+    if not isinstance(path, PreparedPath):
+        path = prepare_path(path, pose, goal, goal_heading)
+    if path.manoeuvre:
         rev = nominal_speed if reverse_speed is None else min(float(reverse_speed), nominal_speed)
         if turn_rate is None:
             turn_rate = (nominal_speed / heading_blend_distance if heading_blend_distance > 0
                          else nominal_speed)
-        return manoeuvre_reference(path, pose, horizon, dt, nominal_speed, goal_decel, rev,
+        return manoeuvre_reference(path.poses, pose, horizon, dt, nominal_speed, goal_decel, rev,
                                    float(turn_rate))
-    if not goal_heading:
-        last = path[-1, :2] - path[-2, :2]
-        if np.hypot(*last) > 1e-3:
-            path[-1, 2] = np.arctan2(last[1], last[0])
-        else:
-            path[-1, 2] = path[-2, 2]
-    seg, frac, lateral, arclength = project_onto_path(path[:, :2], pose[:2])
+    seg, frac, lateral = _project_prepared(path, pose[:2])
+    arclength = path.arclength
     total = arclength[-1]
     s0 = arclength[seg] + frac * (arclength[seg + 1] - arclength[seg])
     d0 = max(total - s0, 0.0)
     times = dt * np.arange(horizon + 1)
     remaining = remaining_profile(d0, times, nominal_speed, goal_decel)
     s = np.clip(total - remaining, 0.0, total)
-    x = np.interp(s, arclength, path[:, 0])
-    y = np.interp(s, arclength, path[:, 1])
-    path_heading = wrap(np.interp(s, arclength, np.unwrap(path[:, 2])))
+    x = np.interp(s, arclength, path.poses[:, 0])
+    y = np.interp(s, arclength, path.poses[:, 1])
+    path_heading = wrap(np.interp(s, arclength, path.unwrapped_heading))
     if not goal_heading:
         blend = np.zeros_like(remaining)
     elif heading_blend_distance > 0:

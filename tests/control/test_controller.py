@@ -170,6 +170,8 @@ def test_registry_and_config_validation(robot):
         ControllerConfig(via_method="linear")
     with pytest.raises(ConfigError, match="weights.gamma"):
         ControllerConfig(weights={"gamma": -1.0})
+    with pytest.raises(ConfigError, match="lbfgs_form.*compact, two_loop.*'three_loop'"):
+        ControllerConfig(lbfgs_form="three_loop")
     with pytest.raises(ConfigError, match="safety_horizon_s"):
         ControllerConfig(horizon=10, dt=0.1, safety_horizon_s=2.0)
 
@@ -186,3 +188,37 @@ def test_yaml_configs_validate(name):
         assert cfg.weights.gamma == 0.0 and cfg.via_method == "none"
     if name == "slerp_mpc":
         assert cfg == ControllerConfig()
+
+
+def test_the_prepared_path_is_redone_when_the_path_or_goal_changes(ctl, free_sdf):
+    """The controller keeps the pose-independent work on the path between cycles; a path
+    refilled in place, a new goal or an empty path must give what build_reference gives."""
+    from jaxwheel.control.reference import build_reference
+
+    cfg = ctl.cfg
+
+    def expected(path, pose, goal):
+        return build_reference(path, pose, goal, cfg.horizon, cfg.dt, cfg.nominal_speed,
+                               cfg.goal_decel, cfg.heading_blend_distance,
+                               goal_heading=not cfg.turn_at_goal).poses
+
+    ctl.reset()
+    pose = np.array([1.0, 1.0, 0.0])
+    path = straight_path(1.0, 4.0, 1.0)
+    goal = path[-1].copy()
+    out = ctl.compute(ControlInput(pose=pose, velocity=np.zeros(2), path=path, goal=goal,
+                                   sdf=free_sdf))
+    np.testing.assert_allclose(out.reference, expected(path, pose, goal))
+    path[:, 1] += 0.3  # refilled in place: the same array object
+    goal = path[-1].copy()
+    out = ctl.compute(ControlInput(pose=pose, velocity=np.zeros(2), path=path, goal=goal,
+                                   sdf=free_sdf))
+    np.testing.assert_allclose(out.reference, expected(path, pose, goal))
+    goal2 = goal + np.array([0.0, 0.0, 0.5])  # same path, another goal heading
+    out = ctl.compute(ControlInput(pose=pose, velocity=np.zeros(2), path=path, goal=goal2,
+                                   sdf=free_sdf))
+    np.testing.assert_allclose(out.reference, expected(path, pose, goal2))
+    for p in (np.array([1.2, 1.0, 0.0]), np.array([1.5, 1.1, 0.1])):  # empty path: pose -> goal
+        out = ctl.compute(ControlInput(pose=p, velocity=np.zeros(2), path=np.zeros((0, 3)),
+                                       goal=goal, sdf=free_sdf))
+        np.testing.assert_allclose(out.reference, expected(np.zeros((0, 3)), p, goal))

@@ -18,6 +18,7 @@ from jaxwheel.control.cost import (
     cost_terms,
     field_distance,
     footprint_clearance,
+    moving_obstacle_cost,
     mpc_cost,
     pack_sdf,
     predict_states,
@@ -164,3 +165,49 @@ def test_cost_gradients_are_finite(setup):
     gu, gw = jax.grad(f, argnums=(0, 1))(jnp.zeros((N, 2)), problem.weights)
     assert np.all(np.isfinite(gu))
     assert all(np.isfinite(float(g)) for g in gw)
+
+
+def test_moving_term_alone_and_the_static_terms_add_up_to_the_cost(setup):
+    # The solver differentiates the static terms and the moving term separately (the moving
+    # term's gradient inside one cond): values and gradients must add up to the whole cost's.
+    ctl, _, problem, _ = setup
+    settings = ctl.settings.cost
+    k = problem.moving.mask.shape[0]
+    t = jnp.arange(N + 1)[:, None] * 0.1
+    centres = jnp.zeros((k, N + 1, 2)).at[0].set(jnp.asarray([2.2, 1.0]) - t * jnp.asarray([0.5, 0.0]))
+    mask = jnp.zeros((k,)).at[0].set(1.0)
+    people = problem._replace(moving=MovingObstacles(centres, jnp.full((k,), 0.25), mask))
+    u = random_controls(3, (4, N, 2))
+
+    def whole(u):
+        return jnp.sum(sum(cost_terms(u, people, people.weights, settings).values()))
+
+    def split(u):
+        static = cost_terms(u, people, people.weights, settings, include_moving=False)
+        return (jnp.sum(sum(static.values())),
+                jnp.sum(moving_obstacle_cost(u, people, people.weights, settings)))
+
+    static, moving = split(u)
+    assert float(moving) > 0.0
+    no_moving = cost_terms(u, people, people.weights, settings, include_moving=False)
+    assert float(jnp.max(jnp.abs(no_moving["moving_obstacle"]))) == 0.0
+    assert float(static + moving) == pytest.approx(float(whole(u)), rel=1e-6)
+    g_whole = jax.grad(whole)(u)
+    g_split = jax.grad(lambda u: split(u)[0])(u) + jax.grad(lambda u: split(u)[1])(u)
+    np.testing.assert_allclose(g_split, g_whole, rtol=1e-5, atol=1e-5)
+
+
+def test_small_and_large_batches_give_the_same_obstacle_term(setup):
+    # Small batches look the footprint circles up in one concatenated lookup, large ones per
+    # circle (a speed choice by batch size): the same values either way.
+    from jaxwheel.control import cost as cost_module
+
+    ctl, _, problem, _ = setup
+    big = cost_module._OBSTACLE_CONCAT_MAX_BATCH + 6
+    rng = np.random.default_rng(5)
+    # Sequences driving into the box ahead, so that the obstacle term is not zero.
+    u = jnp.asarray(rng.uniform([0.2, -0.1], [0.4, 0.1], size=(big, N, 2)), jnp.float32)
+    large = cost_terms(u, problem, problem.weights, ctl.settings.cost)["obstacle"]
+    small = cost_terms(u[:4], problem, problem.weights, ctl.settings.cost)["obstacle"]
+    assert float(jnp.max(large[:4])) > 0.0
+    np.testing.assert_allclose(small, large[:4], rtol=1e-5, atol=1e-7)

@@ -231,3 +231,17 @@ def test_blocks_of_iterations_change_nothing_but_speed(ctl, sdf):
         outs.append(solve_mpc(problem, state, key, settings)[0])
     np.testing.assert_array_equal(np.asarray(outs[0].controls), np.asarray(outs[1].controls))
     assert int(outs[0].iterations) == int(outs[1].iterations) <= ctl.settings.n_iters
+
+
+def test_both_lbfgs_forms_find_the_same_solution(ctl, sdf):
+    """The compact L-BFGS direction equals optax's two-loop one (tests/control/test_lbfgs.py);
+    in float32 the solves may part after many iterations, so the costs are compared."""
+    problem = problem_at(ctl, sdf, [2.0, 1.0, 0.0], straight_path(0.0, 10.0, 1.0), (0.2, 0.0))
+    costs = {}
+    for form in ("compact", "two_loop"):
+        settings = dataclasses.replace(ctl.settings, lbfgs_form=form)
+        result, state = solve_mpc(problem, init_state(N), jax.random.PRNGKey(4), settings)
+        warm, _ = solve_mpc(problem, state, jax.random.PRNGKey(5), settings)
+        assert int(result.status) == STATUS_CODES["ok"]
+        costs[form] = (float(result.cost), float(warm.cost))
+    np.testing.assert_allclose(costs["compact"], costs["two_loop"], rtol=2e-3)
