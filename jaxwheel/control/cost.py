@@ -37,6 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxwheel.control.fastmath import sin_cos
 from jaxwheel.maps.sdf import SignedDistanceField, to_device
 
 TERM_NAMES = (
@@ -229,7 +230,7 @@ def rollout_soa(
     (static) bounds |w|: when |w| dt / 2 <= 0.1 rad the half-turn's sin/cos are polynomials.
     """
     heading = x0[2] + dt * cumsum(w)  # (..., N) after each step
-    c, s = jnp.cos(heading), jnp.sin(heading)
+    s, c = sin_cos(heading)  # vectorised polynomials in float32 (jaxwheel.control.fastmath)
     c0 = jnp.broadcast_to(jnp.cos(x0[2]), c[..., :1].shape).astype(c.dtype)
     s0 = jnp.broadcast_to(jnp.sin(x0[2]), s[..., :1].shape).astype(s.dtype)
     ck = jnp.concatenate([c0, c[..., :-1]], axis=-1)  # at the start of each step
