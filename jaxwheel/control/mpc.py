@@ -33,7 +33,10 @@ With them, the increments are bounded, du_k = du_max tanh(z_k), and
 u = clip(u_prev + cumsum(du), u_min, u_max): clip is 1-Lipschitz, so the clipped sequence keeps
 |u_k - u_{k-1}| <= du_max (including against the previous command) and stays in the box.
 
-Gradients: the iterations are unrolled (``lax.scan``) and differentiable, so ``jax.grad`` of
+Gradients: the solve runs its iterations as a ``lax.while_loop`` and, through a custom VJP,
+differentiates the very same iterations written as fixed-length scans with ``lax.cond`` (reverse
+mode only, as before: ``jax.grad``/``jax.vjp``/``jax.jacrev``; forward mode is not defined).
+The iterations are unrolled (``lax.scan``) and differentiable, so ``jax.grad`` of
 ``result.cost`` (or of ``result.command``) w.r.t. ``problem.weights`` flows through every
 iteration's gradient step back to the weights (Adam with ``eps_root > 0`` so that its square root
 is differentiable at zero; L-BFGS's line-search pick and restarts are ``jnp.where`` selections).
@@ -331,7 +334,7 @@ def _refine_lbfgs(z0, problem: MPCProblem, settings: MPCSettings, warm=False):
     flat0 = z0.reshape(shape[0], -1)
     # Step 0 (the current point) is a trial too: in the first iteration it evaluates z0 (whose
     # cost starts unknown); later it only wins when no step lowers the cost (not accepted).
-    alphas = jnp.asarray((0.0, *settings.lbfgs_steps), z0.dtype)
+    alphas = np.asarray((0.0, *settings.lbfgs_steps), z0.dtype)  # (numpy: no tracer in loops)
     if settings.lbfgs_form == "compact":
         lbfgs = scale_by_lbfgs_compact(memory_size=settings.lbfgs_memory)
     else:
@@ -339,88 +342,116 @@ def _refine_lbfgs(z0, problem: MPCProblem, settings: MPCSettings, warm=False):
 
         lbfgs = optax.scale_by_lbfgs(memory_size=settings.lbfgs_memory)
 
-    def controls_of(flat):  # (..., 2N) -> (..., N, 2)
-        return decode(flat.reshape(flat.shape[:-1] + shape[1:]), problem.u_prev, settings)
+    block = max(1, min(settings.refine_block, settings.n_iters))
+    n_blocks = -(-settings.n_iters // block)
 
-    def trial_terms(flat, include_moving=True):  # (..., 2N) -> (..., T), (...)
-        return _stacked_terms(controls_of(flat), problem, settings, include_moving)
+    def loops(problem, warm):
+        """(run_while, run_scan): the same iterations as a while_loop (run time) and as the
+        reverse-differentiable scans (the gradient); ``problem`` and ``warm`` are arguments,
+        not closed over, for the custom VJP below."""
+        def controls_of(flat):  # (..., 2N) -> (..., N, 2)
+            return decode(flat.reshape(flat.shape[:-1] + shape[1:]), problem.u_prev, settings)
 
-    static_grad = jax.grad(lambda f: jnp.sum(trial_terms(f, include_moving=False)[1]))
-    moving_grad = jax.grad(lambda f: jnp.sum(
-        moving_obstacle_cost(controls_of(f), problem, problem.weights, settings.cost)))
+        def trial_terms(flat, include_moving=True):  # (..., 2N) -> (..., T), (...)
+            return _stacked_terms(controls_of(flat), problem, settings, include_moving)
 
-    def grad(flat):
-        # The moving term's gradient in its own cond: one cond per gradient, no residuals.
-        g = static_grad(flat)
-        return jax.lax.cond(has_moving(problem), lambda f: g + moving_grad(f), lambda f: g, flat)
-    tol = settings.refine_tol
+        static_grad = jax.grad(lambda f: jnp.sum(trial_terms(f, include_moving=False)[1]))
+        moving_grad = jax.grad(lambda f: jnp.sum(
+            moving_obstacle_cost(controls_of(f), problem, problem.weights, settings.cost)))
 
-    def iteration(carry):
-        z, c, terms, lstate, stalls, count = carry
-        g = grad(z)
-        g = jnp.where(jnp.isfinite(g), g, 0.0)
-        d, lstate = jax.vmap(lbfgs.update)(g, lstate, z)
-        # Non-convex cost: fall back to the gradient when the L-BFGS direction is not descending.
-        descent = jnp.sum(d * g, -1) > 0
-        d = jnp.where(descent[:, None] & jnp.all(jnp.isfinite(d), -1, keepdims=True), d,
-                      g * jax.lax.rsqrt(jnp.sum(g * g, -1, keepdims=True) + 1e-12))
-        trials = z[:, None, :] - alphas[None, :, None] * d[:, None, :]  # (R, K, 2N)
-        t_terms, trial_c = trial_terms(trials)
-        pick = jnp.argmin(trial_c, axis=1)
-        best_trial = jnp.take_along_axis(trials, pick[:, None, None], 1)[:, 0]
-        best_terms = jnp.take_along_axis(t_terms, pick[:, None, None], 1)[:, 0]
-        best_c = jnp.take_along_axis(trial_c, pick[:, None], 1)[:, 0]
-        accept = best_c < c
-        # A candidate stalls when an iteration lowers its cost by less than tol (relative).
-        progress = accept & (best_c < c - tol * jnp.maximum(jnp.abs(c), 1.0))
-        stalls = jnp.where(progress, 0, stalls + 1)
-        z = jnp.where(accept[:, None], best_trial, z)
-        terms = jnp.where(accept[:, None], best_terms, terms)
-        c = jnp.where(accept, best_c, c)
-        # No trial step helped (a kink of the clip, or stale curvature): restart the memory.
-        fresh = jax.vmap(lbfgs.init)(z)
-        lstate = jax.tree.map(
-            lambda a, b: jnp.where(accept.reshape((-1,) + (1,) * (a.ndim - 1)), a, b),
-            lstate, fresh)
-        return z, c, terms, lstate, stalls, count + 1
+        def grad(flat):
+            # The moving term's gradient in its own cond: one cond per gradient, no residuals.
+            g = static_grad(flat)
+            return jax.lax.cond(has_moving(problem), lambda f: g + moving_grad(f), lambda f: g, flat)
+        tol = settings.refine_tol
 
-    def converged(carry):
-        # Every candidate stalled twice in a row (i.e. also after a memory restart). Candidates
-        # far above the best (refine_prune) rarely overtake it: they need not stall; nor, on a
-        # warm start, those outside the refine_keep cheapest after refine_keep_after
-        # iterations (the multi-start's cold candidates, which converge slowly and rarely win).
-        c = carry[1]
-        dominated = c > jnp.min(c) + settings.refine_prune * jnp.abs(jnp.min(c))
-        if 0 < settings.refine_keep < c.shape[0]:
-            rank = jnp.argsort(jnp.argsort(c))
-            dominated = dominated | (warm & (carry[5] >= settings.refine_keep_after)
-                                     & (rank >= settings.refine_keep))
-        done = jnp.all((carry[4] >= 2) | dominated) | (carry[5] >= settings.n_iters)
-        if settings.n_iters_warm is not None:  # a warm start needs few iterations (see config)
-            done = done | (warm & (carry[5] >= settings.n_iters_warm))
-        return done
+        def iteration(carry):
+            z, c, terms, lstate, stalls, count = carry
+            g = grad(z)
+            g = jnp.where(jnp.isfinite(g), g, 0.0)
+            d, lstate = jax.vmap(lbfgs.update)(g, lstate, z)
+            # Non-convex cost: fall back to the gradient when the L-BFGS direction is not descending.
+            descent = jnp.sum(d * g, -1) > 0
+            d = jnp.where(descent[:, None] & jnp.all(jnp.isfinite(d), -1, keepdims=True), d,
+                          g * jax.lax.rsqrt(jnp.sum(g * g, -1, keepdims=True) + 1e-12))
+            trials = z[:, None, :] - alphas[None, :, None] * d[:, None, :]  # (R, K, 2N)
+            t_terms, trial_c = trial_terms(trials)
+            pick = jnp.argmin(trial_c, axis=1)
+            best_trial = jnp.take_along_axis(trials, pick[:, None, None], 1)[:, 0]
+            best_terms = jnp.take_along_axis(t_terms, pick[:, None, None], 1)[:, 0]
+            best_c = jnp.take_along_axis(trial_c, pick[:, None], 1)[:, 0]
+            accept = best_c < c
+            # A candidate stalls when an iteration lowers its cost by less than tol (relative).
+            progress = accept & (best_c < c - tol * jnp.maximum(jnp.abs(c), 1.0))
+            stalls = jnp.where(progress, 0, stalls + 1)
+            z = jnp.where(accept[:, None], best_trial, z)
+            terms = jnp.where(accept[:, None], best_terms, terms)
+            c = jnp.where(accept, best_c, c)
+            # No trial step helped (a kink of the clip, or stale curvature): restart the memory.
+            fresh = jax.vmap(lbfgs.init)(z)
+            lstate = jax.tree.map(
+                lambda a, b: jnp.where(accept.reshape((-1,) + (1,) * (a.ndim - 1)), a, b),
+                lstate, fresh)
+            return z, c, terms, lstate, stalls, count + 1
 
-    # Once converged the remaining iterations are skipped at run time; lax.cond inside
-    # fixed-length scans keeps the loop reverse-differentiable, unlike a while_loop. The
-    # iterations run in blocks (a scan of blocks, each a scan of iterations) so that a solve
-    # that converged skips whole blocks: a skipped iteration still costs ~11 us (measured).
-    def step(carry, _):
-        return jax.lax.cond(converged(carry), lambda k: k, iteration, carry), None
+        def converged(carry):
+            # Every candidate stalled twice in a row (i.e. also after a memory restart). Candidates
+            # far above the best (refine_prune) rarely overtake it: they need not stall; nor, on a
+            # warm start, those outside the refine_keep cheapest after refine_keep_after
+            # iterations (the multi-start's cold candidates, which converge slowly and rarely win).
+            c = carry[1]
+            dominated = c > jnp.min(c) + settings.refine_prune * jnp.abs(jnp.min(c))
+            if 0 < settings.refine_keep < c.shape[0]:
+                rank = jnp.argsort(jnp.argsort(c))
+                dominated = dominated | (warm & (carry[5] >= settings.refine_keep_after)
+                                         & (rank >= settings.refine_keep))
+            done = jnp.all((carry[4] >= 2) | dominated) | (carry[5] >= settings.n_iters)
+            if settings.n_iters_warm is not None:  # a warm start needs few iterations (see config)
+                done = done | (warm & (carry[5] >= settings.n_iters_warm))
+            return done
 
-    def run_block(carry):
-        return jax.lax.scan(step, carry, None, length=block)[0]
+        # The differentiable form: lax.cond inside fixed-length scans (reverse-differentiable, unlike
+        # a while_loop) skips the iterations after convergence at run time. The iterations run in
+        # blocks (a scan of blocks, each a scan of iterations) so that a solve that converged skips
+        # whole blocks: a skipped iteration still costs ~11 us (measured).
+        def step(carry, _):
+            return jax.lax.cond(converged(carry), lambda k: k, iteration, carry), None
 
-    def block_step(carry, _):
-        return jax.lax.cond(converged(carry), lambda k: k, run_block, carry), None
+        def run_block(carry):
+            return jax.lax.scan(step, carry, None, length=block)[0]
+
+        def block_step(carry, _):
+            return jax.lax.cond(converged(carry), lambda k: k, run_block, carry), None
+
+        def run_scan(carry):
+            return jax.lax.scan(block_step, carry, None, length=n_blocks)[0]
+
+        def run_while(carry):
+            return jax.lax.while_loop(lambda k: ~converged(k), iteration, carry)
+
+        return run_while, run_scan
+
+    # Run the while_loop, differentiate the scans: the while_loop's carry is updated in place,
+    # where every lax.cond copies its 6-part carry (~0.1 ms of a 2.3 ms solve and 0.45 ms of its
+    # p99, measured); its iterations are the same ones (tested).
+    @jax.custom_vjp
+    def refine(carry, problem, warm):
+        return loops(problem, warm)[0](carry)
+
+    def refine_fwd(carry, problem, warm):
+        return jax.vjp(lambda c, p, w: loops(p, w)[1](c), carry, problem, warm)
+
+    def refine_bwd(vjp, cotangent):
+        return vjp(cotangent)
+
+    refine.defvjp(refine_fwd, refine_bwd)
 
     r = shape[0]
     # NaN terms until a trial is accepted: a candidate with no finite trial has a NaN cost.
     carry = (flat0, jnp.full((r,), jnp.inf, z0.dtype),
              jnp.full((r, len(TERM_NAMES)), jnp.nan, z0.dtype), jax.vmap(lbfgs.init)(flat0),
              jnp.zeros((r,), jnp.int32), jnp.asarray(0, jnp.int32))
-    block = max(1, min(settings.refine_block, settings.n_iters))
-    n_blocks = -(-settings.n_iters // block)
-    (z, c, terms, _, _, count), _ = jax.lax.scan(block_step, carry, None, length=n_blocks)
+    z, c, terms, _, _, count = refine(carry, problem, jnp.asarray(warm))
     return z.reshape(shape), c, terms, count
 
 

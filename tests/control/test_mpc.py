@@ -245,3 +245,23 @@ def test_both_lbfgs_forms_find_the_same_solution(ctl, sdf):
         assert int(result.status) == STATUS_CODES["ok"]
         costs[form] = (float(result.cost), float(warm.cost))
     np.testing.assert_allclose(costs["compact"], costs["two_loop"], rtol=2e-3)
+
+
+def test_run_time_loop_and_differentiated_loop_agree(ctl, sdf):
+    """solve_mpc runs its iterations as a while_loop and differentiates the same iterations
+    as scans (a custom VJP): under jax.vjp the scans give the primal, which must be the
+    while_loop's solution, cold and warm-started."""
+    problem = problem_at(ctl, sdf, [2.0, 1.0, 0.0], straight_path(0.0, 10.0, 1.0), (0.2, 0.0))
+    settings = ctl.settings
+    key = jax.random.PRNGKey(6)
+    cold, state = solve_mpc(problem, init_state(N), key, settings)
+    for start in (init_state(N), state):
+        plain, _ = solve_mpc(problem, start, key, settings)
+
+        def solved(weights, start=start):
+            result = solve_mpc(problem._replace(weights=weights), start, key, settings)[0]
+            return result.controls, result.iterations
+
+        (controls, iterations), _ = jax.vjp(solved, problem.weights, has_aux=False)
+        assert int(iterations) == int(plain.iterations) > 1
+        np.testing.assert_allclose(np.asarray(controls), np.asarray(plain.controls), atol=1e-6)
