@@ -20,8 +20,8 @@ shape and static ``settings``. One solve:
    candidate has stalled (lowered its cost by less than ``refine_tol``, relative) in two
    successive iterations, costs more than ``refine_prune`` (relative) above the best, or, on a
    warm start after ``refine_keep_after`` iterations, is not among the ``refine_keep`` cheapest
-   (``lax.cond`` inside the fixed-length scan: still differentiable); the warm start is always
-   among the refined candidates. The best iterate of each candidate is kept and the cheapest of
+   (a ``lax.while_loop``; differentiated as ``lax.cond`` inside fixed-length scans, see below);
+   the warm start is always among the refined candidates. The best iterate of each candidate is kept and the cheapest of
    those and of the raw candidates is the solution; its cost terms come from the evaluation
    that found it (no separate evaluation: fewer cost instances to compile).
 4. The solution's prediction and the fallback motions (brake, rotate left/right) are checked by
@@ -103,8 +103,9 @@ class MPCSettings:
     n_iters_warm: int | None = None  # lbfgs: iterations when warm-started (None: n_iters)
     refine_prune: float = float("inf")  # lbfgs: candidates this much (relative) above the best
     # one's cost do not hold the early stop back (see _refine_lbfgs)
-    refine_block: int = 5  # lbfgs: iterations per block of the loop (a converged solve skips
-    # the remaining blocks; any size gives the same result)
+    refine_block: int = 5  # lbfgs: iterations per block of the differentiated (scan) form of
+    # the loop (a converged solve skips the remaining blocks; any size gives the same result;
+    # the run-time form is a while_loop)
     refine_keep: int = 0  # lbfgs, warm starts: after refine_keep_after iterations only the
     refine_keep_after: int = 0  # refine_keep cheapest candidates hold the early stop back (0: off)
     sample_std_v: float = 0.2

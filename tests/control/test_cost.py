@@ -187,13 +187,14 @@ def test_moving_term_alone_and_the_static_terms_add_up_to_the_cost(setup):
         return (jnp.sum(sum(static.values())),
                 jnp.sum(moving_obstacle_cost(u, people, people.weights, settings)))
 
-    static, moving = split(u)
+    static, moving = jax.jit(split)(u)
     assert float(moving) > 0.0
     no_moving = cost_terms(u, people, people.weights, settings, include_moving=False)
     assert float(jnp.max(jnp.abs(no_moving["moving_obstacle"]))) == 0.0
-    assert float(static + moving) == pytest.approx(float(whole(u)), rel=1e-6)
-    g_whole = jax.grad(whole)(u)
-    g_split = jax.grad(lambda u: split(u)[0])(u) + jax.grad(lambda u: split(u)[1])(u)
+    assert float(static + moving) == pytest.approx(float(jax.jit(whole)(u)), rel=1e-6)
+    g_whole = jax.jit(jax.grad(whole))(u)
+    g_split = jax.jit(lambda u: jax.grad(lambda u: split(u)[0])(u)
+                      + jax.grad(lambda u: split(u)[1])(u))(u)
     np.testing.assert_allclose(g_split, g_whole, rtol=1e-5, atol=1e-5)
 
 

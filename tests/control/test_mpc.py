@@ -219,20 +219,6 @@ def test_refine_keep_shortens_warm_started_solves_only(ctl, sdf):
     assert float(warm_on.cost) <= 1.01 * float(warm_off.cost)
 
 
-def test_blocks_of_iterations_change_nothing_but_speed(ctl, sdf):
-    """refine_block only groups the iterations (a converged solve skips whole blocks); 4 does
-    not divide n_iters = 15, so the last block must stop at n_iters."""
-    problem = problem_at(ctl, sdf, [2.0, 1.0, 0.0], straight_path(0.0, 10.0, 1.0), (0.2, 0.0))
-    key = jax.random.PRNGKey(2)
-    outs = []
-    for block in (1, 4):
-        settings = dataclasses.replace(ctl.settings, refine_block=block, refine_keep=0)
-        _, state = solve_mpc(problem, init_state(N), key, settings)
-        outs.append(solve_mpc(problem, state, key, settings)[0])
-    np.testing.assert_array_equal(np.asarray(outs[0].controls), np.asarray(outs[1].controls))
-    assert int(outs[0].iterations) == int(outs[1].iterations) <= ctl.settings.n_iters
-
-
 def test_both_lbfgs_forms_find_the_same_solution(ctl, sdf):
     """The compact L-BFGS direction equals optax's two-loop one (tests/control/test_lbfgs.py);
     in float32 the solves may part after many iterations, so the costs are compared."""
@@ -248,20 +234,24 @@ def test_both_lbfgs_forms_find_the_same_solution(ctl, sdf):
 
 
 def test_run_time_loop_and_differentiated_loop_agree(ctl, sdf):
-    """solve_mpc runs its iterations as a while_loop and differentiates the same iterations
-    as scans (a custom VJP): under jax.vjp the scans give the primal, which must be the
-    while_loop's solution, cold and warm-started."""
+    """solve_mpc runs its iterations as a while_loop and differentiates the same iterations as
+    scans of refine_block-sized blocks (a custom VJP): under jax.vjp the scans give the primal,
+    which must be the while_loop's solution, cold and warm-started, whatever the block size (4
+    does not divide n_iters = 15, so the last block must stop at n_iters)."""
     problem = problem_at(ctl, sdf, [2.0, 1.0, 0.0], straight_path(0.0, 10.0, 1.0), (0.2, 0.0))
-    settings = ctl.settings
     key = jax.random.PRNGKey(6)
-    cold, state = solve_mpc(problem, init_state(N), key, settings)
-    for start in (init_state(N), state):
-        plain, _ = solve_mpc(problem, start, key, settings)
+    _, state = solve_mpc(problem, init_state(N), key, ctl.settings)
+    for block in (1, 4):
+        settings = dataclasses.replace(ctl.settings, refine_block=block, refine_keep=0)
 
-        def solved(weights, start=start):
+        def solved(weights, start, settings=settings):
             result = solve_mpc(problem._replace(weights=weights), start, key, settings)[0]
             return result.controls, result.iterations
 
-        (controls, iterations), _ = jax.vjp(solved, problem.weights, has_aux=False)
-        assert int(iterations) == int(plain.iterations) > 1
-        np.testing.assert_allclose(np.asarray(controls), np.asarray(plain.controls), atol=1e-6)
+        for start in (init_state(N), state):
+            plain, _ = solve_mpc(problem, start, key, settings)
+            controls, iterations = jax.vjp(lambda w, s=start: solved(w, s), problem.weights)[0]
+            assert int(iterations) == int(plain.iterations) > 1
+            assert int(iterations) <= settings.n_iters
+            np.testing.assert_allclose(np.asarray(controls), np.asarray(plain.controls),
+                                       atol=1e-6)
