@@ -26,6 +26,7 @@ One cycle of :class:`SlerpMPCController`:
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from functools import partial
@@ -174,6 +175,11 @@ def sdf_extent(sdf: SignedDistanceField) -> tuple[np.ndarray, np.ndarray]:
     c, s = np.cos(yaw), np.sin(yaw)
     xs, ys = ox + c * gx - s * gy, oy + s * gx + c * gy
     return np.array([xs.min(), ys.min()]), np.array([xs.max(), ys.max()])
+
+
+def _wrap_scalar(angle: float) -> float:
+    """:func:`jaxwheel.control.reference.wrap` of one float (the same formula, in math)."""
+    return angle - 2 * math.pi * math.ceil((angle - math.pi) / (2 * math.pi))
 
 
 def _finite(*arrays) -> bool:
@@ -365,7 +371,8 @@ class SlerpMPCController:
     def _in_bounds(self, command) -> np.ndarray:
         """A solver command as float64 in the input bounds (float32 bounds can differ from the
         float64 ones in the last bit)."""
-        return np.clip(np.asarray(command, dtype=float), self._lo, self._hi)
+        # (np.minimum/np.maximum: np.clip's overhead is ~10 us on two numbers)
+        return np.minimum(np.maximum(np.asarray(command, dtype=float), self._lo), self._hi)
 
     def _stop(self, status: str, message: str, **extra) -> ControlOutput:
         self.last_command = np.zeros(2)
@@ -431,8 +438,9 @@ class SlerpMPCController:
         if self.stopped:
             return self._stop(STATUS_STOPPED, self.stop_reason)
 
-        dist_goal = float(np.hypot(*(goal[:2] - pose[:2])))
-        heading_err = abs(float(wrap(goal[2] - pose[2])))
+        # (math on Python floats: numpy's per-call overhead is ~5 us on a scalar)
+        dist_goal = math.hypot(float(goal[0] - pose[0]), float(goal[1] - pose[1]))
+        heading_err = abs(_wrap_scalar(float(goal[2] - pose[2])))
         last = self.last_command if self.last_command is not None else np.zeros(2)
         # Arrived when within tolerance and slow enough to stop within the acceleration limits.
         can_stop = abs(last[0]) <= self.robot.a_max * self.period + 1e-9 and abs(
@@ -463,7 +471,7 @@ class SlerpMPCController:
 
         # Stuck detector: no progress (remaining path + heading error) for stuck_time_s.
         progress = ref.remaining + _HEADING_PROGRESS_M_PER_RAD * abs(
-            float(wrap(ref.poses[min(cfg.horizon, 1), 2] - pose[2]))
+            _wrap_scalar(float(ref.poses[min(cfg.horizon, 1), 2] - pose[2]))
         )
         if progress < self._best_progress - cfg.stuck_progress_m or self.cycle == 1:
             self._best_progress, self._best_progress_time = progress, now
@@ -496,7 +504,7 @@ class SlerpMPCController:
             prediction=np.asarray(result.states, dtype=float),
             via_points=np.asarray(result.via, dtype=float),
             reference=ref.poses,
-            cost_terms=dict(zip(TERM_NAMES, (float(v) for v in result.terms), strict=True)),
+            cost_terms=dict(zip(TERM_NAMES, result.terms.astype(float).tolist(), strict=True)),
         )
         if status == STATUS_CODES["nan"]:
             return self._stop(STATUS_NAN, "the solver returned non-finite numbers", **common)
