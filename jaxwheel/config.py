@@ -85,8 +85,39 @@ def to_object(node: Any, group: str) -> Any:
     except OmegaConfBaseException as exc:
         raise ConfigError(f"{group}: {exc.msg if hasattr(exc, 'msg') else exc}") from None
     except ConfigError as exc:
-        raise ConfigError(f"{group}.{exc}") from None
+        where = _failing_section(merged, str(exc)) if "merged" in locals() else ""
+        raise ConfigError(f"{group}.{where}{exc}") from None
     return obj
+
+
+def _failing_section(node: Any, message: str) -> str:
+    """The dotted path (with a trailing dot) of the innermost nested section of a structured
+    config whose own validation fails, or "": a nested dataclass's check names only its own
+    field (``backend``), the caller adds the sections (``lidar.``). A section whose check
+    already names itself (``weights.gamma``) is not named twice."""
+    from omegaconf import DictConfig
+
+    chain, current = [], node
+    while True:
+        for key in current:
+            try:
+                child = current[key]
+            except OmegaConfBaseException:  # a missing or unresolvable value: not a section
+                continue
+            if isinstance(child, DictConfig) and OmegaConf.get_type(child) not in (dict, None):
+                try:
+                    OmegaConf.to_object(child)
+                except ConfigError:
+                    chain.append(str(key))
+                    current = child
+                    break
+                except OmegaConfBaseException:
+                    continue
+        else:
+            break
+    if chain and message.startswith(f"{chain[-1]}."):
+        chain.pop()
+    return "".join(f"{key}." for key in chain)
 
 
 def set_thread_env(threads: int = 1) -> None:

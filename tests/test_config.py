@@ -33,6 +33,18 @@ def test_bad_robot_value_names_the_field():
         to_object(node, "robot")
 
 
+def test_bad_nested_value_names_its_whole_key():
+    # A nested section's own check names only its field; to_object adds the sections, once.
+    with pytest.raises(ConfigError, match=r"^sim\.lidar\.backend: must be"):
+        to_object(OmegaConf.create({"lidar": {"backend": "cuda"}}), "sim")
+    with pytest.raises(ConfigError, match=r"^sim\.mapper\.backend: must be"):
+        to_object(OmegaConf.create({"mapper": {"backend": "cuda"}}), "sim")
+    with pytest.raises(ConfigError, match=r"^controller\.weights\.gamma: must be"):
+        to_object(OmegaConf.create({"weights": {"gamma": -1.0}}), "controller")
+    with pytest.raises(ConfigError, match=r"^controller\.horizon: must be"):
+        to_object(OmegaConf.create({"horizon": 1}), "controller")
+
+
 def test_wrong_type_is_a_config_error():
     node = OmegaConf.create({"v_max": "fast"})
     with pytest.raises(ConfigError, match="v_max"):
