@@ -76,18 +76,17 @@ def to_object(node: Any, group: str) -> Any:
     if group not in schemas():
         raise ConfigError(f"{group}: no such config schema; known: {sorted(schemas())}")
     schema = schemas()[group]
+    if isinstance(node, schema):
+        return node
+    merged = None
     try:
-        if isinstance(node, schema):
-            obj = node
-        else:
-            merged = OmegaConf.merge(OmegaConf.structured(schema), node)
-            obj = OmegaConf.to_object(merged)
+        merged = OmegaConf.merge(OmegaConf.structured(schema), node)
+        return OmegaConf.to_object(merged)
     except OmegaConfBaseException as exc:
         raise ConfigError(f"{group}: {exc.msg if hasattr(exc, 'msg') else exc}") from None
     except ConfigError as exc:
-        where = _failing_section(merged, str(exc)) if "merged" in locals() else ""
+        where = "" if merged is None else _failing_section(merged, str(exc))
         raise ConfigError(f"{group}.{where}{exc}") from None
-    return obj
 
 
 def _failing_section(node: Any, message: str) -> str:

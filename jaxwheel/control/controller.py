@@ -177,11 +177,6 @@ def sdf_extent(sdf: SignedDistanceField) -> tuple[np.ndarray, np.ndarray]:
     return np.array([xs.min(), ys.min()]), np.array([xs.max(), ys.max()])
 
 
-def _wrap_scalar(angle: float) -> float:
-    """:func:`jaxwheel.control.reference.wrap` of one float (the same formula, in math)."""
-    return angle - 2 * math.pi * math.ceil((angle - math.pi) / (2 * math.pi))
-
-
 def _finite(*arrays) -> bool:
     for a in arrays:
         if a is None:
@@ -440,7 +435,7 @@ class SlerpMPCController:
 
         # (math on Python floats: numpy's per-call overhead is ~5 us on a scalar)
         dist_goal = math.hypot(float(goal[0] - pose[0]), float(goal[1] - pose[1]))
-        heading_err = abs(_wrap_scalar(float(goal[2] - pose[2])))
+        heading_err = abs(wrap(float(goal[2] - pose[2])))
         last = self.last_command if self.last_command is not None else np.zeros(2)
         # Arrived when within tolerance and slow enough to stop within the acceleration limits.
         can_stop = abs(last[0]) <= self.robot.a_max * self.period + 1e-9 and abs(
@@ -471,7 +466,7 @@ class SlerpMPCController:
 
         # Stuck detector: no progress (remaining path + heading error) for stuck_time_s.
         progress = ref.remaining + _HEADING_PROGRESS_M_PER_RAD * abs(
-            _wrap_scalar(float(ref.poses[min(cfg.horizon, 1), 2] - pose[2]))
+            wrap(float(ref.poses[min(cfg.horizon, 1), 2] - pose[2]))
         )
         if progress < self._best_progress - cfg.stuck_progress_m or self.cycle == 1:
             self._best_progress, self._best_progress_time = progress, now

@@ -60,12 +60,11 @@ def scale_by_lbfgs_compact(memory_size: int = 10, scale_init_precond: bool = Tru
         y = jnp.where(started, updates - state.updates, 0.0)
         sy = jnp.vdot(s, y)
         used = (started & (sy != 0.0)).astype(dtype)
-        # The newest pair enters last; the oldest leaves (optax's ring buffer, in order).
-        big_s = jnp.concatenate([state.diff_params[1:], s[None]], axis=0)
-        big_y = jnp.concatenate([state.diff_updates[1:], y[None]], axis=0)
+        # The newest pair enters last (a zero row when skipped; stored rows are already zero
+        # where inactive); the oldest leaves (optax's ring buffer, in order).
+        big_s = jnp.concatenate([state.diff_params[1:], (s * used)[None]], axis=0)
+        big_y = jnp.concatenate([state.diff_updates[1:], (y * used)[None]], axis=0)
         active = jnp.concatenate([state.active[1:], used[None]])
-        big_s = big_s * active[:, None]
-        big_y = big_y * active[:, None]
 
         if scale_init_precond:
             yy = jnp.vdot(y, y)

@@ -21,8 +21,8 @@ shape and static ``settings``. One solve:
    successive iterations, costs more than ``refine_prune`` (relative) above the best, or, on a
    warm start after ``refine_keep_after`` iterations, is not among the ``refine_keep`` cheapest
    (a ``lax.while_loop``; differentiated as ``lax.cond`` inside fixed-length scans, see below);
-   the warm start is always among the refined candidates. The best iterate of each candidate is kept and the cheapest of
-   those and of the raw candidates is the solution; its cost terms come from the evaluation
+   the warm start is always among the refined candidates. The best iterate of each candidate is
+   kept and the cheapest of those and of the raw candidates is the solution; its cost terms come from the evaluation
    that found it (no separate evaluation: fewer cost instances to compile).
 4. The solution's prediction and the fallback motions (brake, rotate left/right) are checked by
    :func:`jaxwheel.control.safety.check_predictions`; the status is ``ok``, ``infeasible`` (the

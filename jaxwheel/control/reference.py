@@ -41,7 +41,10 @@ class Reference(NamedTuple):
 
 
 def wrap(angle):
-    """Wrap to (-pi, pi] (numpy)."""
+    """Wrap to (-pi, pi] (numpy; a Python float is wrapped by the same formula in math, where
+    numpy's per-call overhead on one number is ~5 us)."""
+    if isinstance(angle, float):
+        return angle - 2 * math.pi * math.ceil((angle - math.pi) / (2 * math.pi))
     return angle - 2 * np.pi * np.ceil((angle - np.pi) / (2 * np.pi))
 
 
@@ -56,20 +59,6 @@ def _clean_path(path: np.ndarray, pose: np.ndarray, goal: np.ndarray) -> np.ndar
     path = path.copy()
     path[-1, 2] = goal[2]
     return path
-
-
-def project_onto_path(path_xy: np.ndarray, point: np.ndarray):
-    """Closest point of the polyline: (segment index, fraction along it, distance, arclengths)."""
-    a, b = path_xy[:-1], path_xy[1:]
-    ab = b - a
-    len2 = np.einsum("ij,ij->i", ab, ab)
-    t = np.clip(np.einsum("ij,ij->i", point - a, ab) / np.maximum(len2, 1e-12), 0.0, 1.0)
-    closest = a + t[:, None] * ab
-    dist = np.hypot(*(closest - point).T)
-    i = int(np.argmin(dist))
-    seg_len = np.sqrt(len2)
-    arclength = np.concatenate([[0.0], np.cumsum(seg_len)])
-    return i, float(t[i]), float(dist[i]), arclength
 
 
 def remaining_profile(d0: float, times: np.ndarray, speed: float, decel: float) -> np.ndarray:
@@ -259,7 +248,8 @@ def prepare_path(path: np.ndarray, pose: np.ndarray, goal: np.ndarray,
 
 
 def _project_prepared(path: PreparedPath, point: np.ndarray):
-    """:func:`project_onto_path` on a prepared path: (segment, fraction, distance)."""
+    """Closest point of the prepared path's polyline to ``point``: (segment index, fraction
+    along it, distance)."""
     t = np.clip(np.einsum("ij,ij->i", point - path.start, path.delta)
                 / np.maximum(path.length2, 1e-12), 0.0, 1.0)
     closest = path.start + t[:, None] * path.delta
