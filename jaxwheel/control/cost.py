@@ -149,19 +149,35 @@ def field_distance(field: ObstacleField, points: jax.Array) -> jax.Array:
 
 
 def field_distance_xy(field: ObstacleField, px: jax.Array, py: jax.Array) -> jax.Array:
-    """:func:`field_distance` at points given as separate x and y arrays.
+    """:func:`field_distance` at points given as separate x and y arrays."""
+    ox, oy, yaw = field.origin[0], field.origin[1], field.origin[2]
+    dx, dy = px - ox, py - oy
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    gx, gy = c * dx + s * dy, -s * dx + c * dy
+    return field_distance_grid(field, gx / field.resolution - 0.5, gy / field.resolution - 0.5)
+
+
+def grid_affine(field: ObstacleField):
+    """``(a, b, kc, kr)``: a world point's continuous cell index (centres at integers) is
+    column ``a x + b y + kc``, row ``a y - b x + kr`` (the grid's rotation and scale folded into
+    one affine map: two multiply-adds per coordinate and no division per point)."""
+    ox, oy, yaw = field.origin[0], field.origin[1], field.origin[2]
+    inv = 1.0 / field.resolution
+    a, b = jnp.cos(yaw) * inv, jnp.sin(yaw) * inv
+    return a, b, -(a * ox + b * oy) - 0.5, b * ox - a * oy - 0.5
+
+
+def field_distance_grid(field: ObstacleField, fc: jax.Array, fr: jax.Array) -> jax.Array:
+    """Bilinear signed distance at continuous cell indices (column ``fc``, row ``fr``), clamped
+    to the grid like ``sdf_query``.
 
     Four scalar gathers from the flattened grid (on XLA:CPU several times faster than one
     4-wide gather from a packed corner array).
     """
     dtype = field.values.dtype
-    ox, oy, yaw = field.origin[0], field.origin[1], field.origin[2]
-    dx, dy = px - ox, py - oy
-    c, s = jnp.cos(yaw), jnp.sin(yaw)
-    gx, gy = c * dx + s * dy, -s * dx + c * dy
     h, w = field.values.shape
-    fc = jnp.clip(gx / field.resolution - 0.5, 0.0, w - 1.0)
-    fr = jnp.clip(gy / field.resolution - 0.5, 0.0, h - 1.0)
+    fc = jnp.clip(fc, 0.0, w - 1.0)
+    fr = jnp.clip(fr, 0.0, h - 1.0)
     r0 = jnp.clip(jnp.floor(fr), 0, max(h - 2, 0))
     c0 = jnp.clip(jnp.floor(fc), 0, max(w - 2, 0))
     tr = (fr - r0).astype(dtype)
@@ -177,6 +193,22 @@ def field_distance_xy(field: ObstacleField, px: jax.Array, py: jax.Array) -> jax
     top = v00 + tc * (v01 - v00)
     bottom = v10 + tc * (v11 - v10)
     return top + tr * (bottom - top)
+
+
+def _circle_grid(field: ObstacleField, r, settings: CostSettings):
+    """Continuous cell indices (column, row) of each footprint circle's centre along a rollout:
+    a list of K pairs shaped like ``r.x``. The pose goes into grid coordinates once and each
+    circle adds its offset rotated by the heading (two multiply-adds per coordinate)."""
+    a, b, kc, kr = grid_affine(field)
+    gc, gr = a * r.x + b * r.y + kc, a * r.y - b * r.x + kr
+    hc, hs = a * r.cos + b * r.sin, a * r.sin - b * r.cos  # heading in grid axes, per metre
+    out = []
+    for ox, oy in settings.circle_offsets:
+        fc, fr = gc + ox * hc, gr + ox * hs
+        if oy:
+            fc, fr = fc - oy * hs, fr + oy * hc
+        out.append((fc, fr))
+    return out
 
 
 def cumsum(x: jax.Array) -> jax.Array:
@@ -359,17 +391,17 @@ def cost_terms(
     via_pos = jnp.square(r.x[..., idx] - vp[:, 0]) + jnp.square(r.y[..., idx] - vp[:, 1])
     via_head = 2.0 * (1.0 - (r.cos[..., idx] * jnp.cos(vp[:, 2]) + r.sin[..., idx] * jnp.sin(vp[:, 2])))
 
-    circles = _circle_xy(r.x, r.y, r.cos, r.sin, settings)
     margin = settings.obstacle_margin if problem.margins is None else problem.margins[0]
     if int(np.prod(controls.shape[:-2])) <= _OBSTACLE_CONCAT_MAX_BATCH:
+        circles = _circle_xy(r.x, r.y, r.cos, r.sin, settings)
         cx = jnp.concatenate([c[0] for c in circles], axis=-1)  # (..., K N)
         cy = jnp.concatenate([c[1] for c in circles], axis=-1)
         clearance = field_distance_xy(problem.field, cx, cy) - settings.circle_radius
         obstacle = _hinge2(margin - clearance)
     else:
         obstacle = 0.0
-        for cx, cy in circles:
-            clearance = field_distance_xy(problem.field, cx, cy) - settings.circle_radius
+        for fc, fr in _circle_grid(problem.field, r, settings):
+            clearance = field_distance_grid(problem.field, fc, fr) - settings.circle_radius
             obstacle = obstacle + _hinge2(margin - clearance)
     lo = problem.state_lo + settings.bounds_margin
     hi = problem.state_hi - settings.bounds_margin
@@ -378,11 +410,13 @@ def cost_terms(
 
     batch = controls.shape[:-2]
     if include_moving:
+        # The circles are placed inside the branch: as operands of the cond they would be
+        # materialised on every call, people or not (~0.1 ms of the 261-candidate evaluation).
         moving = jax.lax.cond(
             has_moving(problem),
-            lambda c: _moving_penalty(c, problem.moving, settings),
-            lambda c: jnp.zeros(batch, r.x.dtype),
-            circles,
+            lambda q: _moving_penalty(_circle_xy(*q, settings), problem.moving, settings),
+            lambda q: jnp.zeros(batch, r.x.dtype),
+            (r.x, r.y, r.cos, r.sin),
         )
     else:
         moving = jnp.zeros(batch, r.x.dtype)

@@ -212,3 +212,25 @@ def test_small_and_large_batches_give_the_same_obstacle_term(setup):
     small = cost_terms(u[:4], problem, problem.weights, ctl.settings.cost)["obstacle"]
     assert float(jnp.max(large[:4])) > 0.0
     np.testing.assert_allclose(small, large[:4], rtol=1e-5, atol=1e-7)
+
+
+@pytest.mark.parametrize("batch", [4, 70])
+def test_obstacle_term_equals_world_frame_clearance_on_a_rotated_grid(setup, batch):
+    # The cost maps poses into the grid once and adds each circle's offset there (not via world
+    # circle centres and field_distance); a rotated grid and an off-axis circle (oy != 0)
+    # exercise every term of that map. Both lookup paths (concatenated, per circle) are covered.
+    import dataclasses
+
+    ctl, _, problem, _ = setup
+    settings = dataclasses.replace(
+        ctl.settings.cost, circle_offsets=((-0.2, 0.0), (0.3, 0.12), (0.7, -0.05)))
+    rotated = make_sdf(boxes=[(2.0, 2.3, 0.6, 1.4)], shape=(60, 90), origin=(0.4, -0.6, 0.35))
+    p = problem._replace(field=pack_sdf(rotated))
+    rng = np.random.default_rng(11)
+    u = jnp.asarray(rng.uniform([0.2, -0.2], [0.4, 0.2], size=(batch, N, 2)), jnp.float32)
+    got = cost_terms(u, p, p.weights, settings)["obstacle"]
+    clear = footprint_clearance(p.field, predict_states(p.x0, u, settings.dt), settings)
+    expected = float(p.weights.obstacle) * jnp.sum(
+        jnp.maximum(settings.obstacle_margin - clear[:, 1:], 0.0) ** 2, axis=(-2, -1))
+    assert float(jnp.min(expected)) > 0.0
+    np.testing.assert_allclose(got, expected, rtol=2e-4, atol=1e-6)
