@@ -27,6 +27,7 @@ unchanged.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -207,7 +208,8 @@ def manoeuvre_reference(
     x = np.interp(out, s_vertex, path[:, 0])
     y = np.interp(out, s_vertex, path[:, 1])
     heading = wrap(np.interp(out, s_vertex, np.unwrap(path[:, 2])))
-    poses = np.stack([x, y, heading], axis=-1)
+    poses = np.empty((horizon + 1, 3))
+    poses[:, 0], poses[:, 1], poses[:, 2] = x, y, heading
     return Reference(poses=poses, remaining=max(total - s0, 0.0), lateral_error=lateral,
                      segment=seg)
 
@@ -219,9 +221,13 @@ class PreparedPath(NamedTuple):
 
     poses: np.ndarray  # (M, 3) cleaned path: ends at the goal (see _clean_path)
     manoeuvre: bool  # reverse segments or in-place rotations (is_manoeuvre)
-    start: np.ndarray  # (M - 1, 2) segment starts
-    delta: np.ndarray  # (M - 1, 2) segment vectors
-    length2: np.ndarray  # (M - 1,) squared segment lengths
+    # Segments as contiguous 1-D columns (M - 1,): numpy's per-call cost on a few hundred
+    # numbers is what a projection is made of, and 1-D ufuncs are the cheapest calls.
+    start_x: np.ndarray
+    start_y: np.ndarray
+    delta_x: np.ndarray
+    delta_y: np.ndarray
+    inv_length2: np.ndarray  # 1 / squared segment length (1e12 for a zero-length segment)
     arclength: np.ndarray  # (M,) arclength at each pose
     unwrapped_heading: np.ndarray  # (M,) np.unwrap of the headings
 
@@ -242,21 +248,35 @@ def prepare_path(path: np.ndarray, pose: np.ndarray, goal: np.ndarray,
     delta = poses[1:, :2] - start
     length2 = np.einsum("ij,ij->i", delta, delta)
     arclength = np.concatenate([[0.0], np.cumsum(np.sqrt(length2))])
-    return PreparedPath(poses=poses, manoeuvre=manoeuvre, start=start, delta=delta,
-                        length2=length2, arclength=arclength,
-                        unwrapped_heading=np.unwrap(poses[:, 2]))
+    return PreparedPath(
+        poses=poses, manoeuvre=manoeuvre,
+        start_x=np.ascontiguousarray(start[:, 0]), start_y=np.ascontiguousarray(start[:, 1]),
+        delta_x=np.ascontiguousarray(delta[:, 0]), delta_y=np.ascontiguousarray(delta[:, 1]),
+        inv_length2=1.0 / np.maximum(length2, 1e-12), arclength=arclength,
+        unwrapped_heading=np.unwrap(poses[:, 2]),
+    )
 
 
 def _project_prepared(path: PreparedPath, point: np.ndarray):
     """Closest point of the prepared path's polyline to ``point``: (segment index, fraction
     along it, distance)."""
-    t = np.clip(np.einsum("ij,ij->i", point - path.start, path.delta)
-                / np.maximum(path.length2, 1e-12), 0.0, 1.0)
-    closest = path.start + t[:, None] * path.delta
-    d = closest - point
-    dist2 = np.einsum("ij,ij->i", d, d)
+    ax = float(point[0]) - path.start_x  # segment start -> point
+    ay = float(point[1]) - path.start_y
+    t = (ax * path.delta_x + ay * path.delta_y) * path.inv_length2
+    t = np.minimum(np.maximum(t, 0.0), 1.0)
+    ex = t * path.delta_x - ax  # point -> closest point
+    ey = t * path.delta_y - ay
+    dist2 = ex * ex + ey * ey
     i = int(np.argmin(dist2))
-    return i, float(t[i]), float(math.sqrt(dist2[i]))
+    return i, float(t[i]), math.sqrt(float(dist2[i]))
+
+
+@functools.lru_cache(maxsize=16)
+def _horizon_times(horizon: int, dt: float) -> np.ndarray:
+    """dt * [0, 1, ..., horizon], read-only (cached: the same horizon every cycle)."""
+    times = dt * np.arange(horizon + 1)
+    times.flags.writeable = False
+    return times
 
 
 def build_reference(
@@ -298,9 +318,9 @@ def build_reference(
     total = arclength[-1]
     s0 = arclength[seg] + frac * (arclength[seg + 1] - arclength[seg])
     d0 = max(total - s0, 0.0)
-    times = dt * np.arange(horizon + 1)
+    times = _horizon_times(horizon, dt)
     remaining = remaining_profile(d0, times, nominal_speed, goal_decel)
-    s = np.clip(total - remaining, 0.0, total)
+    s = np.minimum(np.maximum(total - remaining, 0.0), total)
     x = np.interp(s, arclength, path.poses[:, 0])
     y = np.interp(s, arclength, path.poses[:, 1])
     path_heading = wrap(np.interp(s, arclength, path.unwrapped_heading))
@@ -311,5 +331,6 @@ def build_reference(
     else:
         blend = (remaining <= 0.0).astype(float)
     heading = wrap(path_heading + blend * wrap(float(goal[2]) - path_heading))
-    poses = np.stack([x, y, heading], axis=-1)
+    poses = np.empty((horizon + 1, 3))
+    poses[:, 0], poses[:, 1], poses[:, 2] = x, y, heading
     return Reference(poses=poses, remaining=float(d0), lateral_error=lateral, segment=seg)

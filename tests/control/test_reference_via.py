@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from jaxwheel.control.reference import build_reference, remaining_profile, wrap
@@ -116,3 +116,26 @@ def test_decoupled_and_none_methods():
     assert paper.shape == (3, 3) and np.all(np.isfinite(paper))
     with pytest.raises(ConfigError, match="via_method"):
         via_points(start, end, (0.5,), "linear")
+
+
+@given(st.integers(0, 10_000))
+@settings(max_examples=60, deadline=None)
+def test_projection_is_the_closest_point_of_the_polyline(seed):
+    # Against a per-segment Python loop; the polyline has a repeated pose (a zero-length segment).
+    from jaxwheel.control.reference import _project_prepared, prepare_path
+
+    rng = np.random.default_rng(seed)
+    pts = np.cumsum(rng.normal(0.0, 0.5, size=(12, 2)), axis=0)
+    pts[5] = pts[4]
+    path = np.column_stack([pts, rng.uniform(-np.pi, np.pi, 12)])
+    point = rng.uniform(pts.min(0) - 1.0, pts.max(0) + 1.0)
+    prepared = prepare_path(path, path[0], path[-1])
+    seg, frac, dist = _project_prepared(prepared, point)
+    best = np.inf
+    for a, b in zip(prepared.poses[:-1, :2], prepared.poses[1:, :2], strict=True):
+        d = b - a
+        t = 0.0 if d @ d == 0 else min(max((point - a) @ d / (d @ d), 0.0), 1.0)
+        best = min(best, float(np.hypot(*(a + t * d - point))))
+    assert dist == pytest.approx(best, abs=1e-9)
+    a, d = prepared.poses[seg, :2], prepared.poses[seg + 1, :2] - prepared.poses[seg, :2]
+    assert float(np.hypot(*(a + frac * d - point))) == pytest.approx(best, abs=1e-9)
