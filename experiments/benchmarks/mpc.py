@@ -8,7 +8,8 @@ the jitted solve alone). The MPC problems met on the way are recorded and re-sol
 best cost any variant found on the same problem (``cost_ratio``) and its ``ok`` rate: the data to
 choose the default from. ``rollouts_2000x56_ms``: 2000 sequences x 56 steps of 0.05 s (Nav2 MPPI's
 shipped size) through the full cost, signed-distance lookups at all footprint circles included.
-``compile_s``: the first ``compute`` call (tracing + XLA compile of the controller step).
+``compile_s``: the first ``compute`` call (tracing + XLA compile of the controller step);
+``rollouts_compile_s`` the same for the 2000 x 56 rollout program alone.
 
     python experiments/benchmarks/mpc.py                  # defaults: configs/bench/mpc.yaml
     python experiments/benchmarks/mpc.py n_steps=50 samples=[0,256]
@@ -135,8 +136,9 @@ def solve_sweep(problems, base_settings, samples, repeats: int) -> dict:
 
 
 def bench_rollouts(robot, sdf, batch: int, steps: int, dt: float, repeats: int,
-                   moving: int = 0) -> float:
-    """Median ms of the full batched cost of ``batch`` x ``steps`` random control sequences."""
+                   moving: int = 0, first_call: list | None = None) -> float:
+    """Median ms of the full batched cost of ``batch`` x ``steps`` random control sequences
+    (the first call's seconds, tracing + compile, are appended to ``first_call`` if given)."""
     cfg = ControllerConfig(horizon=steps, dt=dt, safety_horizon_s=dt * steps)
     ctl = SlerpMPCController(cfg, robot, dt)
     settings = mpc_settings(cfg, robot)
@@ -157,7 +159,10 @@ def bench_rollouts(robot, sdf, batch: int, steps: int, dt: float, repeats: int,
     controls = jnp.asarray(rng.uniform([-0.2, -0.2], [0.4, 0.2], size=(batch, steps, 2)),
                            jnp.float32)
     fn = jax.jit(lambda u, p: total_cost(u, p, p.weights, settings.cost))
+    t0 = time.perf_counter()
     jax.block_until_ready(fn(controls, problem))
+    if first_call is not None:
+        first_call.append(time.perf_counter() - t0)
     ts = []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -206,14 +211,17 @@ def run(cfg: DictConfig) -> dict:
               f"within 1% {100 * row['within_1pct']:.0f}% | ok {100 * row['ok_rate']:.0f}%",
               flush=True)
 
+    rollouts_first: list = []
     rollouts = bench_rollouts(robot, sdf, int(cfg.rollout_batch), int(cfg.rollout_steps),
-                              float(cfg.rollout_dt), int(cfg.rollout_repeats))
+                              float(cfg.rollout_dt), int(cfg.rollout_repeats),
+                              first_call=rollouts_first)
     rollouts_moving = bench_rollouts(robot, sdf, int(cfg.rollout_batch), int(cfg.rollout_steps),
                                      float(cfg.rollout_dt), int(cfg.rollout_repeats), moving=3)
     threads = int(os.environ.get("NPROC", os.cpu_count() or 1))
     print(f"rollouts {cfg.rollout_batch} x {cfg.rollout_steps} with the full cost: "
           f"{rollouts:.2f} ms with {threads} XLA thread(s) (target 4 ms); with 3 moving discs "
-          f"{rollouts_moving:.2f} ms", flush=True)
+          f"{rollouts_moving:.2f} ms; the rollout program's first call {rollouts_first[0]:.2f} s",
+          flush=True)
     more = None
     if int(cfg.rollout_threads) > 0 and int(cfg.rollout_threads) != threads:
         more = rollouts_with_threads(cfg, int(cfg.rollout_threads))
@@ -234,6 +242,7 @@ def run(cfg: DictConfig) -> dict:
         "rollouts_xla_threads": threads,
         "rollouts_more_threads": more,
         "compile_s": float(first_s),
+        "rollouts_compile_s": float(rollouts_first[0]),
         "mpc_closed_loop_statuses": {s: statuses.count(s) for s in set(statuses)},
         "mpc_load_average": [load_before, load_after],
     }
