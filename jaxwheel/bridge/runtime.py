@@ -463,8 +463,10 @@ class Bridge:
                     self.bag.put("write_path", "/plan", time.monotonic(), reply.path, "odom")
             self.plan_state = (reply.seq, reply.path, sdf)
             self.plan_ms.append(reply.plan_ms)
-            if fresh:
+            if fresh and reply.path is not None:
                 self.plan_event.set()  # the queued scans went in after planning: go again
+            # (after a failed plan the next try waits for the plan clock: asking again at once
+            # would plan back to back for as long as no path exists, on the chair PC's CPUs)
 
     # ------------------------------------------------------------------ control
     def emit(self, obj: dict) -> None:

@@ -263,3 +263,46 @@ def test_loop_nice_zero_changes_nothing(monkeypatch):
     bridge = _bridge(loop_nice=0)
     assert bridge.prioritize_control_path() == 0
     assert groups == [] and bridge.loop_nice_applied is None
+
+
+class _FailingPlanner:
+    """A planner process that never finds a path (the goal is unreachable)."""
+
+    def __init__(self) -> None:
+        self.requests: list = []
+        self._reply = None
+
+    def wait_ready(self, timeout: float) -> str:
+        return ""
+
+    def send(self, request) -> None:
+        import numpy as np
+
+        from jaxwheel.bridge.planner_worker import PlanReply
+
+        self.requests.append(request)
+        self._reply = PlanReply(request.seq, None, np.zeros((4, 4), np.float32), "no path", 1.0)
+
+    def poll_reply(self, timeout: float):
+        reply, self._reply = self._reply, None
+        return reply
+
+
+def test_a_failing_planner_is_asked_again_on_the_plan_clock_not_at_once():
+    import threading
+    import time
+
+    bridge = _bridge(plan_rate_hz=2.0, goal=[5.0, 0.0, 0.0])
+    bridge.planner = planner = _FailingPlanner()
+    bridge.odom_time = time.monotonic()
+    thread = threading.Thread(target=bridge.planner_thread, daemon=True)
+    thread.start()
+    time.sleep(1.2)  # 2 Hz: the first request and two or three on the clock
+    bridge.running = False
+    bridge.plan_event.set()
+    thread.join(timeout=5.0)
+    assert not thread.is_alive()
+    # Asked again at once after each failure, it made hundreds of requests in this time.
+    assert 1 <= len(planner.requests) <= 5
+    assert all(r.plan_first for r in planner.requests)  # still no path: every try is a new plan
+    assert bridge.plan_failures == len(planner.requests) and bridge.plans == 0
