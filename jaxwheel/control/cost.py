@@ -328,7 +328,9 @@ def _hinge2(x):
 
 
 def _moving_penalty(circles, moving: MovingObstacles, settings: CostSettings):
-    """Unweighted moving-disc cost (...) of the footprint circles' world positions (k = 1..N)."""
+    """Unweighted moving-disc cost (...) of the footprint circles' world positions (k = 1..N),
+    vectorised over the discs: the form to differentiate (its gradient is 1.3-2x faster than
+    :func:`_moving_penalty_per_disc`'s, measured at 4 to 261 sequences)."""
     centres = moving.centres[:, 1:]  # (Km, N, 2)
     total = 0.0
     for cx, cy in circles:
@@ -338,6 +340,21 @@ def _moving_penalty(circles, moving: MovingObstacles, settings: CostSettings):
         clear = clear - moving.radii[:, None]
         pen = moving.mask[:, None] * _hinge2(settings.moving_margin - clear)
         total = total + jnp.sum(pen, axis=-2)
+    return _sum_last(total)
+
+
+def _moving_penalty_per_disc(circles, moving: MovingObstacles, settings: CostSettings):
+    """:func:`_moving_penalty` as a sum over circles and discs of arrays shaped like the
+    rollout: the form to evaluate (no (..., discs, N) intermediates and no reduction over the
+    disc axis; 2000 x 56 rollouts with people 11.8 -> 2.5 ms, the 261 candidates 1.06 ->
+    0.36 ms, measured; masked discs are computed too, the padding is static)."""
+    centres = moving.centres[:, 1:]  # (Km, N, 2)
+    total = 0.0
+    for cx, cy in circles:
+        for j in range(centres.shape[0]):
+            dx, dy = cx - centres[j, :, 0], cy - centres[j, :, 1]
+            clear = jnp.sqrt(dx * dx + dy * dy + 1e-12) - settings.circle_radius - moving.radii[j]
+            total = total + moving.mask[j] * _hinge2(settings.moving_margin - clear)
     return _sum_last(total)
 
 
@@ -414,7 +431,8 @@ def cost_terms(
         # materialised on every call, people or not (~0.1 ms of the 261-candidate evaluation).
         moving = jax.lax.cond(
             has_moving(problem),
-            lambda q: _moving_penalty(_circle_xy(*q, settings), problem.moving, settings),
+            lambda q: _moving_penalty_per_disc(_circle_xy(*q, settings), problem.moving,
+                                               settings),
             lambda q: jnp.zeros(batch, r.x.dtype),
             (r.x, r.y, r.cos, r.sin),
         )

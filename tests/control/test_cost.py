@@ -234,3 +234,37 @@ def test_obstacle_term_equals_world_frame_clearance_on_a_rotated_grid(setup, bat
         jnp.maximum(settings.obstacle_margin - clear[:, 1:], 0.0) ** 2, axis=(-2, -1))
     assert float(jnp.min(expected)) > 0.0
     np.testing.assert_allclose(got, expected, rtol=2e-4, atol=1e-6)
+
+
+@pytest.mark.parametrize("batch", [4, 70])
+def test_moving_term_of_several_discs_equals_the_clearance_formula(setup, batch):
+    # cost_terms evaluates the moving term disc by disc, moving_obstacle_cost (the solver's
+    # gradient) vectorised over discs: both equal the hinge on moving_clearance, with a masked
+    # disc that sits where it would count if it were present.
+    from jaxwheel.control.cost import moving_clearance
+
+    ctl, _, problem, _ = setup
+    settings = ctl.settings.cost
+    k = problem.moving.mask.shape[0]
+    t = jnp.arange(N + 1)[:, None] * 0.1
+    centres = jnp.zeros((k, N + 1, 2))
+    for j, (start, vel) in enumerate([((2.4, 1.0), (-0.4, 0.0)), ((1.6, 1.6), (0.0, -0.3)),
+                                      ((2.0, 0.4), (0.1, 0.2)), ((1.8, 1.0), (0.0, 0.0))]):
+        centres = centres.at[j].set(jnp.asarray(start) + t * jnp.asarray(vel))
+    mask = jnp.zeros((k,)).at[:3].set(1.0)  # disc 3 is masked
+    radii = jnp.full((k,), 0.25).at[1].set(0.4)
+    people = problem._replace(moving=MovingObstacles(centres, radii, mask))
+    u = random_controls(8, (batch, N, 2))
+    evaluated = cost_terms(u, people, people.weights, settings)["moving_obstacle"]
+    for_gradient = moving_obstacle_cost(u, people, people.weights, settings)
+    clear = moving_clearance(predict_states(people.x0, u, settings.dt), people.moving, settings)
+    hinge = np.maximum(settings.moving_margin - np.asarray(clear)[:, 1:], 0.0) ** 2
+    expected = float(people.weights.moving_obstacle) * np.einsum("bnck,k->b", hinge, mask)
+    assert float(np.min(expected)) > 0.0
+    np.testing.assert_allclose(evaluated, expected, rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(for_gradient, expected, rtol=1e-4, atol=1e-6)
+    g_eval = jax.grad(lambda u: jnp.sum(cost_terms(u, people, people.weights,
+                                                   settings)["moving_obstacle"]))(u[:4])
+    g_grad = jax.grad(lambda u: jnp.sum(moving_obstacle_cost(u, people, people.weights,
+                                                             settings)))(u[:4])
+    np.testing.assert_allclose(g_eval, g_grad, rtol=1e-4, atol=1e-5)
