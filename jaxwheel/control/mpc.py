@@ -291,11 +291,33 @@ def _refine(z0, problem: MPCProblem, settings: MPCSettings):
         c = total_cost(decode(z, problem.u_prev, settings), problem, problem.weights, settings.cost)
         return jnp.sum(c), c
 
-    value_and_grad = jax.value_and_grad(batch_cost, has_aux=True)
+    def static_cost(z):
+        terms = cost_terms(decode(z, problem.u_prev, settings), problem, problem.weights,
+                           settings.cost, include_moving=False)
+        c = sum(terms.values())
+        return jnp.sum(c), c
+
+    def moving_cost(z):
+        c = moving_obstacle_cost(decode(z, problem.u_prev, settings), problem, problem.weights,
+                                 settings.cost)
+        return jnp.sum(c), c
+
+    static_vg = jax.value_and_grad(static_cost, has_aux=True)
+    moving_vg = jax.value_and_grad(moving_cost, has_aux=True)
+
+    def value_and_grad(z):
+        # As in _refine_lbfgs: the moving term's value and gradient in their own cond.
+        (_, c), g = static_vg(z)
+
+        def with_moving(z):
+            (_, c_moving), g_moving = moving_vg(z)
+            return c + c_moving, g + g_moving
+
+        return jax.lax.cond(has_moving(problem), with_moving, lambda z: (c, g), z)
 
     def body(carry, _):
         z, opt_state, best_z, best_c = carry
-        (_, c), g = value_and_grad(z)
+        c, g = value_and_grad(z)
         c = _finite_cost(c)
         better = c < best_c
         best_z = jnp.where(better[:, None, None], z, best_z)

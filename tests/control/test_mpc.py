@@ -255,3 +255,41 @@ def test_run_time_loop_and_differentiated_loop_agree(ctl, sdf):
             assert int(iterations) <= settings.n_iters
             np.testing.assert_allclose(np.asarray(controls), np.asarray(plain.controls),
                                        atol=1e-6)
+
+
+def test_adam_refinement_with_a_person_equals_adam_on_the_whole_cost(ctl, sdf):
+    """The Adam refinement takes the moving term's value and gradient in a cond of their own;
+    its iterates must be those of optax.adam on the whole cost's value and gradient."""
+    import optax
+
+    from jaxwheel.control.cost import MovingObstacles
+    from jaxwheel.control.mpc import _refine
+
+    settings = dataclasses.replace(ctl.settings, optimizer="adam", n_iters=12)
+    problem = problem_at(ctl, sdf, [1.5, 1.0, 0.0], straight_path(0.0, 10.0, 1.0), (0.2, 0.0))
+    k = problem.moving.mask.shape[0]
+    t = jnp.arange(N + 1)[:, None] * settings.cost.dt
+    centres = jnp.zeros((k, N + 1, 2)).at[0].set(jnp.asarray([3.0, 1.1]) - t * jnp.asarray([0.4, 0.0]))
+    problem = problem._replace(moving=MovingObstacles(
+        centres, jnp.full((k,), 0.3), jnp.zeros((k,)).at[0].set(1.0)))
+    z0 = jnp.asarray(np.random.default_rng(2).normal(0.0, 0.3, (3, N, 2)), jnp.float32)
+    z_best, c_best = jax.jit(lambda z, p: _refine(z, p, settings))(z0, problem)
+
+    def whole(z):
+        c = total_cost(decode(z, problem.u_prev, settings), problem, problem.weights, settings.cost)
+        return jnp.sum(c), c
+
+    optimizer = optax.adam(settings.learning_rate, eps_root=1e-12)
+    step = jax.jit(jax.value_and_grad(whole, has_aux=True))
+    z, state, best_c = z0, optimizer.init(z0), np.full(3, np.inf)
+    for _ in range(settings.n_iters + 1):
+        (_, c), g = step(z)
+        best_c = np.minimum(best_c, np.asarray(c))
+        updates, state = optimizer.update(g, state, z)
+        z = optax.apply_updates(z, updates)
+    from jaxwheel.control.cost import cost_terms
+
+    person = cost_terms(decode(z0, problem.u_prev, settings), problem, problem.weights,
+                        settings.cost)["moving_obstacle"]
+    assert float(jnp.min(person)) > 0.0  # the person counts in every start
+    np.testing.assert_allclose(c_best, best_c, rtol=1e-4)
