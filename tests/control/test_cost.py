@@ -228,8 +228,9 @@ def test_obstacle_term_equals_world_frame_clearance_on_a_rotated_grid(setup, bat
     p = problem._replace(field=pack_sdf(rotated))
     rng = np.random.default_rng(11)
     u = jnp.asarray(rng.uniform([0.2, -0.2], [0.4, 0.2], size=(batch, N, 2)), jnp.float32)
-    got = cost_terms(u, p, p.weights, settings)["obstacle"]
-    clear = footprint_clearance(p.field, predict_states(p.x0, u, settings.dt), settings)
+    got, clear = jax.jit(lambda u: (
+        cost_terms(u, p, p.weights, settings)["obstacle"],
+        footprint_clearance(p.field, predict_states(p.x0, u, settings.dt), settings)))(u)
     expected = float(p.weights.obstacle) * jnp.sum(
         jnp.maximum(settings.obstacle_margin - clear[:, 1:], 0.0) ** 2, axis=(-2, -1))
     assert float(jnp.min(expected)) > 0.0
@@ -255,16 +256,26 @@ def test_moving_term_of_several_discs_equals_the_clearance_formula(setup, batch)
     radii = jnp.full((k,), 0.25).at[1].set(0.4)
     people = problem._replace(moving=MovingObstacles(centres, radii, mask))
     u = random_controls(8, (batch, N, 2))
-    evaluated = cost_terms(u, people, people.weights, settings)["moving_obstacle"]
-    for_gradient = moving_obstacle_cost(u, people, people.weights, settings)
-    clear = moving_clearance(predict_states(people.x0, u, settings.dt), people.moving, settings)
+
+    @jax.jit
+    def forms(u):
+        evaluated = cost_terms(u, people, people.weights, settings)["moving_obstacle"]
+        for_gradient = moving_obstacle_cost(u, people, people.weights, settings)
+        clear = moving_clearance(predict_states(people.x0, u, settings.dt), people.moving,
+                                 settings)
+        return evaluated, for_gradient, clear
+
+    evaluated, for_gradient, clear = forms(u)
     hinge = np.maximum(settings.moving_margin - np.asarray(clear)[:, 1:], 0.0) ** 2
     expected = float(people.weights.moving_obstacle) * np.einsum("bnck,k->b", hinge, mask)
     assert float(np.min(expected)) > 0.0
     np.testing.assert_allclose(evaluated, expected, rtol=1e-4, atol=1e-6)
     np.testing.assert_allclose(for_gradient, expected, rtol=1e-4, atol=1e-6)
-    g_eval = jax.grad(lambda u: jnp.sum(cost_terms(u, people, people.weights,
-                                                   settings)["moving_obstacle"]))(u[:4])
-    g_grad = jax.grad(lambda u: jnp.sum(moving_obstacle_cost(u, people, people.weights,
-                                                             settings)))(u[:4])
+    if batch > 4:
+        return  # (the gradients once: they do not depend on the lookup path)
+    g_eval, g_grad = jax.jit(lambda u: (
+        jax.grad(lambda u: jnp.sum(cost_terms(u, people, people.weights,
+                                              settings)["moving_obstacle"]))(u),
+        jax.grad(lambda u: jnp.sum(moving_obstacle_cost(u, people, people.weights,
+                                                        settings)))(u)))(u)
     np.testing.assert_allclose(g_eval, g_grad, rtol=1e-4, atol=1e-5)
