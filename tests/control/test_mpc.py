@@ -241,15 +241,18 @@ def test_run_time_loop_and_differentiated_loop_agree(ctl, sdf):
     problem = problem_at(ctl, sdf, [2.0, 1.0, 0.0], straight_path(0.0, 10.0, 1.0), (0.2, 0.0))
     key = jax.random.PRNGKey(6)
     _, state = solve_mpc(problem, init_state(N), key, ctl.settings)
+    starts = (init_state(N), state)
+    # The while_loop does not depend on refine_block: one compile of it serves both blocks.
+    run_time = dataclasses.replace(ctl.settings, refine_keep=0)
+    plains = [solve_mpc(problem, start, key, run_time)[0] for start in starts]
     for block in (1, 4):
-        settings = dataclasses.replace(ctl.settings, refine_block=block, refine_keep=0)
+        settings = dataclasses.replace(run_time, refine_block=block)
 
         def solved(weights, start, settings=settings):
             result = solve_mpc(problem._replace(weights=weights), start, key, settings)[0]
             return result.controls, result.iterations
 
-        for start in (init_state(N), state):
-            plain, _ = solve_mpc(problem, start, key, settings)
+        for start, plain in zip(starts, plains, strict=True):
             controls, iterations = jax.vjp(lambda w, s=start: solved(w, s), problem.weights)[0]
             assert int(iterations) == int(plain.iterations) > 1
             assert int(iterations) <= settings.n_iters
@@ -289,7 +292,7 @@ def test_adam_refinement_with_a_person_equals_adam_on_the_whole_cost(ctl, sdf):
         z = optax.apply_updates(z, updates)
     from jaxwheel.control.cost import cost_terms
 
-    person = cost_terms(decode(z0, problem.u_prev, settings), problem, problem.weights,
-                        settings.cost)["moving_obstacle"]
+    person = jax.jit(lambda z: cost_terms(decode(z, problem.u_prev, settings), problem,
+                                          problem.weights, settings.cost)["moving_obstacle"])(z0)
     assert float(jnp.min(person)) > 0.0  # the person counts in every start
     np.testing.assert_allclose(c_best, best_c, rtol=1e-4)
