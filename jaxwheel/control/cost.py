@@ -150,6 +150,8 @@ def field_distance(field: ObstacleField, points: jax.Array) -> jax.Array:
 
 def field_distance_xy(field: ObstacleField, px: jax.Array, py: jax.Array) -> jax.Array:
     """:func:`field_distance` at points given as separate x and y arrays."""
+    # (Not grid_affine's folded map: the same transform, but this rounding is what the solver's
+    # small batches have always used, so their solves stay bit for bit.)
     ox, oy, yaw = field.origin[0], field.origin[1], field.origin[2]
     dx, dy = px - ox, py - oy
     c, s = jnp.cos(yaw), jnp.sin(yaw)

@@ -36,7 +36,7 @@ u = clip(u_prev + cumsum(du), u_min, u_max): clip is 1-Lipschitz, so the clipped
 Gradients: the solve runs its iterations as a ``lax.while_loop`` and, through a custom VJP,
 differentiates the very same iterations written as fixed-length scans with ``lax.cond`` (reverse
 mode only, as before: ``jax.grad``/``jax.vjp``/``jax.jacrev``; forward mode is not defined).
-The iterations are unrolled (``lax.scan``) and differentiable, so ``jax.grad`` of
+Those scans are unrolled and differentiable, so ``jax.grad`` of
 ``result.cost`` (or of ``result.command``) w.r.t. ``problem.weights`` flows through every
 iteration's gradient step back to the weights (Adam with ``eps_root > 0`` so that its square root
 is differentiable at zero; L-BFGS's line-search pick and restarts are ``jnp.where`` selections).
