@@ -418,8 +418,21 @@ def build_results(records: list[dict[str, Any]], jobs: list[Job] | None = None,
     in file order), their aggregate, ``partial``, and ``extra`` keys (provenance)."""
     order = {(spec.name, seed): i for i, (spec, seed) in enumerate(jobs or [])}
     episodes = sorted(records, key=lambda r: order.get((r["name"], r["seed"]), len(order)))
+    expected = {spec.name: spec.expected_outcome for spec, _ in jobs or []
+                if spec.expected_outcome is not None}
+    if expected:  # suites that say what a correct run ends with (narrow passages)
+        episodes = [with_expected(r, expected.get(r["name"])) for r in episodes]
     return {"episodes": episodes, "aggregate": aggregate(episodes), "partial": bool(partial),
             **extra}
+
+
+def with_expected(record: dict[str, Any], expected: str | None) -> dict[str, Any]:
+    """The summary with ``expected_outcome`` and ``as_expected`` (its outcome is that one; an
+    ``error`` episode is neither) when the suite entry gives one."""
+    if expected is None:
+        return record
+    as_expected = None if record["outcome"] == OUTCOME_ERROR else record["outcome"] == expected
+    return {**record, "expected_outcome": expected, "as_expected": as_expected}
 
 
 def evaluate_suite(
@@ -452,6 +465,10 @@ def aggregate(summaries: list[EpisodeSummary] | list[dict[str, Any]]) -> dict[st
     # Wilson 95 % interval (jaxwheel.stats): 18/18 is [0.82, 1.00], not "1.00 +- 0.00".
     iv = rate_ci(counts[OUTCOME_REACHED], scored)
     counts["success_ci95"] = [iv.low, iv.high] if scored else None
+    judged = [s for s in map(_as_dict, summaries) if s.get("as_expected") is not None]
+    if judged:  # the suite says which outcome is right (an infeasible passage: safe_stop)
+        counts["as_expected"] = sum(bool(s["as_expected"]) for s in judged)
+        counts["expected_scored"] = len(judged)
     return counts
 
 
@@ -485,4 +502,6 @@ def aggregate_line(agg: dict[str, Any]) -> str:
     line = "  ".join(f"{k} {agg[k]}" for k in scored)
     line += f"  success_rate {rate_cell(agg[OUTCOME_REACHED], agg['scored'])}" \
         if agg["scored"] else "  success_rate - (no episode scored)"
+    if "as_expected" in agg:
+        line += f"  as_expected {rate_cell(agg['as_expected'], agg['expected_scored'])}"
     return line + f"  error {agg[OUTCOME_ERROR]} (not scored)"

@@ -5,7 +5,9 @@ Each entry::
     {"name": "depot_03", "map": "maps/depot.yaml", "start": [x, y, theta], "goal": [x, y, theta],
      "goals": [[x, y, theta], ...],                       # optional goal sequence (replaces goal)
      "goal_tolerance": {"position_m": 1.0, "heading_rad": null},   # optional (BARN)
-     "time_limit_s": 100}                                  # optional
+     "time_limit_s": 100,                                  # optional
+     "expected_outcome": "safe_stop"}                      # optional: what a correct run ends
+                                                           # with (an infeasible passage)
 
 ``map`` is absolute or relative to the suite file. A file may also be an object
 ``{"episodes": [...], "goal_tolerance": ..., "time_limit_s": ...}`` whose top-level rules apply to
@@ -42,6 +44,7 @@ class EpisodeSpec:
     goals: np.ndarray | None  # (G, 3)
     goal_tolerance: dict[str, Any] = field(default_factory=dict)  # overrides of sim.goal_tolerance
     time_limit_s: float | None = None
+    expected_outcome: str | None = None  # "reached" / "safe_stop"; None: reached, not scored
     error: str = ""
 
 
@@ -97,6 +100,16 @@ def _time_limit(value: Any, where: str) -> float | None:
     return float(value)
 
 
+EXPECTED_OUTCOMES = ("reached", "safe_stop")
+
+
+def _expected(value: Any, where: str) -> str | None:
+    if value is None or value in EXPECTED_OUTCOMES:
+        return value
+    raise ConfigError(f"{where}expected_outcome: must be one of {list(EXPECTED_OUTCOMES)} or "
+                      f"null, got {value!r}")
+
+
 def resolve_map_path(path: str, base_dir: str | os.PathLike) -> str:
     p = Path(os.path.expanduser(path))
     if not p.is_absolute():
@@ -129,6 +142,7 @@ def parse_entry(
         spec.goal_tolerance = tol
         limit = entry.get("time_limit_s", defaults.get("time_limit_s"))
         spec.time_limit_s = _time_limit(limit, where)
+        spec.expected_outcome = _expected(entry.get("expected_outcome"), where)
     except JaxwheelError as exc:
         spec.error = str(exc)
     return spec
