@@ -351,7 +351,7 @@ def corridor_scenario(rng: np.random.Generator, fam: CorridorFamily, width: floa
         room = (snap(0.5 * (x0 + x1) - half, res), snap(0.5 * (x0 + x1) + half, res))
     y_wall = BORDER + cw
     top = y_wall + wall + fam.room_depth_m
-    c = Canvas(2 * BORDER + fam.corridor_length_m + (0 if corner else 0.0), top + BORDER, res)
+    c = Canvas(2 * BORDER + fam.corridor_length_m, top + BORDER, res)
     c.free(BORDER, BORDER + fam.corridor_length_m, BORDER, y_wall)
     c.free(room[0], room[1], y_wall + wall, top)
     c.free(x0, x1, y_wall, y_wall + wall)
@@ -382,7 +382,6 @@ def office_scenario(rng: np.random.Generator, fam: OfficeFamily, gap: float, res
     g = snap(gap, res)
     g0 = snap(float(rng.uniform(BORDER + 1.2, BORDER + rh - 1.2 - g)), res)
     g1 = g0 + g
-    depth_lo, depth_hi = x_row + 1e9, -1e9  # the x range every desk of the row covers
     desks = []
     for lo, hi in ((BORDER, g0), (g1, BORDER + rh)):  # the row's two halves, desk by desk
         edges = [hi] if lo == BORDER else [lo]
@@ -396,9 +395,7 @@ def office_scenario(rng: np.random.Generator, fam: OfficeFamily, gap: float, res
             box = (x_row + dx - depth / 2, x_row + dx + depth / 2, min(a, b), max(a, b))
             desks.append(box)
             c.box(*box)
-            if max(a, b) == g0 or min(a, b) == g1:  # the gap's two desks
-                depth_lo, depth_hi = min(depth_lo, box[0]), max(depth_hi, box[1])
-    gap_desks = [d for d in desks if d[3] == g0 or d[2] == g1]
+    gap_desks = [d for d in desks if d[3] == g0 or d[2] == g1]  # the two beside the gap
     inner = (max(d[0] for d in gap_desks), min(d[1] for d in gap_desks))
     yg = 0.5 * (g0 + g1)
     start = (BORDER + float(rng.uniform(0.9, x_row - BORDER - 1.6)), yg + float(
