@@ -76,6 +76,11 @@ class ChairModel:
         self.odometer = 0.0
         self.commands = 0
         self.timeouts = 0
+        # monotonic times (the host's clock too: a test measures kill -> zero with them) of the
+        # last commanded stop (a moving target set to zero), host release and command timeout
+        self.zero_commanded_at: float | None = None
+        self.released_at: float | None = None
+        self.timeout_at: float | None = None
         self.time = now
         self.speed_mode = 4
         x0, x1, hw = robot.footprint_x_min, robot.footprint_x_max, robot.footprint_half_width
@@ -96,10 +101,13 @@ class ChairModel:
         if cmd.kind in (P.CMD_SET_VELOCITY, P.CMD_SET_JOYSTICK):
             self.last_motion_cmd = now
             if cmd.user_control != P.USER_CONTROL_HOST or not self.powered:
+                if self.host_control:
+                    self.released_at = now
                 self.host_control = False
                 self.target = (0.0, 0.0)  # the rider's joystick is at rest in the simulator
                 return b""
             self.host_control = True
+            moving = self.target != (0.0, 0.0)
             if cmd.kind == P.CMD_SET_VELOCITY:
                 v, w = P.velocity_from_units(cmd.front, cmd.side, self.cfg.tread)
             else:
@@ -107,6 +115,8 @@ class ChairModel:
                 w = -cmd.side / 100.0 * lim.w_max  # positive side turns right
             self.target = (min(max(v, -lim.v_max_reverse), lim.v_max_forward),
                            min(max(w, -lim.w_max), lim.w_max))
+            if moving and self.target == (0.0, 0.0):
+                self.zero_commanded_at = now
         return b""
 
     # ---- physics
@@ -115,6 +125,7 @@ class ChairModel:
         if now - self.last_motion_cmd > cfg.command_timeout_s and self.target != (0.0, 0.0):
             self.target = (0.0, 0.0)
             self.timeouts += 1
+            self.timeout_at = now
         tv, tw = self.target if (self.powered and not self.collided) else (0.0, 0.0)
         self.v = _ramp(self.v, tv, lim.accel_v, lim.decel_v, dt)
         self.w = _ramp(self.w, tw, lim.accel_w, lim.decel_w, dt)
@@ -168,6 +179,8 @@ class ChairModel:
                 "target": list(self.target), "host_control": self.host_control,
                 "powered": self.powered, "collided": self.collided, "odometer": self.odometer,
                 "commands": self.commands, "command_timeouts": self.timeouts,
+                "zero_commanded_at": self.zero_commanded_at, "released_at": self.released_at,
+                "timeout_at": self.timeout_at,
                 "motor_angles": [self.phi_right, self.phi_left]}
 
 

@@ -145,6 +145,26 @@ class WatchdogConfig:
 
 
 @dataclass
+class GuardianConfig:
+    """The guardian process (:mod:`jaxwheel.bridge.guardian`): stops and releases the chair when
+    the bridge dies (its pipe closes) or hangs (no heartbeat from the control loop)."""
+
+    enabled: bool = True
+    # A hung bridge: no control tick for this long. Above the development VM's longest measured
+    # stalls (~0.1 s of lost vCPU) so that a loaded host does not trip it.
+    heartbeat_timeout_s: float = 0.5
+    # A heartbeat this late: is the bridge exiting (killed; the kernel closes its pipe only after
+    # tearing down its memory, 50-530 ms measured)? Then stop the chair at once.
+    dying_check_s: float = 0.1
+    retry_s: float = 2.0  # keep trying to open the serial port for this long
+
+    def __post_init__(self) -> None:
+        _positive("guardian.heartbeat_timeout_s", self.heartbeat_timeout_s)
+        _positive("guardian.dying_check_s", self.dying_check_s)
+        _non_negative("guardian.retry_s", self.retry_s)
+
+
+@dataclass
 class BridgeMapConfig:
     """The bridge's own map, built from scans (an unknown world), or a prior map file."""
 
@@ -186,8 +206,14 @@ class BridgeConfig:
     planner_yaml: str = ""  # configs/planner/*.yaml for A* + inflation; "" = schema defaults
     watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
     map: BridgeMapConfig = field(default_factory=BridgeMapConfig)
-    bag_path: str = ""  # rosbag2 (MCAP) directory; "" = no bag
-    stats_path: str = ""  # stats JSON written at exit; "" = none
+    # rosbag2 (MCAP) directory; "" = no bag. Never written over: if it exists the run writes
+    # <bag_path>_1, _2, ... (printed as the "logs" event on stdout)
+    bag_path: str = ""
+    bag_split_s: float = 30.0  # the bag is complete files of this many seconds (a kill loses <= 1)
+    bag_flush_s: float = 1.0  # the file in progress is flushed this often (jaxwheel-bag-repair)
+    stats_path: str = ""  # stats JSON ("" = none); an existing file -> <stem>_1.json, ...
+    stats_flush_s: float = 5.0  # stats rewritten (atomically) this often while running, and at exit
+    guardian: GuardianConfig = field(default_factory=GuardianConfig)
     max_run_s: float = 0.0  # stop and exit after this long (0 = run until SIGINT/SIGTERM)
     exit_on_arrival: bool = False
     debug_controller_delay_s: float = 0.0  # artificial extra latency per step (overrun test)
@@ -221,6 +247,8 @@ class BridgeConfig:
         require(10 <= self.stream_interval_ms <= 65535, "stream_interval_ms",
                 f"must be 10..65535 (protocol), got {self.stream_interval_ms}")
         _non_negative("max_run_s", self.max_run_s)
+        for name in ("bag_split_s", "bag_flush_s", "stats_flush_s"):
+            _positive(name, getattr(self, name))
         _non_negative("blocked_check_m", self.blocked_check_m)
         _non_negative("debug_controller_delay_s", self.debug_controller_delay_s)
         _non_negative("status_interval_s", self.status_interval_s)

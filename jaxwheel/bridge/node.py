@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from jaxwheel.bridge.bag import BagLogger
+from jaxwheel.bridge.bag import BagLogger, fresh_path, write_json_atomic
 from jaxwheel.bridge.config import BridgeConfig
 from jaxwheel.bridge.diagnostics import CycleDiagnostics, RunRecord, log, process_start
 from jaxwheel.bridge.inputs import Goal, Odometry, Plan, SharedInputs
@@ -60,6 +60,10 @@ from jaxwheel.bridge.timing import (
 from jaxwheel.bridge.watchdog import Watchdog
 from jaxwheel.bridge.whill_link import LinkError, WhillLink
 from jaxwheel.errors import JaxwheelError
+
+
+class StopNow(Exception):
+    """Raised by a stop signal's handler into the control loop's wait for its next tick."""
 
 
 @dataclass
@@ -108,8 +112,15 @@ class Bridge:
                               cfg.serial_timeout_s, cfg.frame_stale_s, self._on_data_set_1)
         self.watchdog = Watchdog(cfg.watchdog, self.period, cfg.watchdog.scan_stale_s > 0, self.t0)
         self.priorities = ThreadPriorities(cfg.realtime_priority, cfg.loop_nice, log)
-        self.bag = BagLogger(cfg.bag_path, lambda: self.priorities.set_realtime("bag", 2)) \
-            if cfg.bag_path else None
+        # (nothing is written before open_logs, after the start-up checks)
+        self.bag = BagLogger(cfg.bag_path, lambda: self.priorities.set_realtime("bag", 2),
+                             cfg.bag_split_s, cfg.bag_flush_s) if cfg.bag_path else None
+        self.stats_path = ""  # chosen by open_logs
+        self.guardian = None  # jaxwheel.bridge.guardian.Guardian, set by the start-up
+        self.stop_reason = ""
+        self._sleeping = False  # the control loop waits for its next tick (StopNow may interrupt)
+        self._stats_thread: threading.Thread | None = None
+        self._stats_wake = threading.Event()
         self.io = _Io()
         self.timer: LoopTimer | None = None
         self.gc_monitor = GcMonitor()
@@ -126,6 +137,15 @@ class Bridge:
         """The one stop request (signals, start-up failure, arrival, planner failure,
         ``max_run_s``): the loop ends at its next tick and :meth:`run` calls :meth:`shutdown`."""
         self.running = False
+
+    def stop_from_signal(self, name: str) -> None:
+        """A stop signal's handler (main thread): :meth:`request_stop`, and if the control loop
+        is waiting for its next tick, end the wait now (the zero goes out at once, not up to a
+        period later). Raising only inside that wait leaves every other code path alone."""
+        self.stop_reason = self.stop_reason or f"signal {name}"
+        self.request_stop()
+        if self._sleeping:
+            raise StopNow
 
     # ------------------------------------------------------------------ inputs
     def _on_data_set_1(self, ds, now: float) -> None:
@@ -272,7 +292,7 @@ class Bridge:
         try:
             self.out.write(json.dumps(obj) + "\n")
             self.out.flush()
-        except (BrokenPipeError, ValueError):
+        except (OSError, ValueError):  # a closed pipe, a hung-up terminal (SIGHUP)
             pass
 
     def send_zero(self) -> None:
@@ -416,18 +436,23 @@ class Bridge:
         """Serial link, scan subscriber, goal socket and planner feeder: these run while the
         artifact loads (nothing is commanded before the control loop starts)."""
         cfg, io = self.cfg, self.io
-        io.threads = [threading.Thread(target=self.serial_thread, name="serial", daemon=True),
-                      threading.Thread(target=self.planner_thread, name="planner", daemon=True)]
+        threads = [threading.Thread(target=self.serial_thread, name="serial", daemon=True),
+                   threading.Thread(target=self.planner_thread, name="planner", daemon=True)]
+        if cfg.goal_port:  # first: a port in use fails the start-up before anything runs
+            io.goal_socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            try:
+                io.goal_socket.bind(("127.0.0.1" if cfg.goal_host == "localhost"
+                                     else cfg.goal_host, cfg.goal_port))
+            except OSError as exc:
+                raise JaxwheelError(f"goal_port {cfg.goal_port}: cannot listen on "
+                                    f"{cfg.goal_host} ({exc.strerror or exc})") from None
+            threads.append(threading.Thread(target=self.goal_thread, args=(io.goal_socket,),
+                                            name="goals", daemon=True))
         if cfg.scan_port:
             io.scans = ScanSubscriber(cfg.scan_host, cfg.scan_port, self._on_scan,
                                       cfg.watchdog.reconnect_interval_s,
                                       thread_init=lambda: self.priorities.set_realtime("scans", 1))
-        if cfg.goal_port:
-            io.goal_socket = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            io.goal_socket.bind(("127.0.0.1" if cfg.goal_host == "localhost" else cfg.goal_host,
-                                 cfg.goal_port))
-            io.threads.append(threading.Thread(target=self.goal_thread, args=(io.goal_socket,),
-                                               name="goals", daemon=True))
+        io.threads = threads
         for t in io.threads:
             t.start()
         if io.scans is not None:
@@ -435,6 +460,33 @@ class Bridge:
         if self.inputs.goal.pose is not None:
             self.inputs.wake_planner.set()
         self.mark("io_started")
+
+    def open_logs(self) -> None:
+        """After the start-up checks (ports, artifact) passed: the bag and the stats file get
+        their names (never an existing path: :func:`jaxwheel.bridge.bag.fresh_path`) and are
+        created; announced as the ``logs`` event. Before this nothing is written."""
+        if self.bag is not None:
+            self.bag.open()
+            if self.bag.path != self.cfg.bag_path:
+                log(f"bag_path {self.cfg.bag_path} exists (kept): this run's bag is {self.bag.path}")
+        if self.cfg.stats_path:
+            self.stats_path = fresh_path(self.cfg.stats_path)
+            if self.stats_path != self.cfg.stats_path:
+                log(f"stats_path {self.cfg.stats_path} exists (kept): this run's stats go to "
+                    f"{self.stats_path}")
+            write_json_atomic(self.stats_path, self.stats())
+        self.emit({"event": "logs", "bag": self.bag.path if self.bag is not None else "",
+                   "stats": self.stats_path,
+                   "guardian_pid": self.guardian.pid if self.guardian is not None else None})
+
+    def _stats_flusher(self) -> None:
+        """Rewrites the stats every ``stats_flush_s`` while the loop runs (a killed bridge
+        leaves the last ones)."""
+        while not self._stats_wake.wait(self.cfg.stats_flush_s):
+            try:
+                write_json_atomic(self.stats_path, self.stats())
+            except (OSError, ValueError, RuntimeError) as exc:  # (a full disk must not stop it)
+                log(f"stats flush to {self.stats_path} failed: {exc}")
 
     def attach(self, artifact) -> None:
         """The loaded (and warm) artifact: its controller runs from the next tick."""
@@ -484,6 +536,10 @@ class Bridge:
         if self.startup is not None:
             self.startup.restore()  # start-up is over (the real-time threads ignore nice)
         self.priorities.start_loop()
+        if self.stats_path:
+            self._stats_thread = threading.Thread(target=self._stats_flusher, name="stats",
+                                                  daemon=True)
+            self._stats_thread.start()
         self.mark("control_loop")
         self.emit({"event": "running", "t": time.monotonic() - self.t0})
 
@@ -530,14 +586,22 @@ class Bridge:
         cycle.steal0 = steal.read()
         delay = timer.wait_time(time.monotonic())
         if delay > 0:
-            time.sleep(delay)
+            self._sleeping = True
+            try:
+                time.sleep(delay)
+            except StopNow:
+                pass  # a stop signal: shut down now
+            finally:
+                self._sleeping = False
         start = time.monotonic()
-        if start >= deadline_run:
+        if start >= deadline_run or not self.running:
             return None
         scheduled = timer.begin(start)
         cycle.begin(start, scheduled, thread_cpu_and_switches(), self.gc_monitor.paused_s,
                     self.record.compile_events)
         self.control_tick(start, start - scheduled)
+        if self.guardian is not None:
+            self.guardian.beat()  # the loop ticks (no beat for heartbeat_timeout_s: hung)
         sent = cycle.sent
         done = time.monotonic()
         details = None
@@ -566,13 +630,23 @@ class Bridge:
         planner, the link and the bag closed."""
         self.request_stop()
         io = self.io
+        released = False
         if self.link.connected:
             try:
                 self.link.release()  # zero velocity + user control: the rider has the chair
+                released = True
                 self.link.stop_data_stream()
-                log("stopped and released host control")
             except LinkError as exc:
                 log(f"could not release host control: {exc}")
+        if self.guardian is not None and (released or self.timer is None):
+            self.guardian.released()  # stand down (no loop ran: nothing was ever commanded)
+        elif self.guardian is not None:
+            self.guardian.disarm()  # the loop ended; it stops the chair when we exit
+        if released:
+            log("stopped and released host control")
+        self._stats_wake.set()
+        if self._stats_thread is not None:
+            self._stats_thread.join(timeout=5.0)  # (before the final stats are written)
         self.inputs.wake_planner.set()
         if io.scans is not None:
             io.scans.stop()
@@ -584,6 +658,10 @@ class Bridge:
         self.link.close()
         if self.bag is not None:
             self.bag.close()
+        if self.guardian is not None:
+            if self.guardian.problem:
+                log(f"guardian: {self.guardian.problem}")
+            self.guardian.close()
 
     def stats(self) -> dict:
         rec = self.record
@@ -617,6 +695,10 @@ class Bridge:
             "startup_failed": rec.startup_failed,
             "final_pose": self.inputs.odometry.pose.tolist(),
             "bag_dropped": self.bag.dropped if self.bag is not None else 0,
+            "bag_path": self.bag.path if self.bag is not None else "",
+            "stop_reason": self.stop_reason,
+            "guardian": None if self.guardian is None else {
+                "pid": self.guardian.pid, "problem": self.guardian.problem},
             "gc": self.gc_monitor.summary(),
             "machine_steal_s_in_loop": round(rec.machine_steal_s, 2),
             "jax_compile_events_in_loop": rec.compile_events,

@@ -12,16 +12,21 @@ raises the start-up priority before its first heavy import (this module imports 
 standard library and two standard-library bridge modules at its top, so importing it changes
 nothing), then applies the configured ``startup_nice``; the loop restores the originals.
 
-Signals (``STOP_SIGNALS``): SIGINT / SIGTERM end the loop through
-:meth:`~jaxwheel.bridge.node.Bridge.request_stop`; then zero velocity, release host control
-(SET_JOYSTICK with the user-control flag), stop the data stream, write the stats JSON, close
-the bag, exit 0.
+Signals (``STOP_SIGNALS``): SIGINT, SIGTERM, SIGHUP (a dropped SSH session) and SIGQUIT all
+end the loop through :meth:`~jaxwheel.bridge.node.Bridge.stop_from_signal` (the wait for the
+next tick is cut short): zero velocity, release host control (SET_JOYSTICK with the user-control
+flag), stop the data stream, close the bag, write the stats JSON, exit 0. SIGKILL and crashes
+are the guardian's (:mod:`jaxwheel.bridge.guardian`, spawned here before the serial link
+opens).
+
+Nothing is written before the start-up checks (manifest, goal port, artifact load) have passed:
+then :meth:`~jaxwheel.bridge.node.Bridge.open_logs` creates the bag and the stats file under
+fresh names (an existing path is never written over).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import signal
 import sys
@@ -30,7 +35,7 @@ from jaxwheel.bridge.diagnostics import log, process_start
 from jaxwheel.bridge.priorities import DEFAULT_STARTUP_NICE, StartupPriority
 
 # The signals that stop the bridge through its one stop path.
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT)
 
 
 def start_planner(cfg, robot_node: dict | None):
@@ -56,8 +61,12 @@ def start_planner(cfg, robot_node: dict | None):
 def install_stop_signals(bridge) -> None:
     """From here on a signal ends in a stopped chair (the loop's way out)."""
     def stop(signum, frame):
-        log(f"signal {signal.Signals(signum).name}: stopping")
-        bridge.request_stop()
+        name = signal.Signals(signum).name
+        try:
+            log(f"signal {name}: stopping")
+        except (OSError, ValueError):
+            pass  # SIGHUP: the terminal may be gone
+        bridge.stop_from_signal(name)
 
     for signum in STOP_SIGNALS:
         signal.signal(signum, stop)
@@ -97,6 +106,12 @@ def _start(cfg, startup: StartupPriority, started: list):
     planner = start_planner(cfg, manifest.get("robot"))  # imports while the artifact loads
     bridge = Bridge(cfg, chair, planner, startup=startup)
     started.append(bridge)
+    if cfg.guardian.enabled:
+        from jaxwheel.bridge.guardian import Guardian
+
+        g = cfg.guardian
+        bridge.guardian = Guardian(cfg.port, g.heartbeat_timeout_s, g.retry_s, g.dying_check_s)
+        bridge.mark("guardian_spawned")
     bridge.mark("planner_spawned")
     install_stop_signals(bridge)
     bridge.start_io()
@@ -112,14 +127,8 @@ def _start(cfg, startup: StartupPriority, started: list):
     bridge.attach(artifact)
     if bridge.planner_problem:
         raise JaxwheelError(f"planner process: {bridge.planner_problem}")
+    bridge.open_logs()  # every check passed: from here on the run writes its logs
     return bridge
-
-
-def _write_stats(path: str, stats: dict) -> None:
-    if path:
-        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-        with open(path, "w") as f:
-            json.dump(stats, f, indent=2)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -141,8 +150,12 @@ def main(argv: list[str] | None = None) -> int:
             started[0].shutdown()
         return 2
     stats = bridge.run()
-    _write_stats(cfg.stats_path, stats)
-    bridge.emit({"event": "exit", "stats": cfg.stats_path})
+    if bridge.stats_path:
+        from jaxwheel.bridge.bag import write_json_atomic
+
+        write_json_atomic(bridge.stats_path, stats)
+    bridge.emit({"event": "exit", "stats": bridge.stats_path,
+                 "bag": bridge.bag.path if bridge.bag is not None else ""})
     if bridge.planner_problem:
         print(f"error: planner process: {bridge.planner_problem}", file=sys.stderr)
         return 2

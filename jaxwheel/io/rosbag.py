@@ -63,16 +63,25 @@ def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
 class BagWriter:
     """A streaming rosbag2 (MCAP) writer; use as a context manager or call open()/close().
 
-    ``path`` is the bag directory to create; an existing one is refused unless ``overwrite``.
+    ``path`` is the bag directory to create; an existing one is refused unless ``overwrite``
+    (an episode's bag re-written by the simulator; the hardware bridge never passes it).
+    ``split_s`` > 0: written as complete MCAP files of ``split_s`` seconds with the metadata
+    updated after each and the split in progress flushed every ``flush_s``
+    (:class:`jaxwheel.io.rosbag_split.SplitBagStorage`: a killed writer leaves a readable bag);
+    0: one file, readable once closed.
     """
 
     def __init__(self, path: str | os.PathLike, *, time_offset_ns: int = 0,
                  overwrite: bool = False, odom_frame: str = "odom", base_frame: str = "base_link",
                  laser_frame: str = "laser", map_frame: str = "map",
-                 store: Stores = Stores.ROS2_HUMBLE, version: int = 8):
+                 store: Stores = Stores.ROS2_HUMBLE, version: int = 8, split_s: float = 0.0,
+                 flush_s: float = 1.0):
         self.path = Path(path)
         self.time_offset_ns = int(time_offset_ns)
         self.overwrite = bool(overwrite)
+        if split_s > 0 and overwrite:
+            raise BagError(f"{path}: a split bag is never written over an existing one")
+        self.split_s, self.flush_s = float(split_s), float(flush_s)
         self.odom_frame, self.base_frame = odom_frame, base_frame
         self.laser_frame, self.map_frame = laser_frame, map_frame
         self.typestore = get_typestore(store)
@@ -97,6 +106,15 @@ class BagWriter:
                 raise BagError(f"{self.path}: bag directory exists (pass overwrite=True)")
             shutil.rmtree(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        if self.split_s > 0:
+            from jaxwheel.io.rosbag_split import SplitBagStorage
+
+            try:
+                self._writer = SplitBagStorage(self.path, split_s=self.split_s,
+                                               flush_s=self.flush_s, version=self.version)
+            except FileExistsError:
+                raise BagError(f"{self.path}: bag directory exists") from None
+            return self
         writer = Writer(self.path, version=self.version, storage_plugin=StoragePlugin.MCAP)
         writer.open()
         self._writer = writer
@@ -107,6 +125,12 @@ class BagWriter:
             if self._writer is not None:
                 self._writer.close()
                 self._writer = None
+
+    def tick(self) -> None:
+        """A split bag's periodic work (finish a split, flush its chunk) when no message comes."""
+        with self._lock:
+            if self._writer is not None and self.split_s > 0:
+                self._writer.tick()
 
     @property
     def is_open(self) -> bool:
@@ -139,6 +163,13 @@ class BagWriter:
         with self._lock:
             if self._writer is None:
                 raise BagError(f"{self.path}: bag is not open")
+            if self.split_s > 0:
+                known = self._connections.setdefault(topic, msgtype)
+                if known != msgtype:
+                    raise BagError(f"{topic}: already has type {known}, not {msgtype}")
+                self._writer.write(topic, msgtype, ns, data, self.typestore)
+                self.counts[topic] = self.counts.get(topic, 0) + 1
+                return
             conn = self._connections.get(topic)
             if conn is None:
                 conn = self._writer.add_connection(topic, msgtype, typestore=self.typestore)

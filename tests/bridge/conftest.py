@@ -116,6 +116,21 @@ def start_proc():
 
 
 @pytest.fixture(scope="module")
+def start_module_sim():
+    """Simulators that live for a whole test module (killed at its end)."""
+    started: list[Proc] = []
+
+    def start(*overrides: str) -> ChairSim:
+        sim = ChairSim(list(overrides))
+        started.append(sim)
+        return sim
+
+    yield start
+    for p in started:
+        p.kill()
+
+
+@pytest.fixture(scope="module")
 def link_sim():
     """One simulator for a test module (the link tests share it)."""
     sim = ChairSim(["command_timeout_s=0.3", "lidar.n_beams=90"])

@@ -31,8 +31,16 @@ map:
   height_m: 12.0
   resolution: 0.05
   origin: [-6.0, -6.0, 0.0]
-bag_path: ""
-stats_path: ""
+bag_path: ""               # rosbag2 dir; an existing one is kept, the run writes <bag_path>_1, ...
+bag_split_s: 30.0          # complete MCAP files of 30 s, metadata.yaml rewritten after each
+bag_flush_s: 1.0           # the file in progress flushed every 1 s (jaxwheel-bag-repair recovers it)
+stats_path: ""             # stats JSON; an existing file is kept, the run writes <stem>_1.json, ...
+stats_flush_s: 5.0         # stats rewritten atomically this often and at exit
+guardian:                  # a separate process stops + releases the chair if the bridge dies or hangs
+  enabled: true
+  heartbeat_timeout_s: 0.5 # no control tick for this long = hung bridge
+  dying_check_s: 0.1       # a heartbeat this late: stop at once if the bridge is exiting (killed)
+  retry_s: 2.0             # keep trying to open the serial port this long
 max_run_s: 0.0
 exit_on_arrival: false
 debug_controller_delay_s: 0.0
