@@ -677,7 +677,7 @@ class Bridge:
             "t0_monotonic_s": self.t0,
             "loop_nice": self.cfg.loop_nice if self.priorities.loop_nice_applied else 0,
             **loop,
-            "controller_latency_ms": percentiles([1e3 * x for x in rec.latencies]),
+            "controller_latency_ms": percentiles(1e3 * np.asarray(rec.latencies, dtype=float)),
             "commands_sent": rec.commands_sent,
             "startup_to_first_command_s": rec.first_command_s,
             "startup_events_s": rec.startup,

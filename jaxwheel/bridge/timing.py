@@ -109,13 +109,16 @@ class LoopTimer:
         return missed
 
     def summary(self) -> dict:
-        period_err_ms = [abs(p - self.period) * 1e3 for p in self.periods]
+        # (vectorised: the stats are flushed while the loop runs, and an hour's lists in Python
+        # comprehensions held the GIL for ~50 ms per flush)
+        periods = np.asarray(self.periods, dtype=float)
+        period_err_ms = np.abs(periods - self.period) * 1e3
         return {
             "ticks": self.ticks,
-            "achieved_rate_hz": (len(self.periods) / sum(self.periods)) if self.periods else 0.0,
+            "achieved_rate_hz": (len(periods) / float(periods.sum())) if len(periods) else 0.0,
             "period_jitter_ms": percentiles(period_err_ms),
-            "start_lateness_ms": percentiles([1e3 * x for x in self.lateness]),
-            "send_delay_ms": percentiles([1e3 * x for x in self.send_delays]),
+            "start_lateness_ms": percentiles(1e3 * np.asarray(self.lateness, dtype=float)),
+            "send_delay_ms": percentiles(1e3 * np.asarray(self.send_delays, dtype=float)),
             "deadline_misses": self.deadline_misses,
             "deadline_miss_kinds": {"late": self.late, "skipped": self.skipped,
                                     "unsent": self.unsent},
