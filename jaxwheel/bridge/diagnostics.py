@@ -28,7 +28,11 @@ def process_start() -> float:
 
 
 def log(msg: str) -> None:
-    print(f"[bridge {time.monotonic() - process_start():8.3f}] {msg}", file=sys.stderr, flush=True)
+    try:
+        print(f"[bridge {time.monotonic() - process_start():8.3f}] {msg}", file=sys.stderr,
+              flush=True)
+    except (OSError, ValueError):
+        pass  # a hung-up terminal (SIGHUP: EIO): the stop path must go on to its end
 
 
 @dataclass

@@ -3,6 +3,9 @@ had is ever touched: end to end through the simulated chair (one chair for the m
 
 from __future__ import annotations
 
+import os
+import pty
+import select
 import signal
 import socket
 import subprocess
@@ -17,6 +20,7 @@ from _stop_runs import (
     simulated_chair,
     tree,
     users_logs,
+    wait_sim,
 )
 
 
@@ -26,7 +30,8 @@ def _chair(start_module_sim, room_map, tmp_path_factory):
 
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT],
+                         ids=lambda sig: sig.name)
 def test_signal_stops_releases_and_keeps_logs(sig, chair, start_proc, artifact_dir, tmp_path):
     folder, old_stats = users_logs(tmp_path)
     before = tree(tmp_path)
@@ -63,3 +68,29 @@ def test_failing_startup_touches_nothing(chair, artifact_dir, tmp_path):
     assert tree(tmp_path) == before and sorted(p.name for p in tmp_path.rglob("*")) == names
     assert chair.status()["host_control"] is False  # never commanded
 
+
+
+def test_terminal_hangup_stops_releases_and_writes_logs(chair, artifact_dir, tmp_path):
+    """The bridge on a terminal that goes away (a dropped SSH session): SIGHUP from the kernel,
+    and every later write to the terminal fails (EIO); the stop path still runs to its end."""
+    args = bridge_args(chair, artifact_dir, tmp_path / "bag", tmp_path / "stats.json")
+    pid, master = pty.fork()
+    if pid == 0:  # the child: the bridge, its terminal the pty
+        os.execv(args[0], args)
+    out = b""
+    try:
+        deadline = time.monotonic() + 120
+        while b"first_command" not in out and time.monotonic() < deadline:
+            if select.select([master], [], [], 1.0)[0]:
+                out += os.read(master, 65536)
+        wait_sim(chair, lambda st: st["host_control"] and st["v"] > 0.05)
+        t_hangup = time.monotonic()
+    finally:
+        os.close(master)  # hang up
+    _, status = os.waitpid(pid, 0)
+    assert os.waitstatus_to_exitcode(status) == 0, out.decode(errors="replace")[-2000:]
+    truth = chair.status()
+    assert truth["host_control"] is False and truth["released_at"] >= t_hangup
+    stats = read_stats(tmp_path / "stats.json")
+    assert stats["stop_reason"] == "signal SIGHUP" and stats["commands_sent"] > 0
+    assert bag_counts(tmp_path / "bag")["/cmd_vel"] > 0
