@@ -16,7 +16,8 @@ stdout** and a JSON line with the scan port next, then serves the real protocol
 
 Faults are injected by lines on stdin (each answered by a JSON line on stdout):
 ``status`` | ``disconnect SECONDS`` (close the pty, open a new one later; with ``link_path`` the
-symlink follows) | ``freeze SECONDS`` (no data frames) | ``scans off`` / ``scans on`` |
+symlink follows) | ``freeze SECONDS`` (no data frames) | ``stall SECONDS`` (the wheels are
+blocked: commands are taken, the chair does not move) | ``scans off`` / ``scans on`` |
 ``corrupt PROBABILITY`` | ``garbage`` (one burst of bad-checksum, truncated and wrong-length
 frames) | ``quit``.
 """
@@ -73,6 +74,7 @@ class ChairModel:
         self.speed_right = 0.0  # filtered wheel ground speeds (m/s, chair's sign convention)
         self.speed_left = 0.0
         self.collided = False
+        self.stalled_until = -math.inf  # wheels blocked (a kerb, a caught wheel) until then
         self.odometer = 0.0
         self.commands = 0
         self.timeouts = 0
@@ -129,7 +131,7 @@ class ChairModel:
         tv, tw = self.target if (self.powered and not self.collided) else (0.0, 0.0)
         self.v = _ramp(self.v, tv, lim.accel_v, lim.decel_v, dt)
         self.w = _ramp(self.w, tw, lim.accel_w, lim.decel_w, dt)
-        if self.collided:
+        if self.collided or now < self.stalled_until:
             self.v = self.w = 0.0
         x, y, th = self.pose
         if abs(self.w) < 1e-9:
@@ -362,6 +364,8 @@ class ChairSimulator:
             elif op == "disconnect":
                 self.close_pty()
                 self.reconnect_at = now + float(args[0])
+            elif op == "stall":
+                self.model.stalled_until = now + float(args[0])
             elif op == "freeze":
                 self.freeze_until = now + float(args[0])
             elif op == "scans":

@@ -131,7 +131,9 @@ class WatchdogConfig:
     """When the bridge stops the chair (zero velocity at once, reason logged)."""
 
     odom_stale_periods: float = 3.0  # no new data set 1 for this many control periods
-    scan_stale_s: float = 1.0  # no scan for this long (0 = scans not required)
+    # no scan for this long; must be > 0 when scan_port is set (every sensor link is watched);
+    # unused without a scan link
+    scan_stale_s: float = 1.0
     overrun_periods: float = 1.0  # controller latency above this many periods is an overrun
     resume_after_s: float = 0.5  # a fault must be clear this long before motion resumes
     reconnect_interval_s: float = 0.5  # between attempts to reopen the serial port
@@ -198,12 +200,24 @@ class BridgeConfig:
     # then is a manoeuvre being driven replanned (planner_worker.ManoeuvreKeeper)
     blocked_check_m: float = 4.0
     scan_host: str = "127.0.0.1"
-    scan_port: int = 0  # 0 = no scans (then watchdog.scan_stale_s must be 0)
+    scan_port: int = 0  # 0 = no scans; else watchdog.scan_stale_s must be > 0
     initial_pose: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # odometry start
     goal: list[float] = field(default_factory=list)  # [x, y, theta] in the odom frame
     goal_host: str = "127.0.0.1"
     goal_port: int = 0  # UDP port for JSON goals; 0 = none
     planner_yaml: str = ""  # configs/planner/*.yaml for A* + inflation; "" = schema defaults
+    # A goal whose footprint collides on the bridge's map is moved (planner.start_goal_policy
+    # nearest_free, within planner.nearest_free_radius_m) to the nearest pose whose covering
+    # circles keep this clearance (m), or refused (policy error); either is an event. As the
+    # simulator's sim.moved_goal_clearance_m (jaxwheel.sim.endpoints).
+    moved_goal_clearance_m: float = 0.10
+    # The chair's own behaviour when the serial link is down (no command reaches it): it keeps
+    # the last command for chair_command_timeout_s, then brakes at chair_decel_mps2 (the
+    # simulator's command_timeout_s and limits.decel_v; measure them on the real chair). They
+    # bound the wheel travel during an outage: below half a wheel turn the motor angles after it
+    # tell the travel exactly and odometry integrates it, else the pose is flagged uncertain.
+    chair_command_timeout_s: float = 0.3
+    chair_decel_mps2: float = 2.0
     watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
     map: BridgeMapConfig = field(default_factory=BridgeMapConfig)
     # rosbag2 (MCAP) directory; "" = no bag. Never written over: if it exists the run writes
@@ -259,13 +273,31 @@ class BridgeConfig:
                 f"must be 0 (off) or 1..99, got {self.realtime_priority}")
         _pose("initial_pose", self.initial_pose)
         if self.goal:
-            _pose("goal", self.goal)
-        require(not (self.scan_port == 0 and self.watchdog.scan_stale_s > 0), "watchdog.scan_stale_s",
-                "must be 0 when scan_port is 0 (no scans to watch)")
+            from jaxwheel.bridge.inputs import GoalError, parse_goal
+
+            try:
+                parse_goal(list(self.goal), self.map_bounds)
+            except GoalError as exc:
+                raise ConfigError(f"goal: {exc}") from None
+        require(0 <= self.scan_port <= 65535, "scan_port", f"must be 0..65535, got {self.scan_port}")
+        require(self.scan_port == 0 or self.watchdog.scan_stale_s > 0, "watchdog.scan_stale_s",
+                f"must be > 0 with scan_port={self.scan_port} (a sensor link needs a staleness "
+                f"bound: the chair must not drive on a stale map), got {self.watchdog.scan_stale_s}")
+        _non_negative("moved_goal_clearance_m", self.moved_goal_clearance_m)
+        _positive("chair_command_timeout_s", self.chair_command_timeout_s)
+        _positive("chair_decel_mps2", self.chair_decel_mps2)
 
     @property
     def period_s(self) -> float:
         return 1.0 / self.control_rate_hz
+
+    @property
+    def map_bounds(self):
+        """The map's extent (:class:`jaxwheel.bridge.inputs.MapBounds`): goals must lie in it."""
+        from jaxwheel.bridge.inputs import MapBounds
+
+        m = self.map
+        return MapBounds(tuple(float(v) for v in m.origin), m.width_m, m.height_m)
 
     @property
     def map_shape(self) -> tuple[int, int]:

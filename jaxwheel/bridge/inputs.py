@@ -6,6 +6,8 @@ whole: one attribute store, atomic under the GIL, so a reader gets a consistent 
 attribute read and the control loop never takes a lock or waits. The only lock serialises goal
 changes (the new sequence number is read-modify-write; goals are rare, and the control loop only
 reads). The planner feeder sleeps on :attr:`SharedInputs.wake_planner` between plans.
+
+Goals from outside (the goal socket, the config) are parsed strictly by :func:`parse_goal`.
 """
 
 from __future__ import annotations
@@ -33,6 +35,76 @@ class Plan(NamedTuple):
     seq: int  # of the goal it leads to
     path: np.ndarray | None  # (M, 3) poses, or None: no path (planner failed or died)
     sdf: object  # jaxwheel.maps.sdf.SignedDistanceField of the current map, or None
+    goal: np.ndarray | None = None  # (3,) where the path ends if the planner moved the goal
+
+
+# A goal's quaternion is accepted when its norm is within this of 1 and it turns about z only
+# (|qx|, |qy| below it): a chair's goal is planar.
+QUATERNION_TOLERANCE = 1e-3
+
+
+class GoalError(ValueError):
+    """A goal that is not a pose in the map; the message says why (one short line)."""
+
+
+class MapBounds(NamedTuple):
+    """The bridge's map: origin (x, y, yaw) of its lower-left corner, width and height (m)."""
+
+    origin: tuple[float, float, float]
+    width_m: float
+    height_m: float
+
+    def contains(self, x: float, y: float) -> bool:
+        ox, oy, yaw = self.origin
+        c, s = math.cos(yaw), math.sin(yaw)
+        u, v = c * (x - ox) + s * (y - oy), -s * (x - ox) + c * (y - oy)
+        return 0.0 <= u <= self.width_m and 0.0 <= v <= self.height_m
+
+    def describe(self) -> str:
+        ox, oy, yaw = self.origin
+        if yaw == 0.0:
+            return f"x {ox:g}..{ox + self.width_m:g} m, y {oy:g}..{oy + self.height_m:g} m"
+        return f"{self.width_m:g} x {self.height_m:g} m from origin {list(self.origin)}"
+
+
+def _number(value, name: str) -> float:
+    # bool is an int in Python (json's true/false): refused, as are strings and null
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise GoalError(f"{name} must be a number, got {_short(value)}")
+    out = float(value)
+    if not math.isfinite(out):
+        raise GoalError(f"{name} must be finite, got {out}")
+    return out
+
+
+def _short(value, limit: int = 40) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _yaw_of_quaternion(q: list[float]) -> float:
+    qx, qy, qz, qw = q
+    norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    if abs(norm - 1.0) > QUATERNION_TOLERANCE:
+        raise GoalError(f"orientation [qx, qy, qz, qw] must be a unit quaternion, norm {norm:.4g}")
+    if max(abs(qx), abs(qy)) > QUATERNION_TOLERANCE:
+        raise GoalError(f"orientation must turn about z only (qx = {qx:.3g}, qy = {qy:.3g})")
+    return 2.0 * math.atan2(qz, qw)
+
+
+def parse_goal(value, bounds: MapBounds) -> np.ndarray:
+    """A goal ``[x, y, yaw]`` or ``[x, y, qx, qy, qz, qw]`` (a unit quaternion about z) ->
+    (3,) x, y, yaw. Numbers only (no booleans or strings), finite, (x, y) inside ``bounds``;
+    anything else raises :class:`GoalError` saying why."""
+    if not isinstance(value, (list, tuple)) or len(value) not in (3, 6):
+        raise GoalError(f"expected [x, y, yaw] or [x, y, qx, qy, qz, qw], got {_short(value)}")
+    names = ("x", "y", "yaw") if len(value) == 3 else ("x", "y", "qx", "qy", "qz", "qw")
+    numbers = [_number(v, n) for v, n in zip(value, names, strict=True)]
+    x, y = numbers[:2]
+    yaw = numbers[2] if len(numbers) == 3 else _yaw_of_quaternion(numbers[2:])
+    if not bounds.contains(x, y):
+        raise GoalError(f"({x:.4g}, {y:.4g}) is outside the map ({bounds.describe()})")
+    return np.array([x, y, math.atan2(math.sin(yaw), math.cos(yaw))])  # (-pi, pi]
 
 
 class SharedInputs:

@@ -23,6 +23,14 @@ PROGRAMS = ("step", "pack")
 MANIFEST = "manifest.json"
 CHECKSUM = "CHECKSUM"
 CACHE_DIR = "xla_cache"
+# What the bridge reads of a manifest (its format's fields), with what each must be.
+REQUIRED_FIELDS = {
+    "files": (dict, "an object of file name -> sha256"),
+    "control_rate_hz": ((int, float), "a number (Hz)"),
+    "sdf_shape": (list, "[rows, cols]"),
+    "controller": (dict, "the controller config"),
+    "robot": (dict, "the robot parameters"),
+}
 
 
 class ArtifactError(JaxwheelError):
@@ -62,20 +70,37 @@ def read_manifest(path: str) -> dict:
         manifest = json.loads(data)
     except json.JSONDecodeError as exc:
         raise ArtifactError(f"{mpath}: not valid JSON ({exc})") from None
+    if not isinstance(manifest, dict):
+        raise ArtifactError(f"{mpath}: not a JSON object; re-export it with jaxwheel-export")
     if manifest.get("format") != ARTIFACT_FORMAT:
         raise ArtifactError(f"{mpath}: format {manifest.get('format')!r}, this jaxwheel reads "
                             f"format {ARTIFACT_FORMAT}; re-export it with this jaxwheel")
-    for fname, digest in manifest.get("files", {}).items():
+    check_fields(manifest, mpath)
+    for fname, digest in manifest["files"].items():
         fpath = os.path.join(path, fname)
         if not os.path.isfile(fpath):
             raise ArtifactError(f"{fpath}: missing from the artifact")
         if sha256_file(fpath) != digest:
             raise ArtifactError(f"{fpath}: checksum mismatch (corrupt or modified file)")
-    missing = [p for p in PROGRAMS if f"{p}.jaxexport" not in manifest.get("files", {})]
+    missing = [p for p in PROGRAMS if f"{p}.jaxexport" not in manifest["files"]]
     # (Cache entries the bridge adds later are not listed and not checked: XLA keys them.)
     if missing:
         raise ArtifactError(f"{mpath}: programs {missing} not listed")
     return manifest
+
+
+def check_fields(manifest: dict, mpath: str) -> None:
+    """Every field the bridge reads is there, of its type (else one error naming the field)."""
+    for name, (types, what) in REQUIRED_FIELDS.items():
+        if name not in manifest:
+            raise ArtifactError(f"{mpath}: field {name!r} missing (expected {what}); the "
+                                "artifact is incomplete or edited: re-export it with jaxwheel-export")
+        value = manifest[name]
+        if not isinstance(value, types) or isinstance(value, bool):
+            raise ArtifactError(f"{mpath}: field {name!r} must be {what}, got {value!r:.60}")
+    shape = manifest["sdf_shape"]
+    if len(shape) != 2 or not all(isinstance(v, int) and not isinstance(v, bool) for v in shape):
+        raise ArtifactError(f"{mpath}: field 'sdf_shape' must be [rows, cols], got {shape!r:.60}")
 
 
 def check_expectations(manifest: dict, path: str, control_rate_hz: float | None = None,

@@ -43,9 +43,14 @@ import numpy as np
 from jaxwheel.bridge.bag import BagLogger, fresh_path, write_json_atomic
 from jaxwheel.bridge.config import BridgeConfig
 from jaxwheel.bridge.diagnostics import CycleDiagnostics, RunRecord, log, process_start
-from jaxwheel.bridge.inputs import Goal, Odometry, Plan, SharedInputs
+from jaxwheel.bridge.inputs import Goal, GoalError, Odometry, Plan, SharedInputs, parse_goal
 from jaxwheel.bridge.manifest import ChairGeometry
-from jaxwheel.bridge.odometry import WheelOdometry
+from jaxwheel.bridge.odometry import (
+    WheelOdometry,
+    outage_travel_bound,
+    unambiguous_travel,
+    wheel_speeds,
+)
 from jaxwheel.bridge.planner_worker import PlannerProcess, PlanReply, PlanRequest
 from jaxwheel.bridge.priorities import StartupPriority, ThreadPriorities
 from jaxwheel.bridge.scan_link import ScanMessage, ScanSubscriber
@@ -73,6 +78,26 @@ class _Io:
     threads: list[threading.Thread] = field(default_factory=list)
     scans: ScanSubscriber | None = None
     goal_socket: socket.socket | None = None
+
+
+# Goal, controller and odometry events kept for the stats (all of them go to stdout and the log).
+MAX_EVENTS = 200
+BAG_NODE = "jaxwheel_bridge"  # the name on the bag's /rosout lines
+# Events logged at WARN level in the bag's /rosout (the others at INFO; watchdog stops: WARN).
+WARNING_EVENTS = ("goal_ignored", "goal_refused", "pose_uncertain", "pose_ignored")
+
+
+@dataclass
+class _GoalTracking:
+    """The control thread's view of the goal it drives to (only that thread writes these, except
+    ``notes``, the planner feeder's)."""
+
+    driven_seq: int = -1  # the goal the controller was last reset for (-1: none yet)
+    status: str = ""  # the controller's last status for that goal ("": no output yet)
+    fault: str = ""  # a controller safe stop's reason: the bridge is faulted until a new goal
+    arrived_seq: int = -1  # the goal whose arrival was reported
+    reached: int = 0  # goals reached in this run
+    notes: dict[int, str] = field(default_factory=dict)  # goal seq -> the planner's last note
 
 
 def sensor_pose(pose: np.ndarray, mount: tuple[float, float, float]) -> np.ndarray:
@@ -110,7 +135,8 @@ class Bridge:
         self.link_error = "not connected yet"
         self.link = WhillLink(cfg.port, chair.tread, cfg.stream_interval_ms,
                               cfg.serial_timeout_s, cfg.frame_stale_s, self._on_data_set_1)
-        self.watchdog = Watchdog(cfg.watchdog, self.period, cfg.watchdog.scan_stale_s > 0, self.t0)
+        # every sensor link is watched: a scan link always has a staleness bound (BridgeConfig)
+        self.watchdog = Watchdog(cfg.watchdog, self.period, cfg.scan_port > 0, self.t0)
         self.priorities = ThreadPriorities(cfg.realtime_priority, cfg.loop_nice, log)
         # (nothing is written before open_logs, after the start-up checks)
         self.bag = BagLogger(cfg.bag_path, lambda: self.priorities.set_realtime("bag", 2),
@@ -129,6 +155,10 @@ class Bridge:
         self._last_sdf = None  # the SDF the controller packed last
         self._plan_path = None  # the path the controller was last given (set_plan)
         self._stops_emitted = 0
+        self._planner_error: tuple[int, str] | None = None  # the last one logged
+        self.goals = _GoalTracking()  # the control thread's view of goals and controller status
+        self.pose_uncertain = ""  # why odometry lost track (an outage too long to bridge)
+        self.events: list[dict] = []  # goal / controller / odometry events, for the stats
 
     def mark(self, event: str) -> None:
         self.record.mark(event)
@@ -165,16 +195,32 @@ class Bridge:
             self.bag.put("write_scan", now, msg.angle_min, msg.angle_increment, msg.ranges,
                          msg.range_min, msg.range_max)
 
-    def set_goal(self, goal) -> None:
-        """A new goal (the goal socket's): the planner plans for it, the controller drives to
-        it once its path is there."""
-        goal = np.asarray(goal, dtype=float).reshape(3)
-        if not np.all(np.isfinite(goal)):
-            log(f"ignored non-finite goal {goal}")
-            return
-        self.record.arrived = False
-        self.inputs.set_goal(goal)
-        log(f"new goal {goal.round(3).tolist()}")
+    def set_goal(self, goal) -> bool:
+        """A new goal, ``[x, y, yaw]`` or ``[x, y, qx, qy, qz, qw]`` as decoded from JSON (the
+        goal socket's): the planner plans for it and the control loop resets the controller
+        (safe-stop latch, stuck detector, warm start, recovery) before it drives to it. Anything
+        but finite numbers inside the map is ignored with one line saying why. True: accepted."""
+        try:
+            pose = parse_goal(goal, self.cfg.map_bounds)
+        except GoalError as exc:
+            self.event("goal_ignored", f"ignored goal: {exc}")
+            return False
+        seq = self.inputs.set_goal(pose).seq
+        self.event("goal", f"new goal {seq}: {pose.round(3).tolist()}", seq=seq,
+                   goal=pose.tolist())
+        return True
+
+    def event(self, kind: str, message: str, **fields) -> None:
+        """One event: a log line, a JSON line on stdout and (the first MAX_EVENTS) the stats."""
+        log(message)
+        obj = {"event": kind, "t": round(time.monotonic() - self.t0, 4), "message": message,
+               **fields}
+        if len(self.events) < MAX_EVENTS:
+            self.events.append(obj)
+        self.emit(obj)
+        if self.bag is not None:  # /rosout
+            warning = kind in WARNING_EVENTS or fields.get("status") in ("safe_stop", "nan")
+            self.bag.put("write_log", time.monotonic(), f"{kind}: {message}", BAG_NODE, warning)
 
     # ------------------------------------------------------------------ threads
     def serial_thread(self) -> None:
@@ -196,11 +242,48 @@ class Bridge:
         except LinkError as exc:
             self.link_error = str(exc)
             return False
-        self.odo.reset_reference()  # the chair's angles moved while we were away
+        self._bridge_outage()
         self.record.reconnects += 1
         self.link_error = ""
         self.mark("serial_open")
         log(f"serial link open on {self.cfg.port}")
+        return True
+
+    def _bridge_outage(self) -> None:
+        """The link is back: keep the reference motor angles if the chair cannot have turned a
+        wheel half a revolution meanwhile (the next data set 1 then integrates the travel during
+        the outage), else drop them and flag the pose uncertain (a ``pose`` stop until
+        re-localised with a ``{"pose": [x, y, yaw]}`` datagram)."""
+        if self.link.opens <= 1:
+            return  # the first open: nothing was missed
+        tread = self.robot.tread
+        speeds = (*wheel_speeds(*self.odo.velocity, tread),
+                  *wheel_speeds(*self.link.last_command, tread))
+        bound = outage_travel_bound(speeds, self.cfg.chair_command_timeout_s,
+                                    self.cfg.chair_decel_mps2)
+        limit = unambiguous_travel(self.robot.wheel_radius)
+        if bound < limit:
+            self.event("odometry_bridged", f"serial link back: odometry integrates the travel "
+                       f"during the outage (at most {bound:.2f} m per wheel < {limit:.2f} m)",
+                       bound_m=round(bound, 3))
+            return
+        self.odo.reset_reference()
+        self.pose_uncertain = (f"a wheel may have turned {bound:.2f} m (>= {limit:.2f} m, half a "
+                               "revolution) during the serial outage: travel unknown")
+        self.event("pose_uncertain", f"pose uncertain: {self.pose_uncertain}; holding still "
+                   'until re-localised ({"pose": [x, y, yaw]} to goal_port)')
+
+    def relocalise(self, pose) -> bool:
+        """An external pose fix (``{"pose": [x, y, yaw]}``): odometry continues from it."""
+        try:
+            fixed = parse_goal(pose, self.cfg.map_bounds)
+        except GoalError as exc:
+            self.event("pose_ignored", f"ignored pose fix: {exc}")
+            return False
+        self.odo.set_pose(fixed)
+        self.pose_uncertain = ""
+        self.event("relocalised", f"re-localised at {fixed.round(3).tolist()}",
+                   pose=fixed.tolist())
         return True
 
     def goal_thread(self, sock: socket.socket) -> None:
@@ -214,9 +297,13 @@ class Bridge:
             except OSError:
                 return
             try:
-                self.set_goal(json.loads(data)["goal"])
+                message = json.loads(data)
+                if isinstance(message, dict) and "pose" in message:
+                    self.relocalise(message["pose"])
+                else:
+                    self.set_goal(message["goal"])
             except (ValueError, KeyError, TypeError) as exc:
-                log(f"ignored malformed goal message {data[:80]!r}: {exc}")
+                log(f"ignored malformed goal message {data[:80]!r}: {exc!r:.80}")
 
     def planner_thread(self) -> None:
         """Feeds the planner process (scans, pose, goal) and publishes its paths and SDFs."""
@@ -276,16 +363,33 @@ class Bridge:
 
     def _publish_reply(self, reply: PlanReply, sdf) -> None:
         rec = self.record
+        self._goal_note(reply)
         if reply.error:
             rec.plan_failures += 1
-            log(f"planner: {reply.error}")
+            if self._planner_error != (reply.seq, reply.error):  # once, not at every replan
+                self._planner_error = (reply.seq, reply.error)
+                log(f"planner: {reply.error}")
         elif reply.path is not None:
             rec.plans += 1
             self.mark("first_plan")
             if self.bag is not None:
                 self.bag.put("write_path", "/plan", time.monotonic(), reply.path, "odom")
-        self.inputs.publish_plan(Plan(reply.seq, reply.path, sdf))
+        self.inputs.publish_plan(Plan(reply.seq, reply.path, sdf, reply.goal))
         rec.plan_ms.append(reply.plan_ms)
+
+    def _goal_note(self, reply: PlanReply) -> None:
+        """A goal the planner moved (nearest_free) or refused as in collision: one event per
+        goal and reason."""
+        notes = self.goals.notes
+        if not reply.goal_note or notes.get(reply.seq) == reply.goal_note:
+            return
+        notes[reply.seq] = reply.goal_note
+        if reply.goal_refused:
+            self.event("goal_refused", f"goal {reply.seq} refused: {reply.goal_note}; holding "
+                       "still (send another goal)", seq=reply.seq)
+        else:
+            self.event("goal_moved", f"goal {reply.seq}: {reply.goal_note}", seq=reply.seq,
+                       goal=reply.goal.tolist() if reply.goal is not None else None)
 
     # ------------------------------------------------------------------ control
     def emit(self, obj: dict) -> None:
@@ -309,18 +413,50 @@ class Bridge:
         odometry = self.inputs.odometry
         if self._holding_for_startup(now, odometry):
             return
+        if self.pose_uncertain:
+            self.watchdog.report("pose", f"pose uncertain: {self.pose_uncertain}")
         if not self._watchdog_allows(now, odometry, lateness):
             return
         goal = self.inputs.goal
+        if goal.seq != self.goals.driven_seq:
+            self._start_goal(goal)
         plan = self.inputs.path_for(goal)
-        if plan is None:
-            self.send_zero()  # no goal or no path for this goal yet: hold still
+        if plan is None or self.goals.fault:
+            self.send_zero()  # no goal, no path for it yet, or a safe stop: hold still
             return
         out = self._run_controller(now, odometry, goal, plan)
+        self._track_status(out, goal)
         command = self._checked_command(out)
         if command is None or not self._send_velocity(command):
             return
-        self._command_sent(now, odometry, out, command)
+        self._command_sent(now, odometry, out, command, goal)
+
+    def _start_goal(self, goal: Goal) -> None:
+        """A new goal reaches the control thread: a fresh controller (safe-stop latch, stuck
+        detector, warm start, recovery state) and a cleared controller fault."""
+        tracking = self.goals
+        if self.controller is not None:
+            self.controller.reset()
+        tracking.driven_seq = goal.seq
+        tracking.status = ""
+        self.record.arrived = False
+        if tracking.fault:
+            self.event("fault_cleared", f"new goal {goal.seq}: controller fault cleared "
+                       f"({tracking.fault})", seq=goal.seq)
+            tracking.fault = ""
+
+    def _track_status(self, out, goal: Goal) -> None:
+        """Each change of the controller's status is an event; a safe stop faults the bridge
+        until a new goal."""
+        tracking = self.goals
+        if out.status == tracking.status:
+            return
+        tracking.status = out.status
+        detail = f": {out.message}" if out.message else ""
+        self.event("controller_status", f"controller, goal {goal.seq}: {out.status}{detail}",
+                   status=out.status, seq=goal.seq)
+        if out.status == "safe_stop":
+            tracking.fault = out.message or "controller safe stop"
 
     def _holding_for_startup(self, now: float, odometry: Odometry) -> bool:
         """Starting (no odometry, or no scans when required, yet): zero velocity, and give up
@@ -357,6 +493,9 @@ class Bridge:
                 stop = self.watchdog.stops[-1]
                 log(f"STOP ({stop.kind}): {stop.reason}")
                 self.emit({"event": "stop", **stop.as_dict()})
+                if self.bag is not None:
+                    self.bag.put("write_log", now, f"stop ({stop.kind}): {stop.reason}",
+                                 BAG_NODE, True)
             return False
         if kind == "resumed":
             log("inputs fresh again: resuming")
@@ -374,7 +513,8 @@ class Bridge:
             self._plan_path = plan.path
         start = time.monotonic()
         out = self.controller.compute(self._control_input(
-            pose=odometry.pose, velocity=odometry.velocity, goal=goal.pose,
+            pose=odometry.pose, velocity=odometry.velocity,
+            goal=goal.pose if plan.goal is None else plan.goal,  # (where the planner moved it)
             sdf=plan.sdf, time=now - self.t0))
         if self.cfg.debug_controller_delay_s > 0:
             time.sleep(self.cfg.debug_controller_delay_s)
@@ -412,7 +552,8 @@ class Bridge:
             return False
         return True
 
-    def _command_sent(self, now: float, odometry: Odometry, out, command: np.ndarray) -> None:
+    def _command_sent(self, now: float, odometry: Odometry, out, command: np.ndarray,
+                      goal: Goal) -> None:
         """Counting, the first-command event, the bag, arrival."""
         rec = self.record
         rec.commands_sent += 1
@@ -424,10 +565,14 @@ class Bridge:
             self.bag.put("write_cmd_vel", now, float(command[0]), float(command[1]))
             if out.prediction is not None:
                 self.bag.put("write_path", "/local_plan", now, np.asarray(out.prediction), "odom")
-        if out.status == "arrived" and not rec.arrived:
+        tracking = self.goals
+        if out.status == "arrived" and tracking.arrived_seq != goal.seq:
             rec.arrived = True
-            log(f"arrived: {out.message}")
-            self.emit({"event": "arrived", "t": now - self.t0, "pose": odometry.pose.tolist()})
+            tracking.arrived_seq = goal.seq
+            tracking.reached += 1
+            log(f"arrived at goal {goal.seq}: {out.message}")
+            self.emit({"event": "arrived", "t": now - self.t0, "seq": goal.seq,
+                       "pose": odometry.pose.tolist()})
             if self.cfg.exit_on_arrival:
                 self.request_stop()
 
@@ -617,10 +762,23 @@ class Bridge:
         return done
 
     # ------------------------------------------------------------------ reports, the way out
+    def fault(self) -> str:
+        """Why the chair may not move now ("" = it may): a watchdog stop, a controller safe stop
+        (until a new goal) or an uncertain pose (until re-localised)."""
+        wd = self.watchdog
+        if wd.faulted:
+            return wd.stops[-1].reason if wd.stops else "watchdog"
+        if self.goals.fault:
+            return f"controller: {self.goals.fault}"
+        return f"pose uncertain: {self.pose_uncertain}" if self.pose_uncertain else ""
+
     def status(self, now: float) -> dict:
+        fault = self.fault()
         return {"event": "status", "t": now - self.t0,
                 "pose": self.inputs.odometry.pose.tolist(),
-                "connected": self.link.connected, "faulted": self.watchdog.faulted,
+                "connected": self.link.connected, "faulted": bool(fault), "fault": fault,
+                "goal_seq": self.inputs.goal.seq, "controller_status": self.goals.status,
+                "pose_uncertain": bool(self.pose_uncertain),
                 "commands": self.record.commands_sent, "stops": len(self.watchdog.stops),
                 "corrupt_frames": self.link.parser.stats.corrupt_frames,
                 "plans": self.record.plans, "arrived": self.record.arrived}
@@ -692,6 +850,8 @@ class Bridge:
             "plan_failures": rec.plan_failures,
             "plan_ms": percentiles(rec.plan_ms),
             "arrived": rec.arrived,
+            "goals_reached": self.goals.reached,
+            "events": self.events,  # goals, controller status changes, odometry (first 200)
             "startup_failed": rec.startup_failed,
             "final_pose": self.inputs.odometry.pose.tolist(),
             "bag_dropped": self.bag.dropped if self.bag is not None else 0,

@@ -9,6 +9,14 @@ The chair reports each motor's angle wrapped to +-pi (s16 x 0.001 rad); the righ
 
 which is exact for a constant-curvature step to second order. Samples must come often enough
 that a wheel turns less than pi between them (at 6 km/h: every < 250 ms).
+
+Across a serial outage the chair's motor angles keep counting (they are the chair's, not the
+link's), so the first data set 1 after it tells the travel meanwhile, provided no wheel turned
+half a revolution or more (the angles are wrapped to +-pi). :func:`outage_travel_bound` bounds
+that travel from what the chair does without commands (the last command for its timeout, then
+braking); below half a turn the bridge keeps the reference angles and integrates the outage
+(:meth:`WheelOdometry.reset_reference` is then not called), else it drops them and flags the
+pose uncertain.
 """
 
 from __future__ import annotations
@@ -45,9 +53,15 @@ class WheelOdometry:
         self.min_interval = float(min_interval)
         self.samples = 0
         self.rejected = 0
+        self._fix: np.ndarray | None = None  # a pose fix for the next sample (set_pose)
 
     def reset_reference(self) -> None:
         self._prev = None
+
+    def set_pose(self, pose) -> None:
+        """Continue from ``pose`` (an external fix) at the next sample; callable from another
+        thread than :meth:`update`'s (a single attribute store)."""
+        self._fix = np.array(pose, dtype=float).reshape(3)
 
     def update(self, right_angle: float, left_angle: float, right_speed_kmh: float = 0.0,
                left_speed_kmh: float = 0.0, now: float | None = None) -> np.ndarray:
@@ -55,6 +69,9 @@ class WheelOdometry:
         v_left = left_speed_kmh / KMH_PER_MPS
         velocity = np.array([0.5 * (v_right + v_left), (v_right - v_left) / self.b])
         self.samples += 1
+        fix, self._fix = self._fix, None
+        if fix is not None:
+            self.pose = fix
         if self._prev is None:
             self.velocity = velocity
             self._prev, self._prev_time = (right_angle, left_angle), now
@@ -75,6 +92,24 @@ class WheelOdometry:
         mid = th + 0.5 * dth
         self.pose = np.array([x + ds * math.cos(mid), y + ds * math.sin(mid), wrap(th + dth)])
         return self.pose.copy()
+
+
+def wheel_speeds(v: float, w: float, tread: float) -> tuple[float, float]:
+    """(right, left) wheel speeds (m/s) of a body velocity (v, w)."""
+    return v + 0.5 * w * tread, v - 0.5 * w * tread
+
+
+def outage_travel_bound(speeds, timeout_s: float, decel: float) -> float:
+    """The most a wheel can travel (m) with the link down: it keeps the fastest of ``speeds``
+    (m/s: the wheel speeds last measured and last commanded) for ``timeout_s`` (the chair's
+    command timeout, which started with the last command), then brakes at ``decel`` (m/s^2)."""
+    v = max(abs(float(s)) for s in speeds)
+    return v * timeout_s + v * v / (2.0 * decel)
+
+
+def unambiguous_travel(wheel_radius: float) -> float:
+    """Wheel travel (m) below which a wrapped motor-angle difference is the true one."""
+    return math.pi * wheel_radius
 
 
 def integrate_motor_angles(angles: np.ndarray, wheel_radius: float, tread: float,

@@ -43,10 +43,12 @@ class ManoeuvreKeeper:
     radius of its next ``blocked_check_m``. A new goal (sequence number) always plans afresh.
     """
 
-    def __init__(self, robot, planner_cfg, blocked_check_m: float) -> None:
+    def __init__(self, robot, planner_cfg, blocked_check_m: float,
+                 moved_goal_clearance_m: float = 0.10) -> None:
         from jaxwheel.robot import inscribed_radius
 
         self.robot = robot
+        self.goal_check = GoalCheck(robot, planner_cfg, moved_goal_clearance_m)
         self.planner_cfg = planner_cfg
         self.blocked_check_m = float(blocked_check_m)
         self.inscribed = float(inscribed_radius(robot))
@@ -87,6 +89,65 @@ class PlanReply(NamedTuple):
     sdf_values: np.ndarray  # (H, W) float32 metres
     error: str  # "" or why there is no path
     plan_ms: float
+    goal: np.ndarray | None = None  # (3,) where the path ends, if not the requested goal
+    goal_note: str = ""  # why the goal was moved or refused ("" = neither)
+    goal_refused: bool = False  # the goal is in collision and was not moved
+
+
+class GoalRefused(Exception):
+    """The goal's footprint collides on the map and nearest_free did not move it."""
+
+
+# Clearance window of the collision checker (as sim.clearance_window_m): only whether the
+# footprint collides is used here, the clearance kept comes from the covering circles.
+CLEARANCE_WINDOW_M = 0.6
+
+
+class GoalCheck:
+    """A goal whose footprint collides on the current map is moved (the planner's
+    ``start_goal_policy`` nearest_free) to the nearest pose whose covering circles keep
+    ``clearance_m``, or refused: the simulator's rule (:func:`jaxwheel.sim.endpoints.free_goals`)
+    on the bridge's map, checked at every plan since the map grows."""
+
+    def __init__(self, robot, planner_cfg, clearance_m: float) -> None:
+        self.robot, self.planner_cfg, self.clearance_m = robot, planner_cfg, float(clearance_m)
+
+    def resolve(self, grid, goal: np.ndarray) -> tuple[np.ndarray, str]:
+        """(the goal to plan for, "" or how it was moved); raises :class:`GoalRefused`."""
+        if not grid.occupied_mask(50).any():
+            # Nothing mapped yet (the first plan without a prior map): nothing to collide with,
+            # and the simulator's modules (importing jaxwheel.sim: ~0.4 s) stay off the path to
+            # the first command.
+            return goal, ""
+        from jaxwheel.errors import ConfigError
+        from jaxwheel.sim.collision import CollisionChecker
+        from jaxwheel.sim.endpoints import free_goals
+
+        cfg = self.planner_cfg
+        checker = CollisionChecker(grid, self.robot, CLEARANCE_WINDOW_M)
+        try:
+            goals, notes = free_goals(goal[None], checker, grid, self.robot, cfg.start_goal_policy,
+                                      cfg.nearest_free_radius_m, self.clearance_m)
+        except ConfigError as exc:
+            raise GoalRefused(_the_goal(str(exc)).replace("sim.moved_goal_clearance_m",
+                                                          "moved_goal_clearance_m")) from None
+        return goals[0], _the_goal(notes[0]) if notes else ""
+
+
+def _the_goal(text: str) -> str:
+    return text.replace("goal 0 ", "the goal ", 1)  # free_goals numbers a sequence of goals
+
+
+def _path_end(path: np.ndarray, goal: np.ndarray, note: str, resolution: float
+              ) -> tuple[np.ndarray | None, str]:
+    """(where the path ends if that is not ``goal``, the note): A* itself moves a goal off an
+    impassable costmap cell (its nearest_free)."""
+    if math.dist(path[-1, :2], goal[:2]) <= 0.5 * resolution:
+        return (goal if note else None), note
+    end = np.array([path[-1, 0], path[-1, 1], goal[2]])
+    moved = (f"the planner moved the goal to ({end[0]:.2f}, {end[1]:.2f}) (off an impassable "
+             "costmap cell)")
+    return end, f"{note}; {moved}" if note else moved
 
 
 class _Maps:
@@ -138,12 +199,12 @@ def _keeper(planner_node) -> ManoeuvreKeeper:
     from jaxwheel.planning.config import PlannerConfig
     from jaxwheel.robot import WheelchairParams
 
-    robot_node, planner_cfg_node, blocked_check_m = planner_node
+    robot_node, planner_cfg_node, blocked_check_m, moved_goal_clearance_m = planner_node
     robot = schema_object(WheelchairParams, robot_node, "robot") if robot_node \
         else WheelchairParams()
     planner_cfg = schema_object(PlannerConfig, planner_cfg_node, "planner") if planner_cfg_node \
         else PlannerConfig()
-    return ManoeuvreKeeper(robot, planner_cfg, blocked_check_m)
+    return ManoeuvreKeeper(robot, planner_cfg, blocked_check_m, moved_goal_clearance_m)
 
 
 def _answer(req: PlanRequest, maps: _Maps, keeper: ManoeuvreKeeper) -> PlanReply:
@@ -156,15 +217,20 @@ def _answer(req: PlanRequest, maps: _Maps, keeper: ManoeuvreKeeper) -> PlanReply
         if not req.plan_first:
             maps.insert(req.scans)
         grid = maps.grid()
-        path, error = None, ""
+        path, error, goal, note, refused = None, "", None, "", False
         sdf_values = np.asarray(signed_distance_field(grid).values, np.float32)
         if req.goal is not None:
             try:
-                pose, goal = np.asarray(req.pose, float), np.asarray(req.goal, float)
+                pose = np.asarray(req.pose, float)
+                goal, note = keeper.goal_check.resolve(grid, np.asarray(req.goal, float))
                 path = np.asarray(keeper.plan(req.seq, grid, sdf_values, pose, goal).poses)
+                goal, note = _path_end(path, goal, note, float(grid.resolution))
+            except GoalRefused as exc:
+                goal, error, note, refused = None, f"goal refused: {exc}", str(exc), True
             except NoPathError as exc:
-                error = str(exc)
-        return PlanReply(req.seq, path, sdf_values, error, 1e3 * (time.perf_counter() - start))
+                goal, error = None, str(exc)
+        return PlanReply(req.seq, path, sdf_values, error, 1e3 * (time.perf_counter() - start),
+                         goal, note, refused)
     except Exception:  # noqa: BLE001 - report, keep serving
         return PlanReply(req.seq, None, np.zeros(maps.geometry.shape, np.float32),
                          "planner crashed: " + traceback.format_exc(limit=3), math.nan)
@@ -217,6 +283,8 @@ def _worker(conn, geometry, prior_yaml, planner_node, xla_threads: int, nice: in
         conn.send(error)
         return
     maps.prior_data = prior_data
+    if prior_data is not None:  # the first goal check has obstacles: import it while starting
+        import jaxwheel.sim.endpoints  # noqa: F401
     conn.send("ready")
     _serve(conn, maps, keeper, nice)
 
@@ -226,12 +294,14 @@ class PlannerProcess:
     shape); :meth:`send` a request, :meth:`poll_reply` for the answer."""
 
     def __init__(self, geometry, prior_yaml, robot_node, planner_node, xla_threads: int,
-                 nice: int | None = None, blocked_check_m: float = 4.0) -> None:
+                 nice: int | None = None, blocked_check_m: float = 4.0,
+                 moved_goal_clearance_m: float = 0.10) -> None:
         ctx = mp.get_context("spawn")  # no fork of a process with threads and JAX
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=_worker, name="jaxwheel-planner", daemon=True,
                                 args=(child, geometry, prior_yaml,
-                                      (robot_node, planner_node, blocked_check_m),
+                                      (robot_node, planner_node, blocked_check_m,
+                                       moved_goal_clearance_m),
                                       xla_threads, nice))
         self.proc.start()
         child.close()

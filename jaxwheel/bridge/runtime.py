@@ -55,7 +55,8 @@ def start_planner(cfg, robot_node: dict | None):
         planner_node = OmegaConf.to_container(node)
     geometry = (cfg.map.resolution, tuple(cfg.map.origin), cfg.map_shape)
     return PlannerProcess(geometry, cfg.map.prior_map_yaml, robot_node, planner_node,
-                          cfg.xla_threads, cfg.planner_nice, cfg.blocked_check_m)
+                          cfg.xla_threads, cfg.planner_nice, cfg.blocked_check_m,
+                          cfg.moved_goal_clearance_m)
 
 
 def install_stop_signals(bridge) -> None:

@@ -57,6 +57,7 @@ class WhillLink:
         self.opens = 0
         self._write_lock = threading.Lock()
         self.last_write_s = 0.0
+        self.last_command = (0.0, 0.0)  # (v, w) of the last motion command written
 
     # ---- connection
     @property
@@ -165,15 +166,18 @@ class WhillLink:
         front, side = P.velocity_units(v, w, self.tread)
         self._send(lambda wh: wh.send_velocity(front=front, side=side),
                    expect_bytes=len(P.cmd_velocity(front, side)))
+        self.last_command = (float(v), float(w)) if front or side else (0.0, 0.0)
         return front, side
 
     def send_stop(self) -> None:
         self._send(lambda wh: wh.send_velocity(front=0, side=0),
                    expect_bytes=len(P.cmd_velocity(0, 0)))
+        self.last_command = (0.0, 0.0)
 
     def release(self) -> None:
         """Zero velocity, then hand control back to the chair's joystick (user-control flag)."""
         self._send(lambda wh: (wh.send_velocity(front=0, side=0), wh.release_joystick()))
+        self.last_command = (0.0, 0.0)
 
     def stop_data_stream(self) -> None:
         """Workaround: the SDK's own stop_data_stream() raises KeyError."""

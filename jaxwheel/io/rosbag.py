@@ -14,6 +14,8 @@ topic                     type                         written by
 ``/plan``, ``/local_plan`` nav_msgs/msg/Path           :meth:`BagWriter.write_path` (frame map)
 ``/map``                  nav_msgs/msg/OccupancyGrid   :meth:`BagWriter.write_map`
 ``/tf``, ``/tf_static``   tf2_msgs/msg/TFMessage       write_odom, :meth:`BagWriter.write_static_tf`
+``/rosout``               rcl_interfaces/msg/Log       :meth:`BagWriter.write_log` (the bridge's
+                                                       events: goals, controller status, stops)
 ========================  ===========================  =========================================
 
 Times: each ``t`` is seconds; the message stamp and bag timestamp are ``time_offset_ns +
@@ -45,6 +47,7 @@ TWIST_TYPE = "geometry_msgs/msg/Twist"
 PATH_TYPE = "nav_msgs/msg/Path"
 MAP_TYPE = "nav_msgs/msg/OccupancyGrid"
 TF_TYPE = "tf2_msgs/msg/TFMessage"
+LOG_TYPE = "rcl_interfaces/msg/Log"
 
 
 class BagError(JaxwheelError):
@@ -210,6 +213,16 @@ class BagWriter:
             tf_msg = types[TF_TYPE](transforms=[
                 self._transform(ns, self.odom_frame, self.base_frame, (x, y, yaw))])
             self._write("/tf", TF_TYPE, ns, tf_msg)
+
+    def write_log(self, t: float, message: str, name: str, warning: bool = False,
+                  topic: str = "/rosout") -> None:
+        """One log line (level INFO, or WARN) from node ``name``, as ROS nodes log to /rosout."""
+        ns = self.stamp_ns(t)
+        log_type = self.typestore.types[LOG_TYPE]
+        msg = log_type(stamp=self._header(ns, "").stamp,
+                       level=log_type.WARN if warning else log_type.INFO, name=name,
+                       msg=str(message), file="", function="", line=0)
+        self._write(topic, LOG_TYPE, ns, msg)
 
     def write_static_tf(self, t: float, parent: str, child: str, pose) -> None:
         """A fixed transform (x, y, yaw) parent -> child on /tf_static."""

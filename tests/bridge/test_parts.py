@@ -167,13 +167,12 @@ def test_scans_carry_the_pose_at_their_arrival():
 
 def test_bridge_set_goal_numbers_the_goal_and_ignores_non_finite(capsys):
     bridge = make_bridge()
-    bridge.record.arrived = True
-    bridge.set_goal([1.0, 2.0, 0.0])
+    assert bridge.set_goal([1.0, 2.0, 0.0])
     assert bridge.inputs.goal.seq == 1 and bridge.inputs.goal.pose.tolist() == [1.0, 2.0, 0.0]
-    assert not bridge.record.arrived and bridge.inputs.wake_planner.is_set()
-    bridge.set_goal([math.nan, 0.0, 0.0])
+    assert bridge.inputs.wake_planner.is_set()
+    assert not bridge.set_goal([math.nan, 0.0, 0.0])
     assert bridge.inputs.goal.seq == 1
-    assert "ignored non-finite goal" in capsys.readouterr().err
+    assert "ignored goal: x must be finite" in capsys.readouterr().err
 
 
 def test_slow_cycle_record_fields():

@@ -163,8 +163,8 @@ def test_config_files_load_and_bad_values_name_the_field():
         load_config(BridgeConfig, None, ["stream_interval_ms=5"])
     with pytest.raises(ConfigError, match="goal_host: must be a loopback"):
         load_config(BridgeConfig, None, ["goal_host=10.0.0.1"])
-    with pytest.raises(ConfigError, match="watchdog.scan_stale_s: must be 0 when scan_port is 0"):
-        load_config(BridgeConfig, None, ["watchdog.scan_stale_s=1.0"])
+    with pytest.raises(ConfigError, match="watchdog.scan_stale_s: must be > 0 with scan_port=5"):
+        load_config(BridgeConfig, None, ["scan_port=5", "watchdog.scan_stale_s=0"])
     with pytest.raises(ConfigError, match="limits.decel_v"):
         load_config(ChairSimConfig, None, ["limits.decel_v=-1"])
     with pytest.raises(ConfigError, match="not found"):

@@ -13,15 +13,18 @@ frame_stale_s: 0.1
 plan_rate_hz: 2.0          # mapping + A* off the control thread
 blocked_check_m: 4.0       # m of a final manoeuvre checked for new obstacles (only then replanned)
 scan_host: 127.0.0.1       # loopback only
-scan_port: 0               # the LiDAR publisher's port (0 = none; then watchdog.scan_stale_s: 0)
+scan_port: 0               # the LiDAR publisher's port (0 = none; set: watched with watchdog.scan_stale_s)
 initial_pose: [0.0, 0.0, 0.0] # where odometry starts (the odom frame = the map frame here)
 goal: []                   # [x, y, theta] in the odom frame, or send {"goal": [...]} to goal_port
 goal_host: 127.0.0.1
 goal_port: 0
 planner_yaml: ""           # "" = PlannerConfig defaults
+moved_goal_clearance_m: 0.10 # a goal in collision moves to a pose whose footprint circles keep this
+chair_command_timeout_s: 0.3 # the chair keeps its last command this long with the link down...
+chair_decel_mps2: 2.0      # ...then brakes at this: bounds the travel odometry integrates over an outage
 watchdog:
   odom_stale_periods: 3.0  # stop when no data set 1 for > 3 control periods
-  scan_stale_s: 0.0        # set > 0 (e.g. 1.0) when scans are required
+  scan_stale_s: 1.0        # stop when no scan for > 1 s (must be > 0 with a scan_port)
   overrun_periods: 1.0     # stop when one controller step takes longer than a period
   resume_after_s: 0.5
   reconnect_interval_s: 0.5
