@@ -83,6 +83,8 @@ class ApproachField(NamedTuple):
     goal_floor: float  # clearance required at the goal itself (<= required)
     slope: float  # m of extra required clearance per m from the goal, up to ``required``
     sample_step: float  # max motion of any footprint point between collision samples (m)
+    # The clearance measure: False = covering circles (the MPC's), True = the exact rectangle.
+    exact: bool = False
 
     def to_local(self, poses: np.ndarray) -> np.ndarray:
         ox, oy, yaw = self.origin_world
@@ -279,6 +281,7 @@ class CollisionModel(NamedTuple):
     centres: np.ndarray
     radius: float
     funnel: np.ndarray
+    exact: bool
 
 
 class Primitives(NamedTuple):
@@ -310,6 +313,8 @@ class SearchSettings(NamedTuple):
     rotation_cost: float  # m per rad
     preferred: float  # preferred clearance (m)
     clearance_weight: float
+    turn_clearance_weight: float  # extra for arcs and rotations below the preferred clearance
+    obstacle_heuristic: bool  # the heuristic is the 2-D grid (``_holonomic_costs``) handed in
 
 
 @numba.njit(cache=True, nogil=True)
@@ -326,17 +331,25 @@ def _circle_clearance(values, res, centres, radius, x, y, th):  # pragma: no cov
 
 
 @numba.njit(cache=True, nogil=True)
-def _pose_ok(occ, values, res, rect, centres, radius, x, y, th, required):  # pragma: no cover
-    """Whether a local pose keeps ``required`` clearance in the MPC's own measure (covering
-    circles on the bilinear SDF, so the controller can follow the plan) and the exact rectangle
-    does not touch an obstacle cell.
+def _pose_ok(occ, values, res, rect, centres, radius, x, y, th, required,
+             exact):  # pragma: no cover - compiled
+    """Whether a local pose keeps ``required`` clearance and the exact rectangle does not touch
+    an obstacle cell. ``exact`` False: the clearance is the MPC's covering-circle measure
+    (circles on the bilinear SDF, so the controller can follow the plan); True: the exact
+    rectangle's distance to the obstacle cells (narrow passages, jaxwheel.planning.passages).
 
     The exact test is skipped when the circles prove it: they contain the rectangle, and the
     bilinear SDF exceeds the true distance by at most (sqrt 2 - 1/2) cells."""
     lower = _circle_clearance(values, res, centres, radius, x, y, th)
+    proven = lower - SDF_GRID_ERROR_CELLS * res
+    if exact:
+        if proven >= required and proven > 0.0:
+            return True
+        d = _rect_clearance(occ, res, rect, x, y, th, max(required, 0.0) + res)
+        return d > 0.0 and d >= required
     if lower < required:
         return False
-    if lower - SDF_GRID_ERROR_CELLS * res > 0.0:
+    if proven > 0.0:
         return True
     return _rect_clearance(occ, res, rect, x, y, th, res) > 0.0
 
@@ -366,11 +379,12 @@ def _circle_clearances(values, res, centres, radius, poses):  # pragma: no cover
 
 
 @numba.njit(cache=True, nogil=True)
-def _poses_ok(occ, values, res, rect, centres, radius, poses, required):  # pragma: no cover
+def _poses_ok(occ, values, res, rect, centres, radius, poses, required,
+              exact):  # pragma: no cover - compiled
     out = np.empty(poses.shape[0], dtype=np.bool_)
     for i in range(poses.shape[0]):
         out[i] = _pose_ok(occ, values, res, rect, centres, radius, poses[i, 0], poses[i, 1],
-                          poses[i, 2], required[i])
+                          poses[i, 2], required[i], exact)
     return out
 
 
@@ -392,8 +406,8 @@ def _wrap(a):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True)
-def _primitive_clearance(occ, values, res, rect, centres, radius, funnel, x, y, th, prim_s,
-                         prim_k, prim_rot, n_sub):  # pragma: no cover - compiled
+def _primitive_clearance(occ, values, res, rect, centres, radius, funnel, exact, x, y, th,
+                         prim_s, prim_k, prim_rot, n_sub):  # pragma: no cover - compiled
     """Smallest circle clearance over the collision samples of one primitive from (x, y, th),
     or -inf when a sample violates its requirement."""
     lowest = np.inf
@@ -404,15 +418,15 @@ def _primitive_clearance(occ, values, res, rect, centres, radius, funnel, x, y, 
         else:
             px, py, pth = _arc_pose(x, y, th, prim_k, t * prim_s)
         if not _pose_ok(occ, values, res, rect, centres, radius, px, py, pth,
-                        _required(funnel, px, py)):
+                        _required(funnel, px, py), exact):
             return -np.inf
         lowest = min(lowest, _circle_clearance(values, res, centres, radius, px, py, pth))
     return lowest
 
 
 @numba.njit(cache=True, nogil=True)
-def _segment_free(occ, values, res, rect, centres, radius, funnel, x0, y0, th0, x1, y1, th1,
-                  step, reach):  # pragma: no cover - compiled
+def _segment_free(occ, values, res, rect, centres, radius, funnel, exact, x0, y0, th0, x1, y1,
+                  th1, step, reach):  # pragma: no cover - compiled
     """Linear interpolation between two poses, sampled so no footprint point moves > step."""
     dth = _wrap(th1 - th0)
     motion = math.hypot(x1 - x0, y1 - y0) + reach * abs(dth)
@@ -421,7 +435,7 @@ def _segment_free(occ, values, res, rect, centres, radius, funnel, x0, y0, th0, 
         t = j / n
         px, py = x0 + t * (x1 - x0), y0 + t * (y1 - y0)
         if not _pose_ok(occ, values, res, rect, centres, radius, px, py, th0 + t * dth,
-                        _required(funnel, px, py)):
+                        _required(funnel, px, py), exact):
             return False
     return True
 
@@ -438,8 +452,64 @@ def _join_heading(tx, ty, tth, x, y, allow_reverse):  # pragma: no cover - compi
     return phi, True
 
 
+def _heuristic_free_above(field: ApproachField, xy_res: float) -> float:
+    """SDF (at lattice cell centres) below which no pose keeping the required clearance has its
+    rotation centre in that cell: the centre lies at least the smallest centre-to-edge distance
+    inside the rectangle, less half a lattice diagonal and the bilinear field's error."""
+    x_min, x_max, hw = field.rect
+    inner = min(-x_min, x_max, hw) if x_min < 0 < x_max else 0.0
+    floor = min(field.required, field.goal_floor)
+    return inner + max(floor, 0.0) - xy_res * math.sqrt(0.5) - SDF_GRID_ERROR_CELLS * \
+        field.resolution
+
+
 @numba.njit(cache=True, nogil=True)
-def _search(model, prims, cfg, goal, targets, target_cost):  # pragma: no cover
+def _holonomic_costs(values, res, xy_res, free_above, targets, target_cost):  # pragma: no cover
+    """Obstacle-aware heuristic on the search lattice: the cheapest 8-connected distance (x the
+    octile-to-Euclidean bound 1/1.0824, so it stays a lower bound) from any target (plus its
+    terminal cost) through cells whose SDF exceeds ``free_above``; inf where none leads."""
+    h, w = values.shape
+    nx = int(math.ceil(w * res / xy_res))
+    ny = int(math.ceil(h * res / xy_res))
+    dist = np.full((ny, nx), np.inf)
+    free = np.zeros((ny, nx), dtype=np.bool_)
+    for iy in range(ny):
+        for ix in range(nx):
+            free[iy, ix] = _bilinear(values, res, (ix + 0.5) * xy_res, (iy + 0.5) * xy_res) \
+                > free_above
+    cap = 8 * nx * ny + targets.shape[0] + 1
+    keys = np.empty(cap)
+    items = np.empty(cap, dtype=np.int64)
+    size = 0
+    for i in range(targets.shape[0]):
+        ix = min(max(int(targets[i, 0] / xy_res), 0), nx - 1)
+        iy = min(max(int(targets[i, 1] / xy_res), 0), ny - 1)
+        if target_cost[i] < dist[iy, ix]:
+            dist[iy, ix] = target_cost[i]
+            size = heap_push(keys, keys, items, size, target_cost[i], target_cost[i],
+                             iy * nx + ix)
+    scale = 1.0 / 1.0824
+    while size > 0:
+        d, _, item, size = heap_pop(keys, keys, items, size)
+        iy, ix = item // nx, item % nx
+        if d > dist[iy, ix]:
+            continue
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                jy, jx = iy + dy, ix + dx
+                if (dx == 0 and dy == 0) or jy < 0 or jx < 0 or jy >= ny or jx >= nx:
+                    continue
+                if not free[jy, jx]:
+                    continue
+                nd = d + scale * xy_res * (1.4142135623730951 if dx != 0 and dy != 0 else 1.0)
+                if nd < dist[jy, jx] and size < cap:
+                    dist[jy, jx] = nd
+                    size = heap_push(keys, keys, items, size, nd, nd, jy * nx + jx)
+    return dist
+
+
+@numba.njit(cache=True, nogil=True)
+def _search(model, prims, cfg, goal, targets, target_cost, hgrid):  # pragma: no cover
     """Hybrid-A* from ``goal`` to any target. Returns (status, terminal node, target index,
     node arrays x, y, th, parent, primitive, expansions); status 1 found, 0 exhausted, 2 open
     list empty.
@@ -450,10 +520,11 @@ def _search(model, prims, cfg, goal, targets, target_cost):  # pragma: no cover
     are unpacked into locals here, and the per-sample helpers take plain arrays: handing the
     NamedTuples on to them made the search ~20 % slower (bay world of tests/planning).
     """
-    occ, values, res, rect, centres, radius, funnel = model
+    occ, values, res, rect, centres, radius, funnel, exact = model
     prim_s, prim_k, prim_rot, prim_class, prim_cost, prim_nsub = prims
     (xy_res, n_heading, join_tol, join_heading_tol, switch_penalty, max_expansions, step, reach,
-     allow_reverse, reverse_penalty, rotation_cost, preferred, clearance_weight) = cfg
+     allow_reverse, reverse_penalty, rotation_cost, preferred, clearance_weight,
+     turn_clearance_weight, obstacle_heuristic) = cfg
     h, w = values.shape
     nx = int(math.ceil(w * res / xy_res))
     ny = int(math.ceil(h * res / xy_res))
@@ -485,6 +556,8 @@ def _search(model, prims, cfg, goal, targets, target_cost):  # pragma: no cover
         return heap_push(heap_f, heap_f, heap_item, size, f, f, node * n_slots + tgt + 1)
 
     def heuristic(x, y):
+        if obstacle_heuristic:
+            return hgrid[min(int(y / xy_res), ny - 1), min(int(x / xy_res), nx - 1)]
         hbest = np.inf
         for i in range(targets.shape[0]):
             d = math.hypot(x - targets[i, 0], y - targets[i, 1]) + target_cost[i]
@@ -502,14 +575,14 @@ def _search(model, prims, cfg, goal, targets, target_cost):  # pragma: no cover
             # Rotate at the target, drive straight, rotate at the node: drivable for any
             # small offset (a straight sideways link would not be).
             h, forward = _join_heading(tx, ty, tth, x, y, allow_reverse)
-            if not _segment_free(occ, values, res, rect, centres, radius, funnel, tx, ty, tth,
-                                 tx, ty, h, step, reach):
+            if not _segment_free(occ, values, res, rect, centres, radius, funnel, exact,
+                                 tx, ty, tth, tx, ty, h, step, reach):
                 continue
-            if not _segment_free(occ, values, res, rect, centres, radius, funnel, tx, ty, h,
-                                 x, y, h, step, reach):
+            if not _segment_free(occ, values, res, rect, centres, radius, funnel, exact,
+                                 tx, ty, h, x, y, h, step, reach):
                 continue
-            if not _segment_free(occ, values, res, rect, centres, radius, funnel, x, y, h,
-                                 x, y, th, step, reach):
+            if not _segment_free(occ, values, res, rect, centres, radius, funnel, exact,
+                                 x, y, h, x, y, th, step, reach):
                 continue
             cost = d * (1.0 if forward else reverse_penalty) + rotation_cost * (
                 abs(_wrap(h - tth)) + abs(_wrap(th - h)))
@@ -561,13 +634,17 @@ def _search(model, prims, cfg, goal, targets, target_cost):  # pragma: no cover
                 g_new += switch_penalty
             if g_new >= best[ckey]:
                 continue
-            lowest = _primitive_clearance(occ, values, res, rect, centres, radius, funnel, x, y,
-                                          th, prim_s[p], prim_k[p], prim_rot[p], prim_nsub[p])
+            lowest = _primitive_clearance(occ, values, res, rect, centres, radius, funnel, exact,
+                                          x, y, th, prim_s[p], prim_k[p], prim_rot[p], prim_nsub[p])
             if lowest == -np.inf:
                 continue
             # Prefer room: a primitive closer than preferred_clearance costs up to
             # (1 + clearance_weight) times its length.
-            g_new += prim_cost[p] * clearance_weight * max(0.0, 1.0 - lowest / preferred)
+            tight = max(0.0, 1.0 - lowest / preferred)
+            g_new += prim_cost[p] * clearance_weight * tight
+            if prim_k[p] != 0.0 or prim_rot[p] != 0.0:
+                # Turning where it is tight: align before a passage rather than in it.
+                g_new += prim_cost[p] * turn_clearance_weight * tight
             if g_new >= best[ckey]:
                 continue
             best[ckey] = g_new
@@ -602,7 +679,7 @@ def _collision_model(field: ApproachField) -> CollisionModel:
     funnel = np.array([field.required, field.goal_xy[0], field.goal_xy[1], field.goal_floor,
                        field.slope])
     return CollisionModel(field.occupied, field.values, field.resolution, field.rect,
-                          field.centres, field.radius, funnel)
+                          field.centres, field.radius, funnel, bool(field.exact))
 
 
 def required_clearance(field: ApproachField, poses_world: np.ndarray) -> np.ndarray:
@@ -634,7 +711,7 @@ def pose_free(field: ApproachField, poses_world: np.ndarray,
     local = field.to_local(poses_world.reshape(-1, 3))
     out = _poses_ok(field.occupied, field.values, field.resolution, field.rect, field.centres,
                     field.radius, np.ascontiguousarray(local),
-                    np.ascontiguousarray(required.reshape(-1)))
+                    np.ascontiguousarray(required.reshape(-1)), bool(field.exact))
     return out.reshape(poses_world.shape[:-1])
 
 
@@ -696,7 +773,8 @@ def _search_settings(cfg: ApproachConfig, step: float, reach: float) -> SearchSe
         float(cfg.join_heading_tolerance_rad), float(cfg.switch_penalty_m),
         int(cfg.max_expansions), float(step), float(reach), bool(cfg.reverse),
         float(cfg.reverse_penalty), float(cfg.rotation_cost_m_per_rad),
-        float(cfg.preferred_clearance_m), float(cfg.clearance_weight))
+        float(cfg.preferred_clearance_m), float(cfg.clearance_weight),
+        float(cfg.turn_clearance_weight), bool(cfg.obstacle_heuristic))
 
 
 def _segment_poses(x, y, th, s, kappa, rot, spacing: float, rot_step: float) -> np.ndarray:
@@ -708,6 +786,54 @@ def _segment_poses(x, y, th, s, kappa, rot, spacing: float, rot_step: float) -> 
     n = max(1, int(math.ceil(abs(s) / spacing)))
     out = [(_arc_pose(x, y, th, kappa, s * j / n)) for j in range(1, n + 1)]
     return np.array(out, dtype=np.float64)
+
+
+def search_manoeuvre(field: ApproachField, cfg: ApproachConfig, root_world, targets_world,
+                     target_costs, spacing_m: float):
+    """Hybrid-A* on ``field`` from ``root_world`` (the pose to arrive at, searched backwards) to
+    any of ``targets_world`` (K, 3) (join poses, each with a terminal cost in m).
+
+    Returns ``(poses, target index, expansions, status)``: the manoeuvre's world poses in
+    driving order (the joined node first, ``root_world`` exactly last) or None, and the search
+    status (1 found, 0 budget exhausted, 2 no collision-free manoeuvre).
+    """
+    root_world = np.asarray(root_world, dtype=np.float64).reshape(3)
+    reach = field.reach
+    targets = field.to_local(np.asarray(targets_world, dtype=np.float64))
+    root_local = field.to_local(root_world)[0]
+    prims = _primitives(cfg, field.sample_step, reach)
+    target_costs = np.ascontiguousarray(np.asarray(target_costs, dtype=np.float64))
+    targets = np.ascontiguousarray(targets)
+    hgrid = np.zeros((1, 1))
+    if cfg.obstacle_heuristic:
+        hgrid = _holonomic_costs(field.values, field.resolution, cfg.xy_resolution_m,
+                                 _heuristic_free_above(field, cfg.xy_resolution_m), targets,
+                                 target_costs)
+    status, term, tgt, nx_, ny_, nth, parent, prim, expansions = _search(
+        _collision_model(field), prims, _search_settings(cfg, field.sample_step, reach),
+        root_local, targets, target_costs, hgrid)
+    if status != 1:
+        return None, -1, int(expansions), int(status)
+    # The manoeuvre in driving order: terminal node -> ... -> root (each step reverses the
+    # search primitive that created the child).
+    rot_step = field.sample_step / reach
+    chain = []
+    node = term
+    while node >= 0:
+        chain.append(node)
+        node = parent[node]
+    local = [np.array([[nx_[term], ny_[term], nth[term]]])]
+    for child in chain[:-1]:
+        p = prim[child]
+        par = parent[child]
+        # Drive from the child to the parent: the inverse primitive from the child's pose.
+        seg_poses = _segment_poses(nx_[child], ny_[child], nth[child], -prims.length[p],
+                                   prims.curvature[p], -prims.rotation[p], spacing_m, rot_step)
+        seg_poses[-1] = (nx_[par], ny_[par], nth[par])
+        local.append(seg_poses)
+    manoeuvre = field.to_world(np.concatenate(local))
+    manoeuvre[-1] = root_world
+    return manoeuvre, int(tgt), int(expansions), 1
 
 
 def _link_poses(target: np.ndarray, node: np.ndarray, allow_reverse: bool, spacing: float,
@@ -744,6 +870,7 @@ def plan_approach(
     spacing_m: float = 0.05,
     allow_unknown: bool = True,
     committed: bool = False,
+    first_join_index: int = 0,
 ) -> Approach:
     """The heading-aware final approach for an A* path (see the module docstring).
 
@@ -758,6 +885,8 @@ def plan_approach(
         committed: the chair is already driving an approach to this goal: skip the turn-in-place
             test and continue it (a replan from part-way through a manoeuvre sees a different
             A* arrival; switching plans there would strand the chair).
+        first_join_index: path poses before it are no join targets (they belong to a narrow
+            passage's manoeuvre, jaxwheel.planning.passages, whose headings are not tangents).
 
     Returns:
         :class:`Approach`; ``poses`` is None when the turn in place at the goal is free (nothing
@@ -799,13 +928,13 @@ def plan_approach(
         return Approach(None, -1, "turn in place at the goal is free")
     field = with_goal(approach_field(costmap, goal_xy, cfg.search_radius_m + reach
                                      + 2 * costmap.resolution, robot, cfg, allow_unknown), goal)
-    reach = field.reach
 
     # Join targets: the current pose (cost 0) and path poses within the searched square.
     seg = np.hypot(*np.diff(path_poses[:, :2], axis=0).T)
     arclength = np.concatenate([[0.0], np.cumsum(seg)])
     half = cfg.search_radius_m
     inside = np.all(np.abs(path_poses[:, :2] - goal_xy) <= half, axis=1)
+    inside[: max(int(first_join_index), 0)] = False
     tangents = np.empty(len(path_poses))
     if len(path_poses) >= 2:
         d = np.diff(path_poses[:, :2], axis=0)
@@ -831,43 +960,19 @@ def plan_approach(
     costs = np.concatenate(tgt_cost)
     kinds = np.concatenate(tgt_kind)
     costs = costs - costs.min()
-    targets = field.to_local(targets_w)
-    goal_local = field.to_local(goal)[0]
-
-    prims = _primitives(cfg, field.sample_step, reach)
-    status, term, tgt, nx_, ny_, nth, parent, prim, expansions = _search(
-        _collision_model(field), prims, _search_settings(cfg, field.sample_step, reach),
-        goal_local, np.ascontiguousarray(targets), np.ascontiguousarray(costs))
-    if status != 1:
+    manoeuvre, tgt, expansions, status = search_manoeuvre(field, cfg, goal, targets_w, costs,
+                                                          spacing_m)
+    if manoeuvre is None:
         why = "budget max_expansions exhausted" if status == 0 else "no collision-free manoeuvre"
         return Approach(None, -1, f"approach search failed ({why}, {expansions} expansions)",
                         int(expansions))
-
-    # The manoeuvre in driving order: terminal node -> ... -> goal (each step reverses the
-    # search primitive that created the child).
-    rot_step = field.sample_step / reach
-    chain = []
-    node = term
-    while node >= 0:
-        chain.append(node)
-        node = parent[node]
-    local = [np.array([[nx_[term], ny_[term], nth[term]]])]
-    for child in chain[:-1]:
-        p = prim[child]
-        par = parent[child]
-        # Drive from the child to the parent: the inverse primitive from the child's pose.
-        seg_poses = _segment_poses(nx_[child], ny_[child], nth[child], -prims.length[p],
-                                   prims.curvature[p], -prims.rotation[p], spacing_m, rot_step)
-        seg_poses[-1] = (nx_[par], ny_[par], nth[par])
-        local.append(seg_poses)
-    manoeuvre = field.to_world(np.concatenate(local))
-    manoeuvre[-1] = goal
     kind = int(kinds[tgt])
     if kind < 0:
         head = current[None].copy()
     else:
         head = np.column_stack([path_poses[: kind + 1, :2], path_poses[: kind + 1, 2]])
         head[-1, 2] = tangents[kind]
+    rot_step = field.sample_step / field.reach
     link = _link_poses(targets_w[tgt], manoeuvre[0], bool(cfg.reverse), spacing_m, rot_step)
     poses = _drop_repeats(np.concatenate([head, link, manoeuvre]))
     poses[:, 2] = wrap_angle(poses[:, 2])

@@ -88,6 +88,13 @@ class ApproachConfig:
     # obstacles at the minimum leave the controller no slack).
     preferred_clearance_m: float = 0.3
     clearance_weight: float = 1.0
+    # Arcs and rotations below the preferred clearance cost (1 + turn_clearance_weight * ...)
+    # more again (0 here; the narrow-passage search aligns the chair before a door with it).
+    turn_clearance_weight: float = 0.0
+    # Heuristic: false = straight-line distance to the nearest join pose; true = the 2-D
+    # obstacle-aware distance on the lattice (walls between the goal and the joins make the
+    # straight line a poor guide; the narrow-passage search uses it).
+    obstacle_heuristic: bool = False
     clearance_m: float = 0.05  # covering circles, as the MPC measures; = its safety margin
     # Near the goal the requirement relaxes linearly, min(clearance_m, floor + slope * distance),
     # with floor = min(goal_min_clearance_m, the goal pose's own clearance): a goal the user put
@@ -114,7 +121,7 @@ class ApproachConfig:
         for name in ("max_curvature", "switch_penalty_m", "rotation_cost_m_per_rad",
                      "arrival_heading_tolerance_rad",
                      "clearance_m", "goal_clearance_slope", "goal_min_clearance_m",
-                     "clearance_weight"):
+                     "clearance_weight", "turn_clearance_weight"):
             value = getattr(self, name)
             require(math.isfinite(value) and value >= 0, name, f"must be >= 0, got {value}")
         require(self.footprint_circles >= 0, "footprint_circles",
@@ -135,6 +142,56 @@ class ApproachConfig:
 
 
 @dataclass
+class PassageConfig:
+    """Narrow passages on the route (jaxwheel.planning.passages).
+
+    Passability: a passage whose free width across (measured along the 2-D path from the
+    distance to the costmap's lethal cells) is below the footprint's width + 2 ``min_margin_m``
+    is closed and A* is rerun, at most ``max_reroutes`` times; a route that still needs such a
+    passage (or none without it) raises :class:`jaxwheel.planning.passages.PassageTooNarrowError`,
+    whose message names the passage, its width and the width needed. Path points within the
+    circumscribed radius of the start or goal are not judged (the chair stands at the start; the
+    goal's own clearance is the final approach's matter).
+
+    Footprint-aware search: where a pose of the smoothed A* path (tangent heading) is within the
+    circumscribed radius + ``narrow_clearance_m`` of an obstacle and its exact rectangle keeps
+    less than ``narrow_clearance_m``, the stretch from ``window_before_m`` before the first such
+    pose to ``window_after_m`` after the last is replaced by a Hybrid-A* manoeuvre on the exact
+    rectangle keeping ``min_margin_m`` (the approach's primitives, lattice and costs, with this
+    section's ``preferred_clearance_m``, ``clearance_weight``, ``turn_clearance_weight`` and
+    ``max_expansions``), searched
+    in a square ``search_margin_m`` beyond the window's poses.
+
+    ``min_margin_m`` should equal the controller's minimum (creep-speed) margin.
+    """
+
+    enabled: bool = True
+    min_margin_m: float = 0.03
+    max_reroutes: int = 3
+    width_probe_m: float = 2.0  # farthest the free width across is measured (m)
+    narrow_clearance_m: float = 0.10
+    window_before_m: float = 2.0
+    window_after_m: float = 1.0
+    search_margin_m: float = 1.0
+    preferred_clearance_m: float = 0.10  # covering-circle clearance below which poses cost more
+    clearance_weight: float = 2.0
+    turn_clearance_weight: float = 3.0  # turning in the tight part costs more: align first
+    max_expansions: int = 40000
+
+    def __post_init__(self) -> None:
+        for name in ("min_margin_m", "narrow_clearance_m", "window_before_m", "window_after_m",
+                     "search_margin_m", "clearance_weight", "turn_clearance_weight"):
+            value = getattr(self, name)
+            require(math.isfinite(value) and value >= 0, name, f"must be >= 0, got {value}")
+        for name in ("width_probe_m", "preferred_clearance_m"):
+            value = getattr(self, name)
+            require(math.isfinite(value) and value > 0, name, f"must be > 0, got {value}")
+        require(self.max_reroutes >= 0, "max_reroutes", f"must be >= 0, got {self.max_reroutes}")
+        require(self.max_expansions >= 1, "max_expansions",
+                f"must be >= 1, got {self.max_expansions}")
+
+
+@dataclass
 class PlannerConfig:
     """A* on a Nav2 costmap and the path handed to the MPC.
 
@@ -142,7 +199,9 @@ class PlannerConfig:
     Nav2 Smac 2D's ``cost_travel_multiplier``, whose default is 2.0); inscribed (253) and lethal
     (254) cells are impassable; unknown (255) cells are free when ``allow_unknown`` (Nav2's
     default) and impassable otherwise. ``costmap`` is the inflation used to build the costmap
-    the planner is given. ``approach`` is the heading-aware final approach (ApproachConfig).
+    the planner is given. ``approach`` is the heading-aware final approach (ApproachConfig),
+    ``passages`` the passability verdict and the footprint-aware search through narrow passages
+    (PassageConfig).
 
     A start or goal on an impassable cell: ``start_goal_policy = "error"`` raises NoPathError
     naming the pose; ``"nearest_free"`` moves it to the nearest passable cell centre within
@@ -158,6 +217,7 @@ class PlannerConfig:
     smoothing: PathSmoothingConfig = field(default_factory=PathSmoothingConfig)
     costmap: CostmapConfig = field(default_factory=CostmapConfig)
     approach: ApproachConfig = field(default_factory=ApproachConfig)
+    passages: PassageConfig = field(default_factory=PassageConfig)
 
     def __post_init__(self) -> None:
         require(self.heuristic in HEURISTICS, "heuristic",

@@ -33,6 +33,9 @@ class Path:
     the path is the plain A* path; from there on the headings are the chair's planned headings
     (reverse segments and in-place rotations possible) and the spacing is at most ``spacing_m``
     rather than uniform. ``approach_note``: what the approach stage did (for logs).
+    ``passages``: the (first, last) pose indices of each footprint-aware manoeuvre through a
+    narrow passage (jaxwheel.planning.passages), with chair headings likewise; ``passage_note``
+    what that stage did.
     """
 
     poses: np.ndarray
@@ -42,6 +45,8 @@ class Path:
     goal_moved: bool = False
     approach_start: int = -1
     approach_note: str = ""
+    passages: tuple = ()  # (first, last) pose index of each narrow-passage manoeuvre
+    passage_note: str = ""
 
     @property
     def length(self) -> float:

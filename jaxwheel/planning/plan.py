@@ -16,6 +16,15 @@ from jaxwheel.maps.grid import (
 from jaxwheel.planning.approach import plan_approach
 from jaxwheel.planning.astar import NoPathError, PlannerInputError, astar
 from jaxwheel.planning.config import PlannerConfig
+from jaxwheel.planning.passages import (
+    PassageTooNarrowError,
+    close_passage,
+    footprint_width,
+    narrowest_passage,
+    obstacle_distance,
+    refine_passages,
+    required_width,
+)
 from jaxwheel.planning.path import (
     Path,
     gradient_smooth,
@@ -25,7 +34,7 @@ from jaxwheel.planning.path import (
     shortcut,
     wrap_angle,
 )
-from jaxwheel.robot import WheelchairParams
+from jaxwheel.robot import WheelchairParams, circumscribed_radius
 
 _COST_NAMES = {
     INSCRIBED_INFLATED_OBSTACLE: "inscribed",
@@ -104,6 +113,7 @@ def plan(
     cfg: PlannerConfig | None = None,
     robot: WheelchairParams | None = None,
     approach_committed: bool = False,
+    unknown: np.ndarray | None = None,
 ) -> Path:
     """Optimal A* path between two world poses on a Nav2 costmap, smoothed and resampled.
 
@@ -116,6 +126,8 @@ def plan(
             path when turning in place at the goal is not collision-free (``approach_start``).
         approach_committed: the chair is driving such an approach already: continue it without
             the turn-in-place test (the navigation loop passes this on replans).
+        unknown: (H, W) bool, the costmap's cells never observed (a mapped grid's -1): no
+            passability verdict is given near them (jaxwheel.planning.passages).
 
     Returns:
         A :class:`~jaxwheel.planning.path.Path` from the start position (or the free cell it was
@@ -129,6 +141,8 @@ def plan(
     Raises:
         NoPathError: no path, or a start/goal outside the map, or on an impassable cell under the
             ``error`` policy (or with no passable cell within the radius).
+        PassageTooNarrowError: (a NoPathError; with ``robot`` and ``cfg.passages.enabled``) the
+            only way needs a passage narrower than the footprint + 2 ``min_margin_m``.
         PlannerInputError: malformed poses.
     """
     cfg = PlannerConfig() if cfg is None else cfg
@@ -137,16 +151,67 @@ def plan(
     traversal = traversal_costs(costmap.data, cfg)
     start_cell, start_point, start_moved = _resolve_endpoint(costmap, traversal, start, "start", cfg)
     goal_cell, goal_point, goal_moved = _resolve_endpoint(costmap, traversal, goal, "goal", cfg)
-    try:
-        # Smallest traversal cost from the uint8 data (8x less memory to scan than the floats).
-        smallest = float(traversal_costs(np.min(costmap.data, keepdims=True), cfg)[0, 0])
-        if cfg.allow_unknown:
-            smallest = min(smallest, 1.0)
-        cells, cost = astar(traversal, start_cell, goal_cell, cfg.heuristic, min_cost=smallest)
-    except NoPathError as exc:
-        raise NoPathError(f"no path from start pose {_fmt_pose(start)} to goal pose "
-                          f"{_fmt_pose(goal)}: {exc}") from None
+    judge = robot is not None and cfg.passages.enabled
+    od = obstacle_distance(costmap, cfg.allow_unknown, unknown) if judge else None
+    first_neck = None
+    for _ in range(cfg.passages.max_reroutes + 1 if judge else 1):
+        try:
+            cells, cost = _astar_cells(costmap, traversal, start_cell, goal_cell, cfg)
+        except NoPathError as exc:
+            neck = first_neck or (_blocked_neck(costmap, od, start_cell, goal_cell, start, goal,
+                                                robot, cfg) if judge else None)
+            if neck is not None:
+                raise _verdict(neck, robot, cfg) from None
+            raise NoPathError(f"no path from start pose {_fmt_pose(start)} to goal pose "
+                              f"{_fmt_pose(goal)}: {exc}") from None
+        poses = _smoothed_poses(costmap, traversal, cells, start_point, goal_point, start, goal,
+                                start_moved, goal_moved, cfg)
+        if not judge:
+            break
+        neck = _neck(od, poses[:, :2], start, goal, robot, cfg)
+        if neck is None:
+            break
+        # Too narrow for the chair: close it and look for another way.
+        first_neck = first_neck or neck
+        traversal = close_passage(traversal, od, neck, required_width(robot, cfg),
+                                  circumscribed_radius(robot))
+    else:
+        raise _verdict(first_neck, robot, cfg)
+    approach_start, note, spans, passage_note = -1, "", (), ""
+    first_join = 0
+    if judge:
+        found = refine_passages(costmap, od, poses, start, goal, robot, cfg)
+        poses, spans, passage_note = found.poses, found.spans, found.note
+        if spans:
+            first_join = spans[-1][1]
+        if found.reaches_goal:
+            approach_start = spans[-1][0]
+            note = f"heading-aware approach by the narrow-passage search ({found.note})"
+    if robot is not None and cfg.approach.enabled and approach_start < 0:
+        result = plan_approach(costmap, poses, start, goal, robot, cfg.approach, cfg.spacing_m,
+                               cfg.allow_unknown, committed=approach_committed,
+                               first_join_index=first_join)
+        note = result.note
+        if result.poses is not None:
+            poses, approach_start = result.poses, result.start_index
+    return Path(poses=poses, cost=float(cost) * float(costmap.resolution), cells=cells,
+                start_moved=start_moved, goal_moved=goal_moved, approach_start=approach_start,
+                approach_note=note, passages=spans, passage_note=passage_note)
 
+
+def _astar_cells(costmap: Costmap, traversal: np.ndarray, start_cell, goal_cell,
+                 cfg: PlannerConfig):
+    """The optimal A* cells and cost on ``traversal``."""
+    # Smallest traversal cost from the uint8 data (8x less memory to scan than the floats).
+    smallest = float(traversal_costs(np.min(costmap.data, keepdims=True), cfg)[0, 0])
+    if cfg.allow_unknown:
+        smallest = min(smallest, 1.0)
+    return astar(traversal, start_cell, goal_cell, cfg.heuristic, min_cost=smallest)
+
+
+def _smoothed_poses(costmap: Costmap, traversal: np.ndarray, cells, start_point, goal_point,
+                    start, goal, start_moved: bool, goal_moved: bool, cfg: PlannerConfig):
+    """The A* cells shortcut, smoothed and resampled: world poses with tangent headings."""
     # Raw polyline in grid coordinates: the actual start/goal positions and the cell centres between.
     raw = np.concatenate([start_point[None], cells[1:-1] + 0.5, goal_point[None]], axis=0)
     res = float(costmap.resolution)
@@ -172,13 +237,29 @@ def plan(
     if goal_moved is False:
         xy[-1] = goal[:2]
     theta = headings(xy, float(wrap_angle(goal[2])))
-    poses = np.concatenate([xy, theta[:, None]], axis=1)
-    approach_start, note = -1, ""
-    if robot is not None and cfg.approach.enabled:
-        result = plan_approach(costmap, poses, start, goal, robot, cfg.approach, cfg.spacing_m,
-                               cfg.allow_unknown, committed=approach_committed)
-        note = result.note
-        if result.poses is not None:
-            poses, approach_start = result.poses, result.start_index
-    return Path(poses=poses, cost=float(cost) * res, cells=cells, start_moved=start_moved,
-                goal_moved=goal_moved, approach_start=approach_start, approach_note=note)
+    return np.concatenate([xy, theta[:, None]], axis=1)
+
+
+def _neck(od, xy: np.ndarray, start, goal, robot: WheelchairParams, cfg: PlannerConfig):
+    """The route's passage narrower than the chair needs (None: all wide enough)."""
+    return narrowest_passage(od, xy, required_width(robot, cfg), cfg.passages.width_probe_m,
+                             [start, goal], circumscribed_radius(robot))
+
+
+def _blocked_neck(costmap: Costmap, od, start_cell, goal_cell, start, goal,
+                  robot: WheelchairParams, cfg: PlannerConfig):
+    """No path: the narrowest passage of the route through the inscribed-inflation cells (the
+    lethal cells alone block it), if that is what closed the way."""
+    opened = np.where(costmap.data == INSCRIBED_INFLATED_OBSTACLE, MAX_NON_OBSTACLE, costmap.data)
+    traversal = traversal_costs(opened, cfg)
+    try:
+        cells, _ = astar(traversal, start_cell, goal_cell, cfg.heuristic, min_cost=1.0)
+    except NoPathError:
+        return None
+    xy = costmap.geometry.cell_to_world(cells.astype(np.float64))
+    return _neck(od, xy, start, goal, robot, cfg)
+
+
+def _verdict(neck, robot: WheelchairParams, cfg: PlannerConfig) -> PassageTooNarrowError:
+    return PassageTooNarrowError(neck.xy, neck.width, required_width(robot, cfg),
+                                 footprint_width(robot), cfg.passages.min_margin_m)

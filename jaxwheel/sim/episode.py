@@ -323,9 +323,11 @@ class Navigator:
             # With the robot, plan() adds the heading-aware final approach where turning in
             # place at the goal is not collision-free (jaxwheel.planning.approach).
             return plan(costmap, pose, goal, self.planner_cfg, robot=self.robot,
-                        approach_committed=approach_committed), ""
+                        approach_committed=approach_committed,
+                        unknown=np.asarray(grid.data) < 0), ""
         except NoPathError as exc:
-            return None, str(exc)
+            # The exception itself: a PassageTooNarrowError is a verdict the loop acts on.
+            return None, exc
 
     # ------------------------------------------------------------------ episode
     def run(

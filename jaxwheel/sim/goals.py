@@ -28,6 +28,7 @@ class GoalPursuit:
     keeping: bool = False  # replans found no manoeuvre; the current one is kept
     no_path_since: float | None = None  # first failed plan since the last path (no_path_timeout_s)
     no_path_msg: str = ""  # the planner's reason
+    verdict: str = ""  # the planner's passability verdict (a passage too narrow): give up now
     recoveries: int = 0  # controller safe stops answered by re-sending the goal
     hold_since: float | None = None  # since when the chair is within the goal tolerance
 
@@ -37,6 +38,7 @@ class GoalPursuit:
         self.path_poses = np.asarray(path.poses, dtype=float)
         self.keeping = False
         self.no_path_since = None
+        self.verdict = ""
 
     def clear_path(self, t: float, why: str) -> None:
         """The plan failed: stop driving, and time how long there has been no path."""

@@ -312,11 +312,17 @@ class EpisodeLoop:
             self._take_plan(s, new_path, why, keep)
         self.clock.stop("planning")
 
-    def _take_plan(self, s: EpisodeState, new_path, why: str, keep: bool) -> None:
-        """Adopt the new path, keep the current manoeuvre, or clear the path (no plan)."""
+    def _take_plan(self, s: EpisodeState, new_path, why, keep: bool) -> None:
+        """Adopt the new path, keep the current manoeuvre, or clear the path (no plan; ``why``
+        is the planner's NoPathError or its message)."""
+        from jaxwheel.planning.passages import PassageTooNarrowError
+
         p, k, t, events = s.goals.pursuit, s.goals.index, s.t, self.log.events
         if new_path is None:
-            p.clear_path(t, why)
+            p.clear_path(t, str(why))
+            if isinstance(why, PassageTooNarrowError) and not p.verdict:
+                p.verdict = str(why)
+                events.append((t, f"goal {k}: {why}"))
             self.path_changed(s)
             return
         if keep:
@@ -393,12 +399,14 @@ class EpisodeLoop:
 
     # ------------------------------------------------------------------ give up
     def _why_give_up(self, s: EpisodeState, stopped: str | None) -> str | None:
-        """Why the current goal cannot be reached: no path for ``no_path_timeout_s``, the
-        controller's safe stop, or (no verdict but no motion either) no progress for
-        ``stall_timeout_s``. None: carry on."""
+        """Why the current goal cannot be reached: the planner's passability verdict (at once), no
+        path for ``no_path_timeout_s``, the controller's safe stop, or (no verdict but no motion
+        either) no progress for ``stall_timeout_s``. None: carry on."""
         sim, p, t = self.sim, s.goals.pursuit, s.t
         why = stopped
-        if p.path is None and p.no_path_since is not None and t - p.no_path_since >= sim.no_path_timeout_s:
+        if p.path is None and p.verdict:
+            why = p.verdict  # the passage is too narrow: waiting would not widen it
+        elif p.path is None and p.no_path_since is not None and t - p.no_path_since >= sim.no_path_timeout_s:
             why = f"no path to goal {s.goals.index}: {p.no_path_msg}"
         t_ref, p_ref = p.progress_ref
         moved = float(np.hypot(*(s.pose_true[:2] - p_ref[:2]))) + 0.5 * abs(

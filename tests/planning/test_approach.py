@@ -202,7 +202,9 @@ def test_free_turn_at_the_goal_keeps_the_plain_path(bay):
     plain = plan(costmap, [1.0, 1.0, 0.0], goal, CFG)
     assert with_robot.approach_start == -1 and "free" in with_robot.approach_note
     np.testing.assert_array_equal(with_robot.poses, plain.poses)
-    disabled = replace(CFG, approach=replace(CFG.approach, enabled=False))
+    # (the narrow-passage search, jaxwheel.planning.passages, off as well: the bay is narrow)
+    disabled = replace(CFG, approach=replace(CFG.approach, enabled=False),
+                       passages=replace(CFG.passages, enabled=False))
     np.testing.assert_array_equal(plan(costmap, [1.0, 1.0, 0.0], [5.2, 2.0, math.pi],
                                        disabled, robot=ROBOT).poses,
                                   plan(costmap, [1.0, 1.0, 0.0], [5.2, 2.0, math.pi], CFG).poses)

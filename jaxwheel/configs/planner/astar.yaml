@@ -41,6 +41,8 @@ approach:                     # jaxwheel.planning.approach: Hybrid-A* for the la
   rotation_cost_m_per_rad: 0.5
   preferred_clearance_m: 0.3    # closer costs up to (1 + clearance_weight) x
   clearance_weight: 1.0
+  turn_clearance_weight: 0.0    # arcs/rotations below the preferred clearance cost more again
+  obstacle_heuristic: false     # true: 2-D obstacle-aware distance (the passage search's)
   clearance_m: 0.05             # covering circles (the MPC's measure) = its safety margin
   goal_min_clearance_m: 0.01    # near the goal: min(clearance_m, floor + slope * distance)
   goal_clearance_slope: 0.05
@@ -49,3 +51,16 @@ approach:                     # jaxwheel.planning.approach: Hybrid-A* for the la
   join_heading_tolerance_rad: 0.1
   arrival_heading_tolerance_rad: 0.3
   max_expansions: 30000
+passages:                     # jaxwheel.planning.passages: verdict + Hybrid-A* through narrow spots
+  enabled: true
+  min_margin_m: 0.03            # passable: width >= footprint width + 2 x this (= controller min)
+  max_reroutes: 3               # too-narrow passages closed and A* rerun before the verdict
+  width_probe_m: 2.0
+  narrow_clearance_m: 0.10      # path poses whose exact rectangle keeps less are re-searched
+  window_before_m: 2.0
+  window_after_m: 1.0
+  search_margin_m: 1.0
+  preferred_clearance_m: 0.10
+  clearance_weight: 2.0
+  turn_clearance_weight: 3.0    # turning in the tight part costs more: align before the door
+  max_expansions: 40000
