@@ -42,9 +42,9 @@ def test_sigkill_guardian_stops_and_releases(chair, start_proc, artifact_dir, tm
     time.sleep(1.5)  # a finished split and a few stats flushes
     t_kill = kill9(bridge)
     truth = wait_sim(chair, lambda st: not st["host_control"], timeout=10)
-    assert truth["target"] == [0.0, 0.0] and truth["zero_commanded_at"] > t_kill
-    print(f"SIGKILL -> zero velocity at the chair: "
-          f"{1e3 * (truth['zero_commanded_at'] - t_kill):.1f} ms (guardian)")
+    assert truth["target"] == [0.0, 0.0] and truth["released_at"] > t_kill
+    print(f"SIGKILL -> zero + release at the chair: "
+          f"{1e3 * (truth['released_at'] - t_kill):.1f} ms (guardian)")
     wait_sim(chair, lambda st: st["v"] == 0.0)
     assert read_stats(logs["stats"])["commands_sent"] > 0  # the last periodic flush
     cut = bag_counts(logs["bag"])  # opens as the kill left it

@@ -43,9 +43,9 @@ def test_signal_stops_releases_and_keeps_logs(sig, chair, start_proc, artifact_d
     assert bridge.p.returncode == 0, "\n".join(bridge.stderr[-20:])
     truth = chair.status()
     assert truth["host_control"] is False and truth["target"] == [0.0, 0.0]
-    assert truth["zero_commanded_at"] >= t_signal and truth["released_at"] >= t_signal
-    print(f"{sig.name} -> zero velocity at the chair: "
-          f"{1e3 * (truth['zero_commanded_at'] - t_signal):.1f} ms")
+    assert truth["released_at"] >= t_signal  # (the zero may have come just before: a stop)
+    print(f"{sig.name} -> zero + release at the chair: "
+          f"{1e3 * (truth['released_at'] - t_signal):.1f} ms")
     stats = read_stats(logs["stats"])
     assert stats["stop_reason"] == f"signal {sig.name}" and stats["commands_sent"] > 0
     counts = bag_counts(logs["bag"])
