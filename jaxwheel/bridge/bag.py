@@ -55,6 +55,11 @@ class BagLogger:
 
     def __init__(self, path: str, thread_init=None, split_s: float = 30.0,
                  flush_s: float = 1.0) -> None:
+        from rosbags.typesys import Stores, get_typestore
+
+        import jaxwheel.io.rosbag  # noqa: F401 - imported (~0.25 s) and the message types built
+        get_typestore(Stores.ROS2_HUMBLE)  # (~0.1 s, cached) now, off the path to the loop
+
         self.requested = path
         self.path = ""  # chosen by open()
         self.thread_init = thread_init
