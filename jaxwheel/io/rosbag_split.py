@@ -25,6 +25,7 @@ into one: ``rosbags-convert --src BAG --dst MERGED``).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
 import shutil
@@ -32,7 +33,6 @@ import struct
 import sys
 import tempfile
 import time
-from io import StringIO
 from pathlib import Path
 from typing import Any
 
@@ -82,9 +82,11 @@ def empty_metadata(version: int = 8) -> dict[str, Any]:
 
 
 def write_metadata(bag: Path, info: dict[str, Any]) -> None:
-    out = StringIO()
-    _yaml().dump({"rosbag2_bagfile_information": info}, out)
-    write_atomic(bag / "metadata.yaml", out.getvalue())
+    """``metadata.yaml`` written as JSON (valid YAML, read by rosbags and ros2 bag alike): the
+    bag thread rewrites it after every file, and ruamel took 0.9 s of GIL for 1000 files (an
+    8 h run), JSON 10 ms."""
+    write_atomic(bag / "metadata.yaml",
+                 json.dumps({"rosbag2_bagfile_information": info}, indent=1) + "\n")
 
 
 def merge_file(info: dict[str, Any], split: dict[str, Any], name: str) -> dict[str, Any]:
