@@ -26,8 +26,11 @@ demo: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check jaxwheel experiments tests
 
+# Two pytest workers (one per core); a test file stays on one worker, so its module-scoped
+# fixtures (compiled controllers, exported artifacts) are built once. PYTEST_WORKERS=0 runs serially.
+PYTEST_WORKERS ?= 2
 test: $(STAMP) lint
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(PYTEST_WORKERS) --dist loadfile
 
 bench: $(STAMP)
 	$(PY) experiments/bench.py
