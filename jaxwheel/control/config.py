@@ -33,6 +33,7 @@ from jaxwheel.errors import require
 VIA_METHODS = ("sclerp", "decoupled", "paper_appendix", "none")
 OPTIMIZERS = ("lbfgs", "adam")  # refinement of the best candidates (jaxwheel.control.mpc)
 LBFGS_FORMS = ("compact", "two_loop")  # how the L-BFGS direction is computed (same result)
+FOOTPRINT_MODELS = ("rectangle", "circles")  # the footprint the clearance is measured on
 
 
 @dataclass
@@ -134,17 +135,41 @@ class CostConfig:
 
     SECTION: ClassVar[str] = "cost"
 
-    # m: clearance below which the obstacle cost starts. The 4 covering circles reach 2.6 cm
-    # beyond the chair's sides, so in a 0.85 m door they have 0.122 m at best: keep below that.
+    # The footprint the obstacle term reads the SDF on. circles: the robot's covering circles
+    # (they reach 2.6 cm beyond the WHILL's sides: in a 0.80 m door they see 0.097 m of its
+    # 0.123 m a side). rectangle: footprint_points on the rectangle's boundary, 2.6 cm closer to
+    # the truth along the sides but one SDF lookup per point per step; measured (in-process,
+    # same host, same problem): the MPC step 2.3x the circles' at 16 points, 3.0x at 24, 4.9x
+    # at 40, so it is not the default (bench.py's +25 % budget). The safety check measures the
+    # exact rectangle in either case (safety.footprint_model).
+    footprint_model: str = "circles"
+    # rectangle only: points on the rectangle's boundary (corners included, the rest spread by
+    # edge length): 40 on the WHILL = 7.9 cm apart, which sees a point obstacle (a door jamb's
+    # corner) at 0.12 m at most 0.6 cm too far; the SDF's own error near a cell's corner is
+    # larger (up to ~2 cm at 5 cm cells, see cost.footprint_clearance)
+    footprint_points: int = 40
+    # m: clearance below which the obstacle cost starts at full speed (safety.full_speed); it
+    # shrinks with the predicted speed to min_obstacle_margin at safety.creep_speed (the curve
+    # of jaxwheel.control.clearance). Both stay 3 cm above the safety margins (0.05 / 0.03), a
+    # cushion for the SDF's error near corners, so the cost's optimum passes the safety check
+    # (with the circles, in a 0.80 m door 0.06 leaves the centred chair unpenalised).
     obstacle_margin: float = 0.08
+    min_obstacle_margin: float = 0.06
     moving_obstacle_margin: float = 0.3  # m: same for predicted moving discs (people)
     max_moving_obstacles: int = 8  # static K of the moving-obstacle hook (nearest kept)
     local_window_half_size: float = 3.0  # m: eq. 5 state bounds = pose +- this, within the map
     state_bounds_margin: float = 0.3  # m kept inside the window before the penalty starts
 
     def __post_init__(self) -> None:
-        _at_least(self, 0, "obstacle_margin", "moving_obstacle_margin", "state_bounds_margin")
+        require(self.footprint_model in FOOTPRINT_MODELS, "cost.footprint_model",
+                f"must be one of {list(FOOTPRINT_MODELS)}, got {self.footprint_model!r}")
+        _at_least(self, 0, "obstacle_margin", "min_obstacle_margin", "moving_obstacle_margin",
+                  "state_bounds_margin")
+        require(self.min_obstacle_margin <= self.obstacle_margin, "cost.min_obstacle_margin",
+                f"must be <= cost.obstacle_margin ({self.obstacle_margin}), the margin at full "
+                f"speed, got {self.min_obstacle_margin}")
         _at_least(self, 1, "max_moving_obstacles")
+        _at_least(self, 4, "footprint_points")
         require(self.local_window_half_size > self.state_bounds_margin,
                 "cost.local_window_half_size",
                 f"must be > state_bounds_margin, got {self.local_window_half_size}")
@@ -239,7 +264,22 @@ class SafetyConfig:
 
     SECTION: ClassVar[str] = "safety"
 
-    margin: float = 0.05  # m: required footprint clearance of a used prediction
+    # m: required footprint clearance of a used prediction at full speed (full_speed); it
+    # shrinks with the predicted speed to min_margin at creep_speed, linear between, as a
+    # careful driver closes in on a door frame only slowly (jaxwheel.control.clearance.
+    # speed_margin; the cost's margins follow the same curve). The footprint never may touch.
+    margin: float = 0.05
+    min_margin: float = 0.03  # m at |v| + R |w| <= creep_speed (R: circumscribed radius)
+    creep_speed: float = 0.1  # m/s
+    full_speed: float = 0.3  # m/s (the nominal speed)
+    # rectangle: the exact distance from the footprint rectangle to the obstacle cells
+    # (jaxwheel.control.exact_clearance; ~10 % of a step, measured); circles: the cost's
+    # covering circles on the SDF (the check before the rectangle)
+    footprint_model: str = "rectangle"
+    # cells: half-size of the window around the footprint searched for occupied cells by the
+    # exact clearance; it reaches (14 - 0.5) 0.05 - 0.565 = 0.11 m beyond the
+    # WHILL at 5 cm cells, beyond that the SDF-sampled clearance is used
+    exact_window_cells: int = 14
     horizon_s: float = 1.5  # s of the prediction that must keep that clearance
     escape_slack: float = 0.01  # m: when already closer than the margin, do not get closer
     # Within goal_margin_radius of the goal, cost.obstacle_margin and safety.margin are capped at
@@ -249,7 +289,17 @@ class SafetyConfig:
     goal_margin_slack: float = 0.01  # m
 
     def __post_init__(self) -> None:
-        _at_least(self, 0, "margin", "escape_slack", "goal_margin_radius", "goal_margin_slack")
+        _at_least(self, 0, "margin", "min_margin", "creep_speed", "escape_slack",
+                  "goal_margin_radius", "goal_margin_slack")
+        _at_least(self, 1, "exact_window_cells")
+        require(self.footprint_model in FOOTPRINT_MODELS, "safety.footprint_model",
+                f"must be one of {list(FOOTPRINT_MODELS)}, got {self.footprint_model!r}")
+        require(self.min_margin <= self.margin, "safety.min_margin",
+                f"must be <= safety.margin ({self.margin}), the margin at full speed, "
+                f"got {self.min_margin}")
+        require(math.isfinite(self.full_speed) and self.full_speed > self.creep_speed,
+                "safety.full_speed",
+                f"must be > safety.creep_speed ({self.creep_speed}), got {self.full_speed}")
         _above(self, 0, "horizon_s")
 
 

@@ -37,10 +37,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxwheel.control.clearance import check_margins, footprint_speed, speed_margin
 from jaxwheel.control.fastmath import sin_cos
 from jaxwheel.control.via_points import via_steps
 from jaxwheel.maps.sdf import SignedDistanceField, to_device
-from jaxwheel.robot import footprint_circles
+from jaxwheel.robot.footprint import (
+    circumscribed_radius,
+    footprint_boundary,
+    footprint_circles,
+    footprint_rectangle,
+    inscribed_radius,
+)
 
 
 class CostWeights(NamedTuple):
@@ -104,7 +111,16 @@ class MPCProblem(NamedTuple):
 
 @dataclass(frozen=True)
 class CostSettings:
-    """Static (hashable) parameters of the cost: discretisation, geometry, margins."""
+    """Static (hashable) parameters of the cost and of the safety check's geometry:
+    discretisation, footprint, margins and their speed curve (:mod:`jaxwheel.control.clearance`).
+
+    ``footprint_model`` (the cost's) ``rectangle``: the clearance is the signed distance field
+    at ``boundary_points`` on the footprint rectangle's boundary (corners included);
+    ``circles``: the covering circles. ``safety_model`` ``rectangle``: the safety check
+    measures the exact rectangle-to-cells distance (:mod:`jaxwheel.control.exact_clearance`);
+    ``circles``: the cost's circles. The defaults of the fields below ``w_abs_max`` are the
+    circle model with fixed margins (the settings before the rectangle, what a hand-built
+    CostSettings gets); :meth:`from_config` fills them from the config."""
 
     dt: float
     via_steps: tuple[int, ...]  # horizon step of each via point, in [1, N]
@@ -114,12 +130,26 @@ class CostSettings:
     moving_margin: float  # cost.moving_obstacle_margin
     bounds_margin: float  # cost.state_bounds_margin
     w_abs_max: float = float("inf")  # bound on |w| of the controls (lets rollouts skip trig)
+    footprint_model: str = "circles"  # cost.footprint_model: rectangle | circles
+    boundary_points: tuple[tuple[float, float], ...] = ()  # rectangle: boundary in base_link
+    rectangle: tuple[float, float, float] = (0.0, 0.0, 0.0)  # x_min, x_max, half_width
+    safety_model: str = "circles"  # safety.footprint_model: rectangle | circles
+    exact_window_cells: int = 0  # safety.exact_window_cells (rectangle model)
+    # the speed curve (None: fixed margins): cost.min_obstacle_margin, safety.min_margin,
+    # safety.creep_speed, safety.full_speed; speed_radius = the circumscribed radius
+    min_obstacle_margin: float | None = None
+    safety_min_margin: float | None = None
+    creep_speed: float = 0.0
+    full_speed: float = 1.0
+    speed_radius: float = 0.0
 
     @classmethod
     def from_config(cls, cfg, robot) -> CostSettings:
         """From a :class:`~jaxwheel.control.config.ControllerConfig` and the robot's footprint
-        circles and turn-rate bounds."""
+        and turn-rate bounds (ConfigError when a margin leaves no passage: :func:`check_margins`)."""
+        check_margins(cfg.cost, cfg.safety, inscribed_radius(robot))
         centres, radius = footprint_circles(robot)
+        boundary = footprint_boundary(robot, cfg.cost.footprint_points)
         return cls(
             dt=float(cfg.dt),
             via_steps=via_steps(cfg.via.taus, cfg.horizon),
@@ -129,7 +159,37 @@ class CostSettings:
             moving_margin=float(cfg.cost.moving_obstacle_margin),
             bounds_margin=float(cfg.cost.state_bounds_margin),
             w_abs_max=float(max(abs(robot.w_min), abs(robot.w_max))),
+            footprint_model=str(cfg.cost.footprint_model),
+            boundary_points=tuple((float(x), float(y)) for x, y in boundary),
+            rectangle=tuple(float(b) for b in footprint_rectangle(robot)),
+            safety_model=str(cfg.safety.footprint_model),
+            exact_window_cells=int(cfg.safety.exact_window_cells),
+            min_obstacle_margin=float(cfg.cost.min_obstacle_margin),
+            safety_min_margin=float(cfg.safety.min_margin),
+            creep_speed=float(cfg.safety.creep_speed),
+            full_speed=float(cfg.safety.full_speed),
+            speed_radius=float(circumscribed_radius(robot)),
         )
+
+    @property
+    def part_offsets(self) -> tuple[tuple[float, float], ...]:
+        """Where the obstacle term reads the field (base_link): circle centres or boundary."""
+        return self.boundary_points if self.footprint_model == "rectangle" else self.circle_offsets
+
+    @property
+    def part_radius(self) -> float:
+        """Subtracted from the field at :attr:`part_offsets`: the circles' radius, or 0."""
+        return 0.0 if self.footprint_model == "rectangle" else self.circle_radius
+
+
+def step_margins(v, w, margin, minimum, settings: CostSettings):
+    """The margin (m) at each predicted step of speeds v, w (..., N): ``margin`` when the curve
+    is off (``minimum`` None), else :func:`jaxwheel.control.clearance.speed_margin` at the
+    footprint's speed (|v| + R |w|) between ``minimum`` and ``margin``."""
+    if minimum is None:
+        return margin
+    speed = footprint_speed(v, w, settings.speed_radius)
+    return speed_margin(speed, margin, minimum, settings.creep_speed, settings.full_speed)
 
 
 def pack_sdf(sdf: SignedDistanceField, dtype=jnp.float32) -> ObstacleField:
@@ -203,12 +263,29 @@ def _circle_grid(field: ObstacleField, r, settings: CostSettings):
     gc, gr = a * r.x + b * r.y + kc, a * r.y - b * r.x + kr
     hc, hs = a * r.cos + b * r.sin, a * r.sin - b * r.cos  # heading in grid axes, per metre
     out = []
-    for ox, oy in settings.circle_offsets:
+    for ox, oy in settings.part_offsets:
         fc, fr = gc + ox * hc, gr + ox * hs
         if oy:
             fc, fr = fc - oy * hs, fr + oy * hc
         out.append((fc, fr))
     return out
+
+
+def _points_distance(field: ObstacleField, r, offsets) -> jax.Array:
+    """The field (m) at body-frame points ``offsets`` (P static) along a rollout: (..., P, N).
+
+    The points on an axis of their own (not a Python loop as for the few circles: one lookup
+    whose size grows with P, so the program and its compile time do not)."""
+    a, b, kc, kr = grid_affine(field)
+    gc, gr = a * r.x + b * r.y + kc, a * r.y - b * r.x + kr
+    hc, hs = a * r.cos + b * r.sin, a * r.sin - b * r.cos  # heading in grid axes, per metre
+    pts = np.asarray(offsets, dtype=np.float64)
+    ox = jnp.asarray(pts[:, 0:1], r.x.dtype)  # (P, 1)
+    oy = jnp.asarray(pts[:, 1:2], r.x.dtype)
+    e = lambda x: x[..., None, :]  # noqa: E731  (..., 1, N)
+    fc = e(gc) + ox * e(hc) - oy * e(hs)
+    fr = e(gr) + ox * e(hs) + oy * e(hc)
+    return field_distance_grid(field, fc, fr)
 
 
 def cumsum(x: jax.Array) -> jax.Array:
@@ -297,9 +374,12 @@ def _circle_xy(x, y, c, s, settings: CostSettings):
     A Python loop over the few circles: measured ~3x faster on XLA:CPU than one array with the
     circles on a leading axis.
     """
-    return [
-        (x + c * ox - s * oy, y + s * ox + c * oy) for ox, oy in settings.circle_offsets
-    ]
+    return _points_xy(x, y, c, s, settings.circle_offsets)
+
+
+def _points_xy(x, y, c, s, offsets):
+    """World (x, y) of body-frame points ``offsets`` at poses given as arrays: K pairs."""
+    return [(x + c * ox - s * oy, y + s * ox + c * oy) for ox, oy in offsets]
 
 
 def circle_centres(states: jax.Array, settings: CostSettings) -> jax.Array:
@@ -310,8 +390,23 @@ def circle_centres(states: jax.Array, settings: CostSettings) -> jax.Array:
 
 
 def footprint_clearance(field: ObstacleField, states: jax.Array, settings: CostSettings):
-    """Clearance (m) of each footprint circle, sdf(centre) - radius: (..., K)."""
-    return field_distance(field, circle_centres(states, settings)) - settings.circle_radius
+    """Clearance (m) of each footprint part at poses (..., 3) read from the SDF: (..., K).
+
+    ``circles``: sdf(centre) - radius of each covering circle (2.6 cm short of the rectangle's
+    clearance along the WHILL's sides). ``rectangle``: the SDF at each boundary point; their
+    minimum is the rectangle's clearance up to the field's own error and the sampling's. The
+    field's values are distances between cell centres minus half a cell, read bilinearly:
+    exact along a cell face (a wall), but up to ~2.5 cm above the exact distance near a
+    cell's convex corner at 5 cm cells (measured on random maps: 1.8 cm at 1 cm spacing,
+    2.5 cm at 7.9 cm, tests/control/test_footprint_clearance.py) and up to ~2 cm below it in a concave corner (the interpolated minimum of two walls);
+    between two points spaced s apart a point obstacle at distance d is seen at
+    sqrt(d^2 + s^2 / 4), s^2 / (8 d) too far (0.6 cm at s = 8 cm, d = 0.12 m). That is why the
+    cost margin keeps a cushion above the safety margin, and the safety check measures the
+    exact distance instead (:func:`jaxwheel.control.safety.pose_clearance`)."""
+    c, s = jnp.cos(states[..., 2]), jnp.sin(states[..., 2])
+    xy = _points_xy(states[..., 0], states[..., 1], c, s, settings.part_offsets)
+    points = jnp.stack([jnp.stack(p, axis=-1) for p in xy], axis=-2)
+    return field_distance(field, points) - settings.part_radius
 
 
 def moving_clearance(states: jax.Array, moving: MovingObstacles, settings: CostSettings):
@@ -502,16 +597,24 @@ def cost_terms(
     via_head = 2.0 * (1.0 - (r.cos[..., idx] * jnp.cos(vp[:, 2]) + r.sin[..., idx] * jnp.sin(vp[:, 2])))
 
     margin = settings.obstacle_margin if problem.margins is None else problem.margins[0]
-    if int(np.prod(controls.shape[:-2])) <= _OBSTACLE_CONCAT_MAX_BATCH:
-        circles = _circle_xy(r.x, r.y, r.cos, r.sin, settings)
-        cx = jnp.concatenate([c[0] for c in circles], axis=-1)  # (..., K N)
-        cy = jnp.concatenate([c[1] for c in circles], axis=-1)
-        clearance = field_distance_xy(problem.field, cx, cy) - settings.circle_radius
+    margin = step_margins(v, w, margin, settings.min_obstacle_margin, settings)  # (..., N) or ()
+    radius = settings.part_radius
+    if settings.footprint_model == "rectangle":
+        clearance = _points_distance(problem.field, r, settings.part_offsets) - radius
+        per_step = margin[..., None, :] if jnp.ndim(margin) else margin
+        obstacle = jnp.sum(_hinge2(per_step - clearance), axis=-2)  # over the points
+    elif int(np.prod(controls.shape[:-2])) <= _OBSTACLE_CONCAT_MAX_BATCH:
+        parts = _points_xy(r.x, r.y, r.cos, r.sin, settings.part_offsets)
+        cx = jnp.concatenate([c[0] for c in parts], axis=-1)  # (..., K N)
+        cy = jnp.concatenate([c[1] for c in parts], axis=-1)
+        clearance = field_distance_xy(problem.field, cx, cy) - radius
+        if jnp.ndim(margin):
+            margin = jnp.concatenate([margin] * len(parts), axis=-1)
         obstacle = _hinge2(margin - clearance)
     else:
         obstacle = 0.0
         for fc, fr in _circle_grid(problem.field, r, settings):
-            clearance = field_distance_grid(problem.field, fc, fr) - settings.circle_radius
+            clearance = field_distance_grid(problem.field, fc, fr) - radius
             obstacle = obstacle + _hinge2(margin - clearance)
     lo = problem.state_lo + settings.bounds_margin
     hi = problem.state_hi - settings.bounds_margin

@@ -27,6 +27,39 @@ def footprint_corners(params: WheelchairParams) -> np.ndarray:
     return np.array([[x0, -hw], [x1, -hw], [x1, hw], [x0, hw]], dtype=float)
 
 
+def footprint_rectangle(params: WheelchairParams) -> tuple[float, float, float]:
+    """``(x_min, x_max, half_width)`` of the padded rectangle in base_link."""
+    return _bounds(params)
+
+
+def footprint_boundary(params: WheelchairParams, n_points: int) -> np.ndarray:
+    """(P, 2) points on the padded rectangle's boundary, counter-clockwise from the rear-right
+    corner: every corner is a point, and each edge gets a share of the ``n_points`` (at least
+    one segment) proportional to its length, equally spaced. P = ``n_points`` up to rounding
+    (at least 4); the largest spacing is :func:`boundary_spacing`."""
+    corners = footprint_corners(params)
+    points = []
+    for a, b, n in zip(corners, np.roll(corners, -1, axis=0), _edge_segments(params, n_points),
+                       strict=True):
+        t = np.arange(n)[:, None] / n
+        points.append(a + t * (b - a))
+    return np.concatenate(points)
+
+
+def _edge_segments(params: WheelchairParams, n_points: int) -> list[int]:
+    x0, x1, hw = _bounds(params)
+    lengths = np.array([x1 - x0, 2 * hw, x1 - x0, 2 * hw])
+    return [max(1, int(round(n_points * le / lengths.sum()))) for le in lengths]
+
+
+def boundary_spacing(params: WheelchairParams, n_points: int) -> float:
+    """Largest distance (m) between neighbouring points of :func:`footprint_boundary`."""
+    x0, x1, hw = _bounds(params)
+    lengths = [x1 - x0, 2 * hw, x1 - x0, 2 * hw]
+    return float(max(le / n for le, n in zip(lengths, _edge_segments(params, n_points),
+                                             strict=True)))
+
+
 def footprint_circles(params: WheelchairParams) -> tuple[np.ndarray, float]:
     """K equal circles on the x axis whose union covers the padded rectangle.
 

@@ -24,6 +24,7 @@ from jaxwheel.control.cost import (
     pack_sdf,
     predict_states,
     rollout_soa,
+    step_margins,
 )
 from jaxwheel.control.reference import build_reference
 from jaxwheel.maps.sdf import sdf_query
@@ -120,14 +121,16 @@ def test_obstacle_term_is_zero_far_from_obstacles_and_grows_into_them(setup):
     far = problem._replace(x0=jnp.asarray([6.0, 1.0, 0.0]))
     assert float(cost(stand, far)[1]["obstacle"]) == 0.0
     values = []
-    # Front circle (reach x + 0.915) 1, 3 and 5 cm inside the obstacle margin of the box at x = 2.
+    # Front circle (reach x + 0.915) 1, 3 and 5 cm inside the obstacle margin of the box at x = 2
+    # (standing still: the margin at zero speed, cost.min_obstacle_margin).
+    margin = settings.min_obstacle_margin
     for depth in (0.01, 0.03, 0.05):
-        x = 2.0 - 0.915 - settings.obstacle_margin + depth
+        x = 2.0 - 0.915 - margin + depth
         p = problem._replace(x0=jnp.asarray([x, 1.0, 0.0]))
         values.append(float(cost(stand, p)[1]["obstacle"]))
         clear = footprint_clearance(p.field, predict_states(p.x0, stand, 0.1), settings)
         expected = float(p.weights.obstacle) * float(
-            jnp.sum(jnp.maximum(settings.obstacle_margin - clear[1:], 0.0) ** 2)
+            jnp.sum(jnp.maximum(margin - clear[1:], 0.0) ** 2)
         )
         # float32 sums over steps and circles computed along two code paths: ~1e-5 relative.
         assert values[-1] == pytest.approx(expected, rel=1e-4, abs=1e-9)
@@ -251,8 +254,10 @@ def test_obstacle_term_equals_world_frame_clearance_on_a_rotated_grid(setup, bat
     got, clear = jax.jit(lambda u: (
         cost_terms(u, p, p.weights, settings)["obstacle"],
         footprint_clearance(p.field, predict_states(p.x0, u, settings.dt), settings)))(u)
+    margins = step_margins(u[..., 0], u[..., 1], settings.obstacle_margin,
+                           settings.min_obstacle_margin, settings)  # (batch, N): the speed curve
     expected = float(p.weights.obstacle) * jnp.sum(
-        jnp.maximum(settings.obstacle_margin - clear[:, 1:], 0.0) ** 2, axis=(-2, -1))
+        jnp.maximum(margins[..., None] - clear[:, 1:], 0.0) ** 2, axis=(-2, -1))
     assert float(jnp.min(expected)) > 0.0
     np.testing.assert_allclose(got, expected, rtol=2e-4, atol=1e-6)
 

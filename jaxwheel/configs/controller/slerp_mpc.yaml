@@ -32,7 +32,10 @@ weights:
   state_bounds: 100.0       # eq. 5 local-map window as a penalty
   moving_obstacle: 200.0
 cost:
-  obstacle_margin: 0.08       # < 0.122 m: the circles' best clearance in a 0.85 m door
+  footprint_model: circles    # circles | rectangle (boundary points: 2.3-4.9x the step time)
+  footprint_points: 40        # rectangle only: SDF points on its boundary (7.9 cm apart)
+  obstacle_margin: 0.08       # m at full speed (safety.full_speed) ...
+  min_obstacle_margin: 0.06   # ... down to this at creep speed (safety.creep_speed)
   moving_obstacle_margin: 0.3
   max_moving_obstacles: 8
   local_window_half_size: 3.0
@@ -57,7 +60,12 @@ solver:
   sample_knots: 4
   seed: 0
 safety:
-  margin: 0.05
+  margin: 0.05                # m: required clearance at full speed ...
+  min_margin: 0.03            # ... down to this at |v| + R |w| <= creep_speed, linear between
+  creep_speed: 0.1            # m/s
+  full_speed: 0.3             # m/s
+  footprint_model: rectangle  # rectangle (exact distance to the cells) | circles (the cost's)
+  exact_window_cells: 14      # cells searched around the footprint by the exact clearance
   horizon_s: 1.5
   escape_slack: 0.01
   goal_margin_radius: 1.0     # m: near the goal, margins <= the goal pose's own clearance - slack

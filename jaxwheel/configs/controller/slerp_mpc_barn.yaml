@@ -10,5 +10,7 @@ defaults:
 
 cost:
   obstacle_margin: 0.02
+  min_obstacle_margin: 0.02   # the same at every speed (the margins were tuned fixed)
 safety:
   margin: 0.01
+  min_margin: 0.01
