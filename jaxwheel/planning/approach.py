@@ -315,6 +315,7 @@ class SearchSettings(NamedTuple):
     clearance_weight: float
     turn_clearance_weight: float  # extra for arcs and rotations below the preferred clearance
     obstacle_heuristic: bool  # the heuristic is the 2-D grid (``_holonomic_costs``) handed in
+    direct_join: bool  # joins are one interpolated segment (else rotate-straight-rotate)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -524,7 +525,7 @@ def _search(model, prims, cfg, goal, targets, target_cost, hgrid):  # pragma: no
     prim_s, prim_k, prim_rot, prim_class, prim_cost, prim_nsub = prims
     (xy_res, n_heading, join_tol, join_heading_tol, switch_penalty, max_expansions, step, reach,
      allow_reverse, reverse_penalty, rotation_cost, preferred, clearance_weight,
-     turn_clearance_weight, obstacle_heuristic) = cfg
+     turn_clearance_weight, obstacle_heuristic, direct_join) = cfg
     h, w = values.shape
     nx = int(math.ceil(w * res / xy_res))
     ny = int(math.ceil(h * res / xy_res))
@@ -571,6 +572,19 @@ def _search(model, prims, cfg, goal, targets, target_cost, hgrid):  # pragma: no
             tx, ty, tth = targets[i, 0], targets[i, 1], targets[i, 2]
             d = math.hypot(x - tx, y - ty)
             if d > join_tol or abs(_wrap(th - tth)) > join_heading_tol:
+                continue
+            if direct_join:
+                # One interpolated segment (position and heading): no stop to turn in place
+                # for a centimetre of offset (the narrow-passage search's joins).
+                ahead = (x - tx) * math.cos(tth) + (y - ty) * math.sin(tth) >= 0.0
+                if not (ahead or allow_reverse) or not _segment_free(
+                        occ, values, res, rect, centres, radius, funnel, exact, tx, ty, tth, x, y,
+                        th, step, reach):
+                    continue
+                cost = d * (1.0 if ahead else reverse_penalty) + rotation_cost * abs(
+                    _wrap(th - tth))
+                if size < heap_f.shape[0]:
+                    size = push(nd_g[node] + cost + target_cost[i], node, i, size)
                 continue
             # Rotate at the target, drive straight, rotate at the node: drivable for any
             # small offset (a straight sideways link would not be).
@@ -774,7 +788,7 @@ def _search_settings(cfg: ApproachConfig, step: float, reach: float) -> SearchSe
         int(cfg.max_expansions), float(step), float(reach), bool(cfg.reverse),
         float(cfg.reverse_penalty), float(cfg.rotation_cost_m_per_rad),
         float(cfg.preferred_clearance_m), float(cfg.clearance_weight),
-        float(cfg.turn_clearance_weight), bool(cfg.obstacle_heuristic))
+        float(cfg.turn_clearance_weight), bool(cfg.obstacle_heuristic), bool(cfg.direct_join))
 
 
 def _segment_poses(x, y, th, s, kappa, rot, spacing: float, rot_step: float) -> np.ndarray:
@@ -851,6 +865,17 @@ def _link_poses(target: np.ndarray, node: np.ndarray, allow_reverse: bool, spaci
     turn2 = _segment_poses(node[0], node[1], h, 0.0, 0.0, float(wrap_angle(node[2] - h)),
                            spacing, rot_step)
     return np.concatenate([turn1, straight, turn2])
+
+
+def direct_link_poses(target: np.ndarray, node: np.ndarray, spacing: float) -> np.ndarray:
+    """Poses of a direct join (``direct_join``): position and heading interpolated from the
+    target (excluded) to the node (included), at most ``spacing`` apart."""
+    d = float(np.hypot(node[0] - target[0], node[1] - target[1]))
+    n = max(1, int(math.ceil(d / spacing)))
+    t = np.arange(1, n + 1)[:, None] / n
+    dth = float(wrap_angle(node[2] - target[2]))
+    return np.concatenate([target[None, :2] + t * (node[None, :2] - target[None, :2]),
+                           target[2] + t * dth], axis=1)
 
 
 def _drop_repeats(poses: np.ndarray) -> np.ndarray:

@@ -95,6 +95,10 @@ class ApproachConfig:
     # obstacle-aware distance on the lattice (walls between the goal and the joins make the
     # straight line a poor guide; the narrow-passage search uses it).
     obstacle_heuristic: bool = False
+    # Joins: false = rotate at the join pose, drive straight, rotate (exact for a unicycle);
+    # true = one segment interpolating position and heading (the narrow-passage search's: a
+    # centimetre of offset is no reason to stop and turn in a door).
+    direct_join: bool = False
     clearance_m: float = 0.05  # covering circles, as the MPC measures; = its safety margin
     # Near the goal the requirement relaxes linearly, min(clearance_m, floor + slope * distance),
     # with floor = min(goal_min_clearance_m, the goal pose's own clearance): a goal the user put
@@ -158,8 +162,9 @@ class PassageConfig:
     less than ``narrow_clearance_m``, the stretch from ``window_before_m`` before the first such
     pose to ``window_after_m`` after the last is replaced by a Hybrid-A* manoeuvre on the exact
     rectangle keeping ``min_margin_m`` (the approach's primitives, lattice and costs, with this
-    section's ``preferred_clearance_m``, ``clearance_weight``, ``turn_clearance_weight`` and
-    ``max_expansions``), searched
+    section's ``preferred_clearance_m``, ``clearance_weight``, ``turn_clearance_weight``,
+    ``rotation_cost_m_per_rad`` and ``max_expansions``, the 2-D obstacle-aware heuristic and
+    direct joins), searched
     in a square ``search_margin_m`` beyond the window's poses.
 
     ``min_margin_m`` should equal the controller's minimum (creep-speed) margin.
@@ -175,12 +180,14 @@ class PassageConfig:
     search_margin_m: float = 1.0
     preferred_clearance_m: float = 0.10  # covering-circle clearance below which poses cost more
     clearance_weight: float = 2.0
-    turn_clearance_weight: float = 3.0  # turning in the tight part costs more: align first
+    turn_clearance_weight: float = 10.0  # turning in the tight part costs more: align first
+    rotation_cost_m_per_rad: float = 1.5  # in-place turns (the approach's 0.5): only if needed
     max_expansions: int = 40000
 
     def __post_init__(self) -> None:
         for name in ("min_margin_m", "narrow_clearance_m", "window_before_m", "window_after_m",
-                     "search_margin_m", "clearance_weight", "turn_clearance_weight"):
+                     "search_margin_m", "clearance_weight", "turn_clearance_weight",
+                     "rotation_cost_m_per_rad"):
             value = getattr(self, name)
             require(math.isfinite(value) and value >= 0, name, f"must be >= 0, got {value}")
         for name in ("width_probe_m", "preferred_clearance_m"):

@@ -24,8 +24,8 @@ from scipy import ndimage
 from jaxwheel.maps.grid import LETHAL_OBSTACLE, NO_INFORMATION, Costmap
 from jaxwheel.planning.approach import (
     _drop_repeats,
-    _link_poses,
     approach_field,
+    direct_link_poses,
     pose_clearance,
     pose_free,
     search_manoeuvre,
@@ -60,13 +60,13 @@ class Bottleneck(NamedTuple):
 
 class ObstacleDistance(NamedTuple):
     """Distances from every cell centre to the nearest lethal cell centre (m) and that cell;
-    ``to_unknown`` the distance to the nearest never-observed cell (inf when none)."""
+    ``unknown`` the cells never observed (None: all observed)."""
 
     distance: np.ndarray  # (H, W)
     nearest: np.ndarray  # (2, H, W) row, col of the nearest lethal cell
     lethal: np.ndarray  # (H, W) bool
     costmap: Costmap
-    to_unknown: np.ndarray | float = np.inf
+    unknown: np.ndarray | None = None
 
 
 def footprint_width(robot: WheelchairParams) -> float:
@@ -87,35 +87,35 @@ def obstacle_distance(costmap: Costmap, allow_unknown: bool = True,
     if not allow_unknown:
         lethal |= costmap.data == NO_INFORMATION
     res = float(costmap.resolution)
-    to_unknown = np.inf
-    if unknown is not None and np.any(unknown):
-        to_unknown = ndimage.distance_transform_edt(~np.asarray(unknown, bool), sampling=res)
+    unknown = None if unknown is None or not np.any(unknown) else np.asarray(unknown, bool)
     if not lethal.any():
         big = np.full(lethal.shape, res * float(sum(lethal.shape)))
-        return ObstacleDistance(big, np.full((2, *lethal.shape), -1), lethal, costmap,
-                                to_unknown)
+        return ObstacleDistance(big, np.full((2, *lethal.shape), -1), lethal, costmap, unknown)
     dist, idx = ndimage.distance_transform_edt(~lethal, sampling=res, return_indices=True)
-    return ObstacleDistance(dist, idx, lethal, costmap, to_unknown)
+    return ObstacleDistance(dist, idx, lethal, costmap, unknown)
 
 
 def _cells(od: ObstacleDistance, xy: np.ndarray) -> np.ndarray:
     return np.floor(od.costmap.geometry.world_to_cell_float(xy)).astype(np.int64)
 
 
-def _blocked(od: ObstacleDistance, xy: np.ndarray) -> np.ndarray:
-    """Whether world points lie in a lethal cell or off the map."""
+def _blocked(od: ObstacleDistance, xy: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+    """Whether world points lie in a ``mask`` cell (default: lethal) or off the map."""
+    mask = od.lethal if mask is None else mask
     rc = _cells(od, xy)
-    h, w = od.lethal.shape
+    h, w = mask.shape
     inside = (rc[..., 0] >= 0) & (rc[..., 0] < h) & (rc[..., 1] >= 0) & (rc[..., 1] < w)
     out = np.ones(rc.shape[:-1], dtype=bool)
-    out[inside] = od.lethal[rc[inside][:, 0], rc[inside][:, 1]]
+    out[inside] = mask[rc[inside][:, 0], rc[inside][:, 1]]
     return out
 
 
 def cross_widths(od: ObstacleDistance, xy: np.ndarray, probe_m: float) -> np.ndarray:
     """Free width across the passage at world points (N, 2): the distance to the nearest lethal
     cell's square plus the free run in the opposite direction (to the first lethal cell or the
-    map's edge, at most ``probe_m``, located to 1/64 cell)."""
+    map's edge, at most ``probe_m``, located to 1/64 cell). A cross-section that meets a cell
+    never observed (``od.unknown``) has no measured width: inf (a wall seen but for a gap is
+    no door)."""
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     geom, res = od.costmap.geometry, float(od.costmap.resolution)
     rc = np.clip(_cells(od, xy), 0, np.array(od.lethal.shape) - 1)
@@ -139,7 +139,15 @@ def cross_widths(od: ObstacleDistance, xy: np.ndarray, probe_m: float) -> np.nda
         mid = 0.5 * (lo + hi)
         blocked = _blocked(od, xy + mid[:, None] * away)
         hi, lo = np.where(blocked, mid, hi), np.where(blocked, lo, mid)
-    return near + np.where(hits.any(axis=1), 0.5 * (lo + hi), probe_m)
+    width = near + np.where(hits.any(axis=1), 0.5 * (lo + hi), probe_m)
+    if od.unknown is not None:
+        # The cross-section from the near obstacle's edge to the far one, sampled like the ray.
+        s = np.arange(-int(math.ceil(probe_m / step)), len(t) + 1) * step
+        inside = (s[None, :] >= -near[:, None]) & (s[None, :] <= t[first][:, None])
+        pts = xy[:, None, :] + s[None, :, None] * away[:, None, :]
+        unseen = _blocked(od, pts, od.unknown) & ~_blocked(od, pts) & inside
+        width = np.where(unseen.any(axis=1), np.inf, width)
+    return width
 
 
 def narrowest_passage(od: ObstacleDistance, xy: np.ndarray, width_needed: float,
@@ -149,14 +157,12 @@ def narrowest_passage(od: ObstacleDistance, xy: np.ndarray, width_needed: float,
 
     The width across is at least twice a point's clearance, so only points with less than half
     the width needed are measured; points within ``exempt_radius`` of an ``exempt`` position
-    (the start, the goal) are not judged, nor points within half the width needed of a cell
-    never observed (a gap in a wall seen in part is no door yet)."""
+    (the start, the goal) are not judged, nor cross-sections through cells never observed
+    (:func:`cross_widths`)."""
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     rc = np.clip(_cells(od, xy), 0, np.array(od.lethal.shape) - 1)
     clear = od.distance[rc[:, 0], rc[:, 1]] - 0.5 * float(od.costmap.resolution)
     judged = clear < 0.5 * width_needed
-    if not np.isscalar(od.to_unknown):
-        judged &= od.to_unknown[rc[:, 0], rc[:, 1]] > 0.5 * width_needed
     for p in exempt:
         judged &= np.hypot(*(xy - np.asarray(p)[:2]).T) > exempt_radius
     idx = np.flatnonzero(judged)
@@ -235,7 +241,9 @@ def _search_config(planner: PlannerConfig):
     return replace(planner.approach, max_expansions=pc.max_expansions,
                    preferred_clearance_m=pc.preferred_clearance_m,
                    clearance_weight=pc.clearance_weight,
-                   turn_clearance_weight=pc.turn_clearance_weight, obstacle_heuristic=True)
+                   turn_clearance_weight=pc.turn_clearance_weight,
+                   rotation_cost_m_per_rad=pc.rotation_cost_m_per_rad, obstacle_heuristic=True,
+                   direct_join=True)
 
 
 def _window(poses, current, goal, run, od, robot, planner: PlannerConfig, cursor: int):
@@ -290,9 +298,7 @@ def _window(poses, current, goal, run, od, robot, planner: PlannerConfig, cursor
         why = "budget max_expansions exhausted" if status == 0 else "no collision-free manoeuvre"
         return None, f"passage near {where}: footprint search failed ({why}, {expansions} " \
                      "expansions); the A* path is kept"
-    rot_step = field.sample_step / field.reach
-    link = _link_poses(targets[tgt], manoeuvre[0], bool(planner.approach.reverse),
-                       planner.spacing_m, rot_step)
+    link = direct_link_poses(targets[tgt], manoeuvre[0], planner.spacing_m)
     # Without repeated poses (the target ends the head, the link ends at the manoeuvre's start).
     piece = _drop_repeats(np.concatenate([targets[tgt][None], link, manoeuvre]))[1:]
     return (int(kinds[tgt]), piece, root_index, reaches_goal), \

@@ -43,6 +43,7 @@ approach:                     # jaxwheel.planning.approach: Hybrid-A* for the la
   clearance_weight: 1.0
   turn_clearance_weight: 0.0    # arcs/rotations below the preferred clearance cost more again
   obstacle_heuristic: false     # true: 2-D obstacle-aware distance (the passage search's)
+  direct_join: false            # true: joins interpolate position + heading (passage search's)
   clearance_m: 0.05             # covering circles (the MPC's measure) = its safety margin
   goal_min_clearance_m: 0.01    # near the goal: min(clearance_m, floor + slope * distance)
   goal_clearance_slope: 0.05
@@ -62,5 +63,6 @@ passages:                     # jaxwheel.planning.passages: verdict + Hybrid-A* 
   search_margin_m: 1.0
   preferred_clearance_m: 0.10
   clearance_weight: 2.0
-  turn_clearance_weight: 3.0    # turning in the tight part costs more: align before the door
+  turn_clearance_weight: 10.0   # turning in the tight part costs more: align before the door
+  rotation_cost_m_per_rad: 1.5  # in-place turns cost more than in the approach: only if needed
   max_expansions: 40000
