@@ -151,6 +151,24 @@ class MapperConfig:
     [logit(0.12), logit(0.97)] so the map can still change when the world does.
     A cell is occupied when p >= occupied_prob, free when p <= free_prob, else unknown;
     with these values one hit marks a cell occupied and two misses mark it free.
+
+    ``hit_offset_m``: the hit is the cell ``hit_offset_m`` past the return along its beam;
+    misses stop at the measured range. A return from a face lies on the face (exactly on a cell
+    boundary in the simulator), so with range noise sigma about half the returns fall in the free
+    cell in front: with no offset, one such hit marks it and every observed face grows by a cell
+    (a 0.65 m door mapped as 0.55 m: 608 of 612 face cells of a generated door map falsely
+    occupied after 60 scans at sigma 0.01 m). Noise and offset both act along the beam, so the
+    share of returns left in front of the face is Phi(-offset / sigma) at any incidence angle.
+    Measured on that map (60 scans, 3 seeds; 120 scans along the door's axis): 0.01 m leaves
+    170-198 false face cells, 0.015 m 4-17, 0.02 m 0-2 (at jamb corners, outside the opening;
+    the door maps 0.65 m), 0.024 m no fewer. On surfaces off the cell boundaries (ray cast on
+    a 0.01 m map, mapped at 0.05 m) the offset trades the other way: a cell holding only the
+    last 0.01 m of an obstacle is mapped free on 37 of 612 surface cells at 0.02 m, 2 at
+    0.015 m, 176 at 0.024 m, so the map is at most ~0.01 m optimistic at 0.02 m. Hence 0.02 m
+    (2 sigma of the simulated LiDAR): it must stay below half a cell, or returns from a
+    one-cell wall mark the cell behind it. The alternative measured, a per-beam model whose
+    miss outweighs a hit (prob_miss 0.3-0.12, no offset), left 1-25 false face cells and at
+    0.12 began to clear true surface cells.
     """
 
     prob_hit: float = 0.7
@@ -161,6 +179,9 @@ class MapperConfig:
     occupied_prob: float = 0.65
     free_prob: float = 0.35
     max_range: float = 10.0  # m; beyond this a beam neither clears nor marks (unreliable)
+    # m along the beam past a return to the cell it marks as hit (misses stop at the measured
+    # range); >= 0 and < half a map cell (the class docstring says why, and how it was chosen).
+    hit_offset_m: float = 0.02
     # The simulator's scan insertion: "numba" (jaxwheel.maps.scan_insertion: in place, each beam
     # walked to its own range, ~0.1-0.5 ms a scan) or "jax" (jaxwheel.maps.mapper: pure, a
     # static number of crossings per beam on a window around the sensor, ~1 ms). Same model.
@@ -185,6 +206,23 @@ class MapperConfig:
             f"must be < occupied_prob, got {self.free_prob} >= {self.occupied_prob}",
         )
         require(self.max_range > 0, "max_range", f"must be > 0 m, got {self.max_range}")
+        require(
+            math.isfinite(self.hit_offset_m) and self.hit_offset_m >= 0,
+            "hit_offset_m",
+            f"must be >= 0 m, got {self.hit_offset_m}",
+        )
+
+
+def hit_offset_cells(cfg: MapperConfig, resolution: float) -> float:
+    """``cfg.hit_offset_m`` in cells of a map of ``resolution`` m; it must stay below half a
+    cell, or returns from a one-cell wall would mark the cell behind it."""
+    require(
+        cfg.hit_offset_m < 0.5 * resolution,
+        "mapper.hit_offset_m",
+        f"must be < half a map cell ({0.5 * resolution:g} m at resolution {resolution:g} m), "
+        f"got {cfg.hit_offset_m}",
+    )
+    return cfg.hit_offset_m / resolution
 
 
 CONFIG_SCHEMAS = {"map": MapConfig}

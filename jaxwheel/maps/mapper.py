@@ -3,9 +3,10 @@
 Pure functional core (:class:`MapperState`, :func:`mapper_init`, :func:`mapper_update`,
 :func:`mapper_to_grid`) plus a small stateful wrapper, :class:`OccupancyMapper`.
 
-Per scan, each cell is updated at most once (as in OctoMap's scan insertion): the end cell of a
-return is a hit (log-odds + logit(prob_hit)), every other cell a beam passes through before its
-end is a miss (+ logit(prob_miss)); a cell that is both in one scan counts as a hit. Beams that
+Per scan, each cell is updated at most once (as in OctoMap's scan insertion): the cell
+``hit_offset_m`` past a return along its beam is a hit (log-odds + logit(prob_hit)), every other
+cell a beam passes through before its measured range is a miss (+ logit(prob_miss)); a cell that
+is both in one scan counts as a hit (why the offset: :class:`MapperConfig`). Beams that
 report ``range_max`` (no return) clear up to ``max_range`` but mark nothing; returns closer
 than ``range_min`` are ignored; returns beyond ``max_range`` only clear up to ``max_range``.
 Beam traversal reuses the LiDAR's exact grid-line crossings, so every cell a beam touches is
@@ -22,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxwheel.maps.config import LidarConfig, MapperConfig
+from jaxwheel.maps.config import LidarConfig, MapperConfig, hit_offset_cells
 from jaxwheel.maps.grid import FREE, OCCUPIED, UNKNOWN, GridGeometry, OccupancyGrid
 from jaxwheel.maps.lidar import _beam_crossings, _sensor_in_cells, max_crossings
 
@@ -73,7 +74,7 @@ def mapper_init(shape: tuple[int, int], cfg: MapperConfig | None = None) -> Mapp
 @functools.partial(jax.jit, static_argnames=("n_lines",))
 def _update(log_odds, origin, resolution, sensor_pose, angles, ranges, limits, model, n_lines):
     h, w = log_odds.shape
-    range_min, range_max, max_range = limits[0], limits[1], limits[2]
+    range_min, range_max, max_range, hit_offset = limits[0], limits[1], limits[2], limits[3]
     p, direction = jax.lax.optimization_barrier(
         _sensor_in_cells(origin, resolution, sensor_pose, angles)
     )
@@ -91,7 +92,7 @@ def _update(log_odds, origin, resolution, sensor_pose, angles, ranges, limits, m
     flat = jnp.concatenate([flat.reshape(-1), start[None]])
     free = jnp.zeros((h * w,), dtype=bool).at[flat].set(True, mode="drop")
 
-    end = p[None, :] + (clear_to + _END_NUDGE)[:, None] * direction
+    end = p[None, :] + (clear_to + (_END_NUDGE + hit_offset))[:, None] * direction
     end_r, end_c = jnp.floor(end[:, 1]), jnp.floor(end[:, 0])
     end_in = (end_r >= 0) & (end_r < h) & (end_c >= 0) & (end_c < w) & is_return
     end_flat = jnp.where(end_in, end_r * w + end_c, h * w).astype(jnp.int32)
@@ -134,7 +135,8 @@ def mapper_update(
         np.asarray(sensor_pose, f32),
         np.asarray(angles, f32),
         np.asarray(ranges, f32),
-        np.asarray([range_min, min(range_max, 1e30), cfg.max_range], f32),
+        np.asarray([range_min, min(range_max, 1e30), cfg.max_range,
+                    hit_offset_cells(cfg, float(geometry.resolution))], f32),
         _sensor_model(cfg),
         n_lines=n_lines,
     )

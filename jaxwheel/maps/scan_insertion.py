@@ -1,12 +1,13 @@
 """Scan insertion into a log-odds map in place, compiled with numba: the simulator's mapper.
 
 Same sensor model and cell rules as :func:`jaxwheel.maps.mapper.mapper_update` (the JAX mapper,
-pure and jit-able): per scan each cell is updated at most once, the end cell of a return is a
-hit, every other cell a beam enters before its end (and the sensor's own cell) a miss, and a
-cell that is both counts as a hit. Beams cross grid lines by the same closed form (the n-th
-crossing of each family of lines), but each beam stops at its own range, instead of the JAX
-mapper's static number of crossings per beam scattered into a window; and only the cells a
-scan touched are written, in the log-odds and in the thresholded int8 grid alike.
+pure and jit-able): per scan each cell is updated at most once, the cell ``hit_offset_m`` past
+a return along its beam is a hit, every other cell a beam enters before its measured range (and
+the sensor's own cell) a miss, and a cell that is both counts as a hit. Beams cross grid lines
+by the same closed form (the n-th crossing of each family of lines), but each beam stops at its
+own range, instead of the JAX mapper's static number of crossings per beam scattered into a
+window; and only the cells a scan touched are written, in the log-odds and in the thresholded
+int8 grid alike.
 
 Arithmetic is float64 (the JAX mapper's is float32), so the two agree cell for cell except
 where a beam passes within rounding of a grid corner (tested on real maps).
@@ -19,7 +20,7 @@ import math
 import numba
 import numpy as np
 
-from jaxwheel.maps.config import MapperConfig
+from jaxwheel.maps.config import MapperConfig, hit_offset_cells
 from jaxwheel.maps.grid import FREE, OCCUPIED, UNKNOWN, GridGeometry
 
 # Nudge (cells) past a return's end point, as in the JAX mapper: exact ranges end on a face.
@@ -76,7 +77,7 @@ def _walk_family(pa, pb, da, db, bound, rows_along_a, h, w, stamp, scan_id, touc
 
 @numba.njit(cache=True, nogil=True)
 def _insert(log_odds, data, stamp, hit_stamp, touched, scan_id, px, py, dirs, clear_to,
-            is_return, any_valid, hit, miss, lo, hi, occupied_at, free_at,
+            is_return, any_valid, hit_offset, hit, miss, lo, hi, occupied_at, free_at,
             v_occupied, v_free, v_unknown):
     h, w = log_odds.shape
     flat = log_odds.reshape(-1)
@@ -89,9 +90,9 @@ def _insert(log_odds, data, stamp, hit_stamp, touched, scan_id, px, py, dirs, cl
         dx, dy = dirs[b, 0], dirs[b, 1]
         n = _walk_family(px, py, dx, dy, bound, False, h, w, stamp, scan_id, touched, n)
         n = _walk_family(py, px, dy, dx, bound, True, h, w, stamp, scan_id, touched, n)
-        if is_return[b]:
-            r = int(math.floor(py + (clear_to[b] + _END_NUDGE) * dy))
-            c = int(math.floor(px + (clear_to[b] + _END_NUDGE) * dx))
+        if is_return[b]:  # the hit cell: hit_offset (cells) past the return, along the beam
+            r = int(math.floor(py + (clear_to[b] + hit_offset) * dy))
+            c = int(math.floor(px + (clear_to[b] + hit_offset) * dx))
             if 0 <= r < h and 0 <= c < w:
                 n = _touch(r, c, h, w, stamp, scan_id, touched, n)
                 hit_stamp[r * w + c] = scan_id
@@ -134,6 +135,7 @@ class ScanInserter:
         self._touched = np.empty(min(h * w, 1 + len(self.angles) * per_beam), np.int64)
         self._scan_id = 0
         cfg = self.cfg
+        self._hit_offset = _END_NUDGE + hit_offset_cells(cfg, float(geometry.resolution))
         f32 = np.float32
         prior = f32(_logit(cfg.prob_prior))
         # The increments in float32, computed as the JAX mapper does (model.hit - model.prior).
@@ -171,5 +173,5 @@ class ScanInserter:
         self._scan_id += 1
         return int(_insert(log_odds, data, self._stamp, self._hit_stamp, self._touched,
                            self._scan_id, px, py, dirs, clear_to, is_return, bool(valid.any()),
-                           self._hit, self._miss, self._lo, self._hi, self._occupied_at,
+                           self._hit_offset, self._hit, self._miss, self._lo, self._hi, self._occupied_at,
                            self._free_at, np.int8(OCCUPIED), np.int8(FREE), np.int8(UNKNOWN)))
