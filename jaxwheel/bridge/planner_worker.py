@@ -34,13 +34,16 @@ class PlanRequest(NamedTuple):
 
 
 class ManoeuvreKeeper:
-    """Replanning with the planner's heading-aware final approach, as the simulator does.
+    """Replanning with the planner's manoeuvres, as the simulator does.
 
-    A manoeuvre (reverse arcs and in-place turns to arrive facing the goal heading) being
-    driven is not replanned on the clock: each replan starts from a different pose and may pick
-    a different manoeuvre, and the chair would dither. It is replanned (committed, see
-    ``jaxwheel.planning.plan``) only when a newly mapped obstacle lies within the inscribed
-    radius of its next ``blocked_check_m``. A new goal (sequence number) always plans afresh.
+    A manoeuvre being driven, the heading-aware final approach (reverse arcs and in-place turns
+    to arrive facing the goal heading) or one through a narrow passage (the footprint-aware
+    search's, jaxwheel.planning.passages), is not replanned on the clock: each replan starts
+    from a different pose and may pick a different manoeuvre, and the chair would dither. It is
+    replanned (the approach committed, see ``jaxwheel.planning.plan``) only when a newly mapped
+    obstacle lies within the inscribed radius of its next ``blocked_check_m``; a passage's
+    manoeuvre once the chair has left it (``jaxwheel.planning.path.driven_manoeuvre``, the
+    simulator's rule). A new goal (sequence number) always plans afresh.
     """
 
     def __init__(self, robot, planner_cfg, blocked_check_m: float,
@@ -55,10 +58,17 @@ class ManoeuvreKeeper:
         self.seq: int | None = None
         self.path = None  # the jaxwheel.planning Path being driven
 
-    def on_manoeuvre(self, seq: int, pose) -> bool:
-        from jaxwheel.planning.path import on_manoeuvre
+    def driving(self, seq: int, pose) -> str:
+        """The manoeuvre of the current path the chair at ``pose`` drives for goal ``seq``:
+        "approach", "passage" or "" (none)."""
+        from jaxwheel.planning.path import driven_manoeuvre
 
-        return self.path is not None and self.seq == seq and on_manoeuvre(self.path, pose)
+        if self.path is None or self.seq != seq:
+            return ""
+        return driven_manoeuvre(self.path, pose)
+
+    def on_manoeuvre(self, seq: int, pose) -> bool:
+        return bool(self.driving(seq, pose))
 
     def blocked(self, pose, sdf_values, grid) -> bool:
         """An obstacle within the inscribed radius of the current path ahead of ``pose``."""
@@ -73,12 +83,14 @@ class ManoeuvreKeeper:
         from jaxwheel.maps.costmap import inflate_costmap
         from jaxwheel.planning import plan
 
-        committed = self.on_manoeuvre(seq, pose)
-        if committed and not self.blocked(pose, sdf_values, grid):
+        driving = self.driving(seq, pose)
+        if driving and not self.blocked(pose, sdf_values, grid):
             return self.path
         costmap = inflate_costmap(grid, self.robot, self.planner_cfg.costmap)
+        # Cells never observed (-1) give no passability verdict, as in the simulator.
         self.path = plan(costmap, pose, goal, self.planner_cfg, robot=self.robot,
-                         approach_committed=committed)
+                         approach_committed=driving == "approach",
+                         unknown=np.asarray(grid.data) < 0)
         self.seq = seq
         return self.path
 

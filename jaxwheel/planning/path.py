@@ -218,9 +218,47 @@ def nearest_pose_index(poses: np.ndarray, xy) -> int:
     return int(np.argmin(np.hypot(poses[:, 0] - xy[0], poses[:, 1] - xy[1])))
 
 
-def on_manoeuvre(path: Path, xy) -> bool:
-    """Whether the chair at ``xy`` is on the heading-aware final manoeuvre of ``path``."""
-    return path.approach_start >= 0 and nearest_pose_index(path.poses, xy) >= path.approach_start
+# Poses this close to the nearest one (m) are the same place: an in-place turn's poses.
+_SAME_PLACE_M = 1e-3
+
+
+def progress_index(poses: np.ndarray, pose) -> int:
+    """Index of the path pose (M, 3+) where the chair at ``pose`` (x, y, theta) is: the nearest
+    by position, and among poses at that same place (an in-place turn repeats the position) the
+    one nearest in heading. Position only, the first of them is at least as early as the chair."""
+    poses = np.asarray(poses, dtype=float)
+    pose = np.asarray(pose, dtype=float).reshape(-1)
+    d = np.hypot(poses[:, 0] - pose[0], poses[:, 1] - pose[1])
+    same = np.flatnonzero(d <= d.min() + _SAME_PLACE_M)
+    if len(pose) < 3 or len(same) == 1:
+        return int(same[0])
+    turn = np.abs(wrap_angle(poses[same, 2] - pose[2]))
+    return int(same[np.argmin(turn)])
+
+
+def driven_manoeuvre(path: Path, pose) -> str:
+    """Which planned manoeuvre the chair at ``pose`` (x, y, theta) is driving: "approach" (the
+    final one, to the goal heading), "passage" (through a narrow passage) or "" (neither: on the
+    A* path, before a manoeuvre or past a passage). The simulator's replan policy and the
+    bridge's ManoeuvreKeeper keep such a path until it is blocked ahead or left (a replan
+    starts from another pose and may pick another manoeuvre: the chair would dither)."""
+    i = progress_index(path.poses, pose)
+    if path.approach_start >= 0 and i >= path.approach_start:
+        return "approach"
+    if any(a <= i <= b for a, b in path.passages):
+        return "passage"
+    return ""
+
+
+def on_manoeuvre(path: Path, pose) -> bool:
+    """Whether the chair at ``pose`` (x, y, theta) drives one of the path's planned manoeuvres
+    (:func:`driven_manoeuvre`)."""
+    return bool(driven_manoeuvre(path, pose))
+
+
+def has_manoeuvre(path: Path, kind: str) -> bool:
+    """Whether ``path`` plans a manoeuvre of that kind ("approach" / "passage")."""
+    return path.approach_start >= 0 if kind == "approach" else bool(path.passages)
 
 
 def blocked_ahead(poses: np.ndarray, xy, sdf_values: np.ndarray, grid, clearance: float,

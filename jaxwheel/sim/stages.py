@@ -72,8 +72,9 @@ class ReplanPolicy:
     """When the replan stage asks A* for a new path (``sim.replan_*``), in this order:
 
     - ``needed``: a new goal, or a controller safe stop that re-sends the goal: always;
-    - ``due``: every ``period_s``, except while a manoeuvre is driven (each replan starts from a
-      different pose and may pick a different manoeuvre: the chair would dither);
+    - ``due``: every ``period_s``, except while a manoeuvre is driven, the final approach or one
+      through a narrow passage (each replan starts from a different pose and may pick a
+      different manoeuvre: the chair would dither; jaxwheel.planning.path.driven_manoeuvre);
     - ``blocked`` (a newly seen obstacle on the path ahead, checked when ``on_blocked``) or
       ``requested`` by the controller: at most every ``min_interval_s`` (a path that cannot avoid
       a fresh obstacle would otherwise be replanned every step).
@@ -287,7 +288,7 @@ class EpisodeLoop:
     # ------------------------------------------------------------------ replan
     def replan(self, s: EpisodeState, view: LocalView) -> None:
         """A* on the inflated known map when the :class:`ReplanPolicy` says so."""
-        from jaxwheel.planning.path import on_manoeuvre as path_on_manoeuvre
+        from jaxwheel.planning.path import driven_manoeuvre, has_manoeuvre
 
         self.clock.start()
         p = s.goals.pursuit
@@ -295,26 +296,28 @@ class EpisodeLoop:
         if p.path_poses is not None and self.policy.on_blocked:
             blocked = self.nav._blocked(p.path_poses, s.pose_est, view.sdf_values, view.sdf_window)
         requested = bool(s.out is not None and s.out.request_replan)
-        on_manoeuvre = p.approach_active and p.path is not None and path_on_manoeuvre(p.path,
-                                                                                      s.pose_est)
+        # The final approach or a narrow-passage manoeuvre being driven (the bridge's rule too).
+        driving = driven_manoeuvre(p.path, s.pose_est) if p.path is not None else ""
         if self.policy.reason(s.t, s.last_plan_t, needed=p.need_plan, blocked=blocked,
-                              requested=requested, on_manoeuvre=on_manoeuvre):
-            new_path, why = self.nav._plan(view.known, s.pose_est, s.goals.target, on_manoeuvre)
+                              requested=requested, on_manoeuvre=bool(driving)):
+            new_path, why = self.nav._plan(view.known, s.pose_est, s.goals.target,
+                                           driving == "approach")
             s.last_plan_t = s.t
             s.replans += 1
             p.need_plan = False
             if blocked:
                 self.log.events.append((s.t, "replan: path blocked by a new obstacle"))
             # Part-way through a manoeuvre a replan that found none (the map got tighter) keeps
-            # the current one rather than fall back to "turn at the goal".
-            keep = (new_path is not None and on_manoeuvre and p.path is not None and not blocked
-                    and new_path.approach_start < 0)
+            # the current one rather than fall back to "turn at the goal" or the A* tangents.
+            keep = driving if (new_path is not None and driving and not blocked
+                               and not has_manoeuvre(new_path, driving)) else ""
             self._take_plan(s, new_path, why, keep)
         self.clock.stop("planning")
 
-    def _take_plan(self, s: EpisodeState, new_path, why, keep: bool) -> None:
-        """Adopt the new path, keep the current manoeuvre, or clear the path (no plan; ``why``
-        is the planner's NoPathError or its message)."""
+    def _take_plan(self, s: EpisodeState, new_path, why, keep: str) -> None:
+        """Adopt the new path, keep the current manoeuvre (``keep``: its kind, "approach" or
+        "passage"), or clear the path (no plan; ``why`` is the planner's NoPathError or its
+        message)."""
         from jaxwheel.planning.passages import PassageTooNarrowError
 
         p, k, t, events = s.goals.pursuit, s.goals.index, s.t, self.log.events
@@ -327,8 +330,8 @@ class EpisodeLoop:
             return
         if keep:
             if not p.keeping:
-                events.append((t, f"goal {k}: keeping the current manoeuvre "
-                                  f"({new_path.approach_note})"))
+                note = new_path.approach_note if keep == "approach" else new_path.passage_note
+                events.append((t, f"goal {k}: keeping the current manoeuvre ({note})"))
             p.keeping = True
             p.no_path_since = None
             return

@@ -333,6 +333,24 @@ def test_replan_policy(t, flags, reason):
     assert POLICY.reason(t, last, **kw) == reason
 
 
+def test_replan_policy_holds_a_passage_manoeuvre_being_driven():
+    from jaxwheel.planning.path import Path, driven_manoeuvre
+
+    # A path along x whose poses 10-30 are a narrow-passage manoeuvre (e.g. through a door).
+    poses = np.stack([np.linspace(0.0, 4.0, 41), np.zeros(41), np.zeros(41)], 1)
+    path = Path(poses=poses, cost=4.0, cells=np.zeros((2, 2), int), passages=((10, 30),))
+
+    def reason(x, **flags):
+        on = bool(driven_manoeuvre(path, (x, 0.02, 0.0)))
+        kw = dict(needed=False, blocked=False, requested=False) | flags
+        return POLICY.reason(3.0, 1.0, on_manoeuvre=on, **kw)
+
+    assert reason(0.5) == "due"  # before the passage: on the clock
+    assert reason(2.0) == ""  # in it: kept...
+    assert reason(2.0, blocked=True) == "blocked"  # ...until blocked ahead
+    assert reason(3.5) == "due"  # left behind: on the clock again
+
+
 def test_replan_policy_from_sim():
     sim = SimConfig(replan_period_s=3.0, min_replan_interval_s=0.25, replan_on_blocked=False)
     assert ReplanPolicy.from_sim(sim) == ReplanPolicy(3.0, 0.25, on_blocked=False)
