@@ -97,6 +97,10 @@ def to_object(node: Any, group: str) -> Any:
     check_known_keys(node, schema, _node_key(node, group.partition("/")[0]))
     merged = None
     try:
+        if isinstance(node, DictConfig) and node._get_parent() is not None:
+            # Interpolations into other groups (planner.passages.min_margin_m reads the
+            # controller's) resolve in the composed config, before the node leaves it.
+            node = OmegaConf.create(OmegaConf.to_container(node, resolve=True))
         merged = OmegaConf.merge(OmegaConf.structured(schema), node)
         return OmegaConf.to_object(merged)
     except OmegaConfBaseException as exc:

@@ -138,3 +138,14 @@ def test_one_suite_episode_under_the_suites_rules(tmp_path, capsys):
     line = _run_bad(capsys, [*over, "only=room_shrt"])
     assert "did you mean room_short" in line
     assert "only: give one episode" in _run_bad(capsys, [*over, "only=[far,room_short]"])
+
+
+@pytest.mark.parametrize("overrides, expected", [
+    (["controller.safety.min_margin=0.02"], 0.02),  # the passability verdict follows the MPC's
+    (["controller=dwa"], 0.03),  # a controller without one: the planner's own default
+])
+def test_planner_min_margin_is_the_controllers(overrides, expected):
+    from jaxwheel.config import to_object
+
+    cfg = compose_app("navigate", overrides)
+    assert to_object(cfg.planner, "planner").passages.min_margin_m == expected

@@ -54,7 +54,9 @@ approach:                     # jaxwheel.planning.approach: Hybrid-A* for the la
   max_expansions: 30000
 passages:                     # jaxwheel.planning.passages: verdict + Hybrid-A* through narrow spots
   enabled: true
-  min_margin_m: 0.03            # passable: width >= footprint width + 2 x this (= controller min)
+  # passable: width >= footprint width + 2 x this; the controller's creep-speed margin when it has
+  # one (controller.safety.min_margin), else the schema's default (baselines, a standalone planner)
+  min_margin_m: ${oc.select:controller.safety.min_margin,0.03}
   max_reroutes: 3               # too-narrow passages closed and A* rerun before the verdict
   width_probe_m: 2.0
   narrow_clearance_m: 0.10      # path poses whose exact rectangle keeps less are re-searched
