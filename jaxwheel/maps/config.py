@@ -152,23 +152,30 @@ class MapperConfig:
     A cell is occupied when p >= occupied_prob, free when p <= free_prob, else unknown;
     with these values one hit marks a cell occupied and two misses mark it free.
 
-    ``hit_offset_m``: the hit is the cell ``hit_offset_m`` past the return along its beam;
-    misses stop at the measured range. A return from a face lies on the face (exactly on a cell
-    boundary in the simulator), so with range noise sigma about half the returns fall in the free
-    cell in front: with no offset, one such hit marks it and every observed face grows by a cell
-    (a 0.65 m door mapped as 0.55 m: 608 of 612 face cells of a generated door map falsely
-    occupied after 60 scans at sigma 0.01 m). Noise and offset both act along the beam, so the
-    share of returns left in front of the face is Phi(-offset / sigma) at any incidence angle.
-    Measured on that map (60 scans, 3 seeds; 120 scans along the door's axis): 0.01 m leaves
-    170-198 false face cells, 0.015 m 4-17, 0.02 m 0-2 (at jamb corners, outside the opening;
-    the door maps 0.65 m), 0.024 m no fewer. On surfaces off the cell boundaries (ray cast on
-    a 0.01 m map, mapped at 0.05 m) the offset trades the other way: a cell holding only the
-    last 0.01 m of an obstacle is mapped free on 37 of 612 surface cells at 0.02 m, 2 at
-    0.015 m, 176 at 0.024 m, so the map is at most ~0.01 m optimistic at 0.02 m. Hence 0.02 m
-    (2 sigma of the simulated LiDAR): it must stay below half a cell, or returns from a
-    one-cell wall mark the cell behind it. The alternative measured, a per-beam model whose
-    miss outweighs a hit (prob_miss 0.3-0.12, no offset), left 1-25 false face cells and at
-    0.12 began to clear true surface cells.
+    ``hit_offset_m``: the hit is the cell the return lands in once pushed ``hit_offset_m``
+    into the surface (misses stop at the measured range). A return lies on the face it hit
+    (in the simulator exactly on a cell boundary), so with range noise about half the returns
+    fall in the free cell in front, and with one hit enough to mark it every observed face
+    grew a cell: a 0.65 m door mapped 0.55 m, 608 of 612 face cells of a generated door map
+    falsely occupied after 60 scans at sigma 0.01 m. The push (0.02 m = 2 sigma of the
+    simulated LiDAR; capped at ``hit_offset_max_cells``, below half a cell, or a one-cell
+    wall's returns land behind it) leaves Phi(-offset/sigma) of them in front: 0-2 false cells (0.01 m: 170-198, 0.015 m:
+    4-17, 0.024 m no fewer). Its direction is the surface normal from the returns
+    ``normal_beams`` to either side within ``normal_max_gap_m`` (at a depth jump: the one
+    side that is; no neighbour: along the beam), because pose error moves returns across a
+    face seen at a grazing angle, where a push along the beam barely enters the surface:
+    scans at a pose jittered like the simulator's localiser (0.01 m, 0.005 rad) left 9-18
+    false face cells pushing along the beam, 3-4 along the normal (tests/maps/
+    test_mapping_faces.py's door). A hit the push moved into another cell counts only if no
+    beam of the scan passed through that cell: at a convex corner (a door jamb) a push can
+    leave the corner cell through its side into the free cell beyond. The cost, on surfaces
+    off the cell boundaries (ray cast on a 0.01 m map, mapped at 0.05 m): a cell holding only
+    0.01 m of obstacle may map free (234 of 612 surface cells at the worst alignment, 1 where
+    they hold 0.02 m), so surfaces are at most ~0.01 m optimistic; at 0.024 m cells holding
+    0.02 m map free too (35 of 612).
+    Measured and rejected: a per-beam model where a miss outweighs a hit (no push; 1-25 false
+    face cells, and it cleared true surface cells), and a per-scan majority of hits over
+    passes (124-319 of 612 off-boundary surface cells free, those holding 0.02-0.03 m too).
     """
 
     prob_hit: float = 0.7
@@ -179,9 +186,14 @@ class MapperConfig:
     occupied_prob: float = 0.65
     free_prob: float = 0.35
     max_range: float = 10.0  # m; beyond this a beam neither clears nor marks (unreliable)
-    # m along the beam past a return to the cell it marks as hit (misses stop at the measured
-    # range); >= 0 and < half a map cell (the class docstring says why, and how it was chosen).
+    # m a return is pushed into its surface to find the cell it marks as hit (misses stop at
+    # the measured range); the class docstring says why, and how it was chosen.
     hit_offset_m: float = 0.02
+    hit_offset_max_cells: float = 0.4  # the push's cap on fine maps, in cells (< 0.5)
+    # The push's direction: the surface normal from the returns normal_beams beams to either
+    # side that lie within normal_max_gap_m (0: along the beam). (Docstring: why.)
+    normal_beams: int = 2
+    normal_max_gap_m: float = 0.2
     # The simulator's scan insertion: "numba" (jaxwheel.maps.scan_insertion: in place, each beam
     # walked to its own range, ~0.1-0.5 ms a scan) or "jax" (jaxwheel.maps.mapper: pure, a
     # static number of crossings per beam on a window around the sensor, ~1 ms). Same model.
@@ -206,23 +218,29 @@ class MapperConfig:
             f"must be < occupied_prob, got {self.free_prob} >= {self.occupied_prob}",
         )
         require(self.max_range > 0, "max_range", f"must be > 0 m, got {self.max_range}")
+        require(self.normal_beams >= 0, "normal_beams", f"must be >= 0, got {self.normal_beams}")
+        require(
+            math.isfinite(self.normal_max_gap_m) and self.normal_max_gap_m > 0,
+            "normal_max_gap_m",
+            f"must be > 0 m, got {self.normal_max_gap_m}",
+        )
         require(
             math.isfinite(self.hit_offset_m) and self.hit_offset_m >= 0,
             "hit_offset_m",
             f"must be >= 0 m, got {self.hit_offset_m}",
         )
+        require(
+            0 <= self.hit_offset_max_cells < 0.5,
+            "hit_offset_max_cells",
+            f"must be in [0, 0.5) cells, got {self.hit_offset_max_cells}",
+        )
 
 
 def hit_offset_cells(cfg: MapperConfig, resolution: float) -> float:
-    """``cfg.hit_offset_m`` in cells of a map of ``resolution`` m; it must stay below half a
-    cell, or returns from a one-cell wall would mark the cell behind it."""
-    require(
-        cfg.hit_offset_m < 0.5 * resolution,
-        "mapper.hit_offset_m",
-        f"must be < half a map cell ({0.5 * resolution:g} m at resolution {resolution:g} m), "
-        f"got {cfg.hit_offset_m}",
-    )
-    return cfg.hit_offset_m / resolution
+    """The push in cells on a map of ``resolution`` m: ``hit_offset_m``, at most
+    ``hit_offset_max_cells`` (below half a cell, or a one-cell wall's returns would land behind
+    it: on a 0.03 m map the 0.02 m default becomes 0.012 m)."""
+    return min(cfg.hit_offset_m / resolution, cfg.hit_offset_max_cells)
 
 
 CONFIG_SCHEMAS = {"map": MapConfig}

@@ -3,10 +3,11 @@
 Pure functional core (:class:`MapperState`, :func:`mapper_init`, :func:`mapper_update`,
 :func:`mapper_to_grid`) plus a small stateful wrapper, :class:`OccupancyMapper`.
 
-Per scan, each cell is updated at most once (as in OctoMap's scan insertion): the cell
-``hit_offset_m`` past a return along its beam is a hit (log-odds + logit(prob_hit)), every other
-cell a beam passes through before its measured range is a miss (+ logit(prob_miss)); a cell that
-is both in one scan counts as a hit (why the offset: :class:`MapperConfig`). Beams that
+Per scan, each cell is updated at most once (as in OctoMap's scan insertion): the cell a return
+lands in once pushed ``hit_offset_m`` into its surface (:mod:`jaxwheel.maps.surface`) is a hit
+(log-odds + logit(prob_hit)), every other cell a beam passes through before its measured range
+is a miss (+ logit(prob_miss)); a cell that is both in one scan counts as a hit, unless the
+push moved the hit there from another cell (why: :class:`MapperConfig`). Beams that
 report ``range_max`` (no return) clear up to ``max_range`` but mark nothing; returns closer
 than ``range_min`` are ignored; returns beyond ``max_range`` only clear up to ``max_range``.
 Beam traversal reuses the LiDAR's exact grid-line crossings, so every cell a beam touches is
@@ -26,6 +27,7 @@ import numpy as np
 from jaxwheel.maps.config import LidarConfig, MapperConfig, hit_offset_cells
 from jaxwheel.maps.grid import FREE, OCCUPIED, UNKNOWN, GridGeometry, OccupancyGrid
 from jaxwheel.maps.lidar import _beam_crossings, _sensor_in_cells, max_crossings
+from jaxwheel.maps.surface import push_directions
 
 # Nudge (cells) past a return's end point: exact ranges end on the hit cell's face.
 _END_NUDGE = 1e-3
@@ -71,8 +73,9 @@ def mapper_init(shape: tuple[int, int], cfg: MapperConfig | None = None) -> Mapp
     return MapperState(jnp.full(tuple(shape), _logit(cfg.prob_prior), dtype=jnp.float32))
 
 
-@functools.partial(jax.jit, static_argnames=("n_lines",))
-def _update(log_odds, origin, resolution, sensor_pose, angles, ranges, limits, model, n_lines):
+@functools.partial(jax.jit, static_argnames=("n_lines", "normal_beams"))
+def _update(log_odds, origin, resolution, sensor_pose, angles, ranges, limits, model, n_lines,
+            normal_beams):
     h, w = log_odds.shape
     range_min, range_max, max_range, hit_offset = limits[0], limits[1], limits[2], limits[3]
     p, direction = jax.lax.optimization_barrier(
@@ -90,18 +93,32 @@ def _update(log_odds, origin, resolution, sensor_pose, angles, ranges, limits, m
     start_in = (start_r >= 0) & (start_r < h) & (start_c >= 0) & (start_c < w) & jnp.any(valid)
     start = jnp.where(start_in, start_r * w + start_c, h * w).astype(jnp.int32)
     flat = jnp.concatenate([flat.reshape(-1), start[None]])
-    free = jnp.zeros((h * w,), dtype=bool).at[flat].set(True, mode="drop")
+    passes = jnp.zeros((h * w,), dtype=jnp.int32).at[flat].add(1, mode="drop")
 
-    end = p[None, :] + (clear_to + (_END_NUDGE + hit_offset))[:, None] * direction
+    push = direction
+    if normal_beams > 0:
+        points = p[None, :] + clear_to[:, None] * direction
+        push = push_directions(jnp, points, direction, is_return, normal_beams, limits[4])
+    at_return = p[None, :] + (clear_to + _END_NUDGE)[:, None] * direction
+    end = at_return + hit_offset * push
     end_r, end_c = jnp.floor(end[:, 1]), jnp.floor(end[:, 0])
+    pushed = (jnp.floor(at_return[:, 1]) != end_r) | (jnp.floor(at_return[:, 0]) != end_c)
     end_in = (end_r >= 0) & (end_r < h) & (end_c >= 0) & (end_c < w) & is_return
     end_flat = jnp.where(end_in, end_r * w + end_c, h * w).astype(jnp.int32)
-    hit = jnp.zeros((h * w,), dtype=bool).at[end_flat].set(True, mode="drop")
-
-    delta = jnp.where(hit, model.hit - model.prior, jnp.where(free, model.miss - model.prior, 0.0))
+    no_cell = jnp.int32(h * w)
+    own = jnp.zeros((h * w,), dtype=bool).at[jnp.where(pushed, no_cell, end_flat)].set(
+        True, mode="drop")
+    moved = jnp.zeros((h * w,), dtype=bool).at[jnp.where(pushed, end_flat, no_cell)].set(
+        True, mode="drop")
+    # A return's own cell wins over passes; a hit the offset pushed into another cell only if
+    # no beam of this scan passed that cell (see MapperConfig.hit_offset_m).
+    hit = own | (moved & (passes == 0))
+    touched = own | moved | (passes > 0)
+    delta = jnp.where(hit, model.hit - model.prior,
+                      jnp.where(touched, model.miss - model.prior, 0.0))
     updated = jnp.clip(log_odds + delta.reshape(h, w), model.lo, model.hi)
     # Cells this scan did not touch keep their value exactly (no clamping of the prior).
-    return jnp.where((hit | free).reshape(h, w), updated, log_odds)
+    return jnp.where(touched.reshape(h, w), updated, log_odds)
 
 
 def mapper_update(
@@ -136,9 +153,11 @@ def mapper_update(
         np.asarray(angles, f32),
         np.asarray(ranges, f32),
         np.asarray([range_min, min(range_max, 1e30), cfg.max_range,
-                    hit_offset_cells(cfg, float(geometry.resolution))], f32),
+                    hit_offset_cells(cfg, float(geometry.resolution)),
+                    cfg.normal_max_gap_m / float(geometry.resolution)], f32),
         _sensor_model(cfg),
         n_lines=n_lines,
+        normal_beams=int(cfg.normal_beams),
     )
     return MapperState(log_odds)
 

@@ -1,9 +1,10 @@
 """Scan insertion into a log-odds map in place, compiled with numba: the simulator's mapper.
 
 Same sensor model and cell rules as :func:`jaxwheel.maps.mapper.mapper_update` (the JAX mapper,
-pure and jit-able): per scan each cell is updated at most once, the cell ``hit_offset_m`` past
-a return along its beam is a hit, every other cell a beam enters before its measured range (and
-the sensor's own cell) a miss, and a cell that is both counts as a hit. Beams cross grid lines
+pure and jit-able): per scan each cell is updated at most once, the cell a return lands in once
+pushed ``hit_offset_m`` into its surface (:mod:`jaxwheel.maps.surface`) is a hit, every other
+cell a beam enters before its measured range (and the sensor's own cell) a miss; a cell that is
+both counts as a hit, unless the push moved the hit there from another cell. Beams cross lines
 by the same closed form (the n-th crossing of each family of lines), but each beam stops at its
 own range, instead of the JAX mapper's static number of crossings per beam scattered into a
 window; and only the cells a scan touched are written, in the log-odds and in the thresholded
@@ -32,19 +33,24 @@ def _logit(p: float) -> float:
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _touch(r, c, h, w, stamp, scan_id, touched, n_touched):
-    """Record cell (r, c) as passed by this scan (once); returns the new count."""
+def _touch(r, c, h, w, stamp, scan_id, touched, n_touched, counts, kind):
+    """Count one beam passing (kind 0), hitting (1) or pushed-hitting (2) cell (r, c); a cell's
+    first touch in this scan lists it and zeroes its counts. Returns the number listed."""
     if 0 <= r < h and 0 <= c < w:
         i = r * w + c
         if stamp[i] != scan_id:
             stamp[i] = scan_id
             touched[n_touched] = i
             n_touched += 1
+            counts[i, 0] = 0
+            counts[i, 1] = 0
+            counts[i, 2] = 0
+        counts[i, kind] += 1
     return n_touched
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _walk_family(pa, pb, da, db, bound, rows_along_a, h, w, stamp, scan_id, touched, n):
+def _walk_family(pa, pb, da, db, bound, rows_along_a, h, w, stamp, scan_id, touched, n, counts):
     """Cells entered through the lines a = k before distance ``bound`` (the JAX mapper's closed
     form: going +a the first line is floor(pa) + 1, going -a floor(pa); through an exact corner
     the cell entered is the diagonal one). ``rows_along_a``: a is y (lines y = k)."""
@@ -72,33 +78,68 @@ def _walk_family(pa, pb, da, db, bound, rows_along_a, h, w, stamp, scan_id, touc
                 stamp[i] = scan_id
                 touched[n] = i
                 n += 1
+                counts[i, 0] = 0
+                counts[i, 1] = 0
+                counts[i, 2] = 0
+            counts[i, 0] += 1
         k += step
 
 
 @numba.njit(cache=True, nogil=True)
-def _insert(log_odds, data, stamp, hit_stamp, touched, scan_id, px, py, dirs, clear_to,
-            is_return, any_valid, hit_offset, hit, miss, lo, hi, occupied_at, free_at,
+def push_directions_njit(points, dirs, is_return, k, max_gap):
+    """:func:`jaxwheel.maps.surface.push_directions` as a loop (numpy's took ~0.5 ms a scan)."""
+    n_beams = points.shape[0]
+    out = np.empty((n_beams, 2))
+    for b in range(n_beams):
+        ends = np.empty((2, 2))
+        for side in range(2):
+            j = min(max(b + (k if side == 0 else -k), 0), n_beams - 1)
+            ddx, ddy = points[j, 0] - points[b, 0], points[j, 1] - points[b, 1]
+            usable = is_return[j] and j != b and math.sqrt(ddx * ddx + ddy * ddy) <= max_gap
+            ends[side, 0] = points[j, 0] if usable else points[b, 0]
+            ends[side, 1] = points[j, 1] if usable else points[b, 1]
+        nx, ny = -(ends[0, 1] - ends[1, 1]), ends[0, 0] - ends[1, 0]
+        length = math.sqrt(nx * nx + ny * ny)
+        if length > 1e-6:
+            nx, ny = nx / length, ny / length
+            if nx * dirs[b, 0] + ny * dirs[b, 1] < 0.0:  # into the surface: away from the sensor
+                nx, ny = -nx, -ny
+            out[b, 0], out[b, 1] = nx, ny
+        else:
+            out[b, 0], out[b, 1] = dirs[b, 0], dirs[b, 1]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _insert(log_odds, data, stamp, counts, touched, scan_id, px, py, dirs, clear_to,
+            is_return, any_valid, push, hit, miss, lo, hi, occupied_at, free_at,
             v_occupied, v_free, v_unknown):
     h, w = log_odds.shape
     flat = log_odds.reshape(-1)
     cells = data.reshape(-1)
     n = 0
     if any_valid:
-        n = _touch(int(math.floor(py)), int(math.floor(px)), h, w, stamp, scan_id, touched, n)
+        n = _touch(int(math.floor(py)), int(math.floor(px)), h, w, stamp, scan_id, touched, n,
+                   counts, 0)
     for b in range(dirs.shape[0]):
         bound = clear_to[b] - _END_NUDGE  # crossings strictly before the end, as in JAX
         dx, dy = dirs[b, 0], dirs[b, 1]
-        n = _walk_family(px, py, dx, dy, bound, False, h, w, stamp, scan_id, touched, n)
-        n = _walk_family(py, px, dy, dx, bound, True, h, w, stamp, scan_id, touched, n)
-        if is_return[b]:  # the hit cell: hit_offset (cells) past the return, along the beam
-            r = int(math.floor(py + (clear_to[b] + hit_offset) * dy))
-            c = int(math.floor(px + (clear_to[b] + hit_offset) * dx))
-            if 0 <= r < h and 0 <= c < w:
-                n = _touch(r, c, h, w, stamp, scan_id, touched, n)
-                hit_stamp[r * w + c] = scan_id
+        n = _walk_family(px, py, dx, dy, bound, False, h, w, stamp, scan_id, touched, n, counts)
+        n = _walk_family(py, px, dy, dx, bound, True, h, w, stamp, scan_id, touched, n, counts)
+        if is_return[b]:  # the hit cell: the return pushed by ``push`` (cells) into the surface
+            end_y = py + (clear_to[b] + _END_NUDGE) * dy
+            end_x = px + (clear_to[b] + _END_NUDGE) * dx
+            r0, c0 = int(math.floor(end_y)), int(math.floor(end_x))
+            r = int(math.floor(end_y + push[b, 1]))
+            c = int(math.floor(end_x + push[b, 0]))
+            n = _touch(r, c, h, w, stamp, scan_id, touched, n, counts,
+                       1 if (r == r0 and c == c0) else 2)
     for j in range(n):
         i = touched[j]
-        value = flat[i] + (hit if hit_stamp[i] == scan_id else miss)
+        # A return's own cell wins over passes; a hit the offset pushed into another cell only
+        # if no beam of this scan passed that cell (see MapperConfig.hit_offset_m).
+        is_hit = counts[i, 1] > 0 or (counts[i, 2] > 0 and counts[i, 0] == 0)
+        value = flat[i] + (hit if is_hit else miss)
         value = min(max(value, lo), hi)
         flat[i] = value
         if value >= occupied_at:
@@ -128,14 +169,15 @@ class ScanInserter:
         self.range_max = float(range_max)
         h, w = geometry.shape
         self._stamp = np.zeros(h * w, np.int32)
-        self._hit_stamp = np.zeros(h * w, np.int32)
+        self._counts = np.zeros((h * w, 3), np.int32)  # this scan's passes, hits, pushed hits
         # A beam enters one cell per grid line it crosses within reach, plus its end cell.
         reach = min(self.cfg.max_range, self.range_max) / float(geometry.resolution)
         per_beam = 2 * (math.ceil(reach) + 2) + 1
         self._touched = np.empty(min(h * w, 1 + len(self.angles) * per_beam), np.int64)
         self._scan_id = 0
         cfg = self.cfg
-        self._hit_offset = _END_NUDGE + hit_offset_cells(cfg, float(geometry.resolution))
+        self._hit_offset = hit_offset_cells(cfg, float(geometry.resolution))
+        self._normal_gap = cfg.normal_max_gap_m / float(geometry.resolution)
         f32 = np.float32
         prior = f32(_logit(cfg.prob_prior))
         # The increments in float32, computed as the JAX mapper does (model.hit - model.prior).
@@ -170,8 +212,16 @@ class ScanInserter:
             max_range = self.cfg.max_range
             is_return = valid & (ranges < min(self.range_max, 1e30)) & (ranges <= max_range)
             clear_to = np.where(valid, np.minimum(ranges, max_range), 0.0) / res
+        push = dirs
+        if self.cfg.normal_beams > 0:
+            points = np.empty_like(dirs)  # the returns, in cells
+            points[:, 0] = px + clear_to * dirs[:, 0]
+            points[:, 1] = py + clear_to * dirs[:, 1]
+            push = push_directions_njit(points, dirs, is_return, self.cfg.normal_beams,
+                                        self._normal_gap)
         self._scan_id += 1
-        return int(_insert(log_odds, data, self._stamp, self._hit_stamp, self._touched,
+        return int(_insert(log_odds, data, self._stamp, self._counts, self._touched,
                            self._scan_id, px, py, dirs, clear_to, is_return, bool(valid.any()),
-                           self._hit_offset, self._hit, self._miss, self._lo, self._hi, self._occupied_at,
-                           self._free_at, np.int8(OCCUPIED), np.int8(FREE), np.int8(UNKNOWN)))
+                           np.ascontiguousarray(push * self._hit_offset), self._hit, self._miss,
+                           self._lo, self._hi, self._occupied_at, self._free_at,
+                           np.int8(OCCUPIED), np.int8(FREE), np.int8(UNKNOWN)))

@@ -43,9 +43,10 @@ def _poses(rng, n, xs, ys):
     return [(rng.uniform(*xs), rng.uniform(*ys), rng.uniform(-math.pi, math.pi)) for _ in range(n)]
 
 
-def _map(occ, poses, cfg, backend, seed=0, discs=None):
+def _map(occ, poses, cfg, backend, seed=0, discs=None, pose_noise=(0.0, 0.0)):
     """The thresholded grid after one noisy scan per pose (``discs``: per pose, people
-    (centres, radii) in front of the walls, or None)."""
+    (centres, radii) in front of the walls, or None), each inserted at the pose plus Gaussian
+    ``pose_noise`` (xy m, theta rad std: the simulator's localiser)."""
     caster = HostRaycaster(occ, RES)
     rng = np.random.default_rng(seed)
     log_odds = np.zeros(SHAPE, np.float32)
@@ -60,6 +61,7 @@ def _map(occ, poses, cfg, backend, seed=0, discs=None):
         noisy = exact + LIDAR.noise_std * rng.standard_normal(exact.shape)
         noisy = np.where(exact >= LIDAR.range_max, LIDAR.range_max,
                          np.clip(noisy, LIDAR.range_min, LIDAR.range_max)).astype(np.float32)
+        pose = np.asarray(pose) + rng.standard_normal(3) * np.array(pose_noise)[[0, 0, 1]]
         if backend == "numba":
             inserter.insert(log_odds, data, pose, noisy)
         else:
@@ -115,6 +117,44 @@ def test_a_door_keeps_its_clear_width_under_range_noise(door_maps, backend):
     assert np.all(data[surface & (data != -1)] == OCCUPIED)
 
 
+@pytest.mark.parametrize("backend", ["numba", "jax"])
+def test_a_door_keeps_its_width_with_the_localisers_pose_error(door_poses, backend):
+    """Scans fused at the simulator's jittered pose estimate (sim.chair.slam_*_noise)."""
+    occ = _room()
+    jitter = (0.01, 0.005)
+    data = _map(occ, door_poses, MapperConfig(backend=backend), backend, pose_noise=jitter)
+    face = _face_cells(occ)
+    assert _door_clear_cells(data) == DOOR_ROWS.stop - DOOR_ROWS.start
+    assert np.count_nonzero((data == OCCUPIED) & face) <= 0.02 * (face & (data != -1)).sum()
+    assert not np.any((data == FREE) & occ)
+    # Pushing along the beam instead leaves more: a grazing face is barely entered.
+    along = _map(occ, door_poses, MapperConfig(normal_beams=0), "numba", pose_noise=jitter)
+    assert np.count_nonzero((along == OCCUPIED) & face) > np.count_nonzero(
+        (data == OCCUPIED) & face)
+
+
+def test_pushes_follow_the_surface_normal():
+    from jaxwheel.maps.scan_insertion import push_directions_njit
+    from jaxwheel.maps.surface import push_directions
+
+    # A wall y = 2 seen from the origin at 45-80 deg: the push is +y, into the wall.
+    angles = np.radians(np.linspace(45.0, 80.0, 36))
+    dirs = np.stack([np.cos(angles), np.sin(angles)], -1)
+    points = dirs * (2.0 / dirs[:, 1])[:, None]
+    is_return = np.ones(len(angles), bool)
+    is_return[20] = False  # a gap: its neighbours use the one side that is a return
+    push = push_directions(np, points, dirs, is_return, 2, 10.0)
+    assert np.allclose(push[is_return], [0.0, 1.0], atol=1e-9)
+    # The numba loop and the array version (the JAX mapper's) agree, on noisy points too.
+    noisy = points + np.random.default_rng(1).normal(0.0, 0.05, points.shape)
+    for gap in (10.0, 0.3):
+        assert np.allclose(push_directions_njit(noisy, dirs, is_return, 2, gap),
+                           push_directions(np, noisy, dirs, is_return, 2, gap), atol=1e-12)
+    # Neighbours beyond the gap (a depth jump) do not count: alone, a return pushes along its beam.
+    push = push_directions(np, points, dirs, is_return, 2, 1e-3)
+    assert np.allclose(push, dirs)
+
+
 def test_without_the_offset_the_faces_grow_by_a_cell(door_poses):
     occ = _room()
     data = _map(occ, door_poses, MapperConfig(hit_offset_m=0.0), "numba")
@@ -157,12 +197,21 @@ def test_a_person_who_leaves_is_cleared(backend):
     assert np.count_nonzero(data[disc] == FREE) >= 8
 
 
-def test_the_offset_must_be_less_than_half_a_cell():
+def test_bad_push_settings_name_the_field():
     with pytest.raises(ConfigError, match="hit_offset_m"):
         MapperConfig(hit_offset_m=-0.01)
-    cfg = MapperConfig(hit_offset_m=0.025)
-    with pytest.raises(ConfigError, match=r"mapper.hit_offset_m: must be < half a map cell"):
-        ScanInserter(GEOM, cfg, ANGLES)
-    with pytest.raises(ConfigError, match=r"mapper.hit_offset_m"):
-        mapper_update(mapper_init(SHAPE, cfg), (1.0, 1.0, 0.0), ANGLES, np.ones(len(ANGLES)),
-                      GEOM, cfg)
+    with pytest.raises(ConfigError, match="normal_beams"):
+        MapperConfig(normal_beams=-1)
+    with pytest.raises(ConfigError, match="normal_max_gap_m"):
+        MapperConfig(normal_max_gap_m=0.0)
+    with pytest.raises(ConfigError, match="hit_offset_max_cells"):
+        MapperConfig(hit_offset_max_cells=0.5)
+
+
+def test_the_push_stays_below_half_a_cell_on_fine_maps():
+    from jaxwheel.maps.config import hit_offset_cells
+
+    cfg = MapperConfig()
+    assert hit_offset_cells(cfg, 0.05) == pytest.approx(0.4)  # 0.02 m
+    assert hit_offset_cells(cfg, 0.03) == pytest.approx(0.4)  # 0.012 m, not 0.02 m
+    assert hit_offset_cells(cfg, 0.10) == pytest.approx(0.2)  # 0.02 m
