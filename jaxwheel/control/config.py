@@ -150,11 +150,13 @@ class CostConfig:
     footprint_points: int = 40
     # m: clearance below which the obstacle cost starts at full speed (safety.full_speed); it
     # shrinks with the predicted speed to min_obstacle_margin at safety.creep_speed (the curve
-    # of jaxwheel.control.clearance). Both stay 3 cm above the safety margins (0.05 / 0.03), a
-    # cushion for the SDF's error near corners, so the cost's optimum passes the safety check
-    # (with the circles, in a 0.80 m door 0.06 leaves the centred chair unpenalised).
+    # of jaxwheel.control.clearance). At full speed it stays 3 cm above the safety margin, a
+    # cushion for the SDF's error near corners. At creep speed it equals safety.min_margin: the
+    # covering circles already reach 2.6 cm past the chair's sides, which is the cushion there
+    # (narrow48, 40 feasible doors and gaps: 35 reached with 0.06, 39 with 0.03; public 17/17,
+    # paper_corridor 8/8 with 0.03).
     obstacle_margin: float = 0.08
-    min_obstacle_margin: float = 0.06
+    min_obstacle_margin: float = 0.03
     moving_obstacle_margin: float = 0.3  # m: same for predicted moving discs (people)
     max_moving_obstacles: int = 8  # static K of the moving-obstacle hook (nearest kept)
     local_window_half_size: float = 3.0  # m: eq. 5 state bounds = pose +- this, within the map

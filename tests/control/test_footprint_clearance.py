@@ -204,7 +204,7 @@ def test_safety_check_follows_the_speed_curve():
 
 def test_cost_margin_shrinks_with_speed(robot):
     """The obstacle term of a pose held 0.10 m from a wall (its circles 0.074 m): 0 when
-    standing still (margin 0.06), positive at full speed (0.08)."""
+    standing still (margin 0.03), positive at full speed (0.08)."""
     from jaxwheel.control.cost import CostWeights, MPCProblem, cost_terms
     from tests.control.conftest import make_sdf
 

@@ -35,7 +35,7 @@ cost:
   footprint_model: circles    # circles | rectangle (boundary points: 2.3-4.9x the step time)
   footprint_points: 40        # rectangle only: SDF points on its boundary (7.9 cm apart)
   obstacle_margin: 0.08       # m at full speed (safety.full_speed) ...
-  min_obstacle_margin: 0.06   # ... down to this at creep speed (safety.creep_speed)
+  min_obstacle_margin: 0.03   # ... down to this at creep speed (safety.creep_speed)
   moving_obstacle_margin: 0.3
   max_moving_obstacles: 8
   local_window_half_size: 3.0
