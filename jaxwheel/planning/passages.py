@@ -113,9 +113,10 @@ def _blocked(od: ObstacleDistance, xy: np.ndarray, mask: np.ndarray | None = Non
 def cross_widths(od: ObstacleDistance, xy: np.ndarray, probe_m: float) -> np.ndarray:
     """Free width across the passage at world points (N, 2): the distance to the nearest lethal
     cell's square plus the free run in the opposite direction (to the first lethal cell or the
-    map's edge, at most ``probe_m``, located to 1/64 cell). A cross-section that meets a cell
-    never observed (``od.unknown``) has no measured width: inf (a wall seen but for a gap is
-    no door)."""
+    map's edge, at most ``probe_m``, located to 1/64 cell). Cells never observed
+    (``od.unknown``) count as free, so the width is at most the true one; a cross-section with no
+    observed free cell has no measured width: inf (a wall seen but for a gap of unobserved cells
+    is no door; a door seen free but for a cell at its jamb is at most as wide as measured)."""
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     geom, res = od.costmap.geometry, float(od.costmap.resolution)
     rc = np.clip(_cells(od, xy), 0, np.array(od.lethal.shape) - 1)
@@ -145,8 +146,8 @@ def cross_widths(od: ObstacleDistance, xy: np.ndarray, probe_m: float) -> np.nda
         s = np.arange(-int(math.ceil(probe_m / step)), len(t) + 1) * step
         inside = (s[None, :] >= -near[:, None]) & (s[None, :] <= t[first][:, None])
         pts = xy[:, None, :] + s[None, :, None] * away[:, None, :]
-        unseen = _blocked(od, pts, od.unknown) & ~_blocked(od, pts) & inside
-        width = np.where(unseen.any(axis=1), np.inf, width)
+        seen_free = ~_blocked(od, pts, od.unknown) & ~_blocked(od, pts) & inside
+        width = np.where(seen_free.any(axis=1), width, np.inf)
     return width
 
 
@@ -173,6 +174,39 @@ def narrowest_passage(od: ObstacleDistance, xy: np.ndarray, width_needed: float,
     if widths[k] >= width_needed:
         return None
     return Bottleneck(xy[idx[k]].copy(), float(widths[k]), int(idx[k]))
+
+
+def widest_route_cells(od: ObstacleDistance, start_cell, goal_cell, exempt: np.ndarray
+                       ) -> np.ndarray | None:
+    """The cells of the way from ``start_cell`` to ``goal_cell`` (row, col) that keeps farthest
+    from the lethal cells: those at least as clear as the largest clearance at which the two
+    are still connected (8-neighbours, as the A* moves), plus the ``exempt`` cells (H, W bool:
+    around the start and goal, not judged). None: no lethal-free way at all.
+
+    Its narrowest point is the passage that blocks the way (a saddle of the clearance, where
+    the nearest lethal cells lie on either side); the shortest way through the inflation can
+    instead squeeze through a crevice of a partly mapped wall or along a desk's corner."""
+    free = ~od.lethal
+    eight = np.ones((3, 3), dtype=bool)
+    (r0, c0), (r1, c1) = start_cell, goal_cell
+
+    def allowed(t: float) -> np.ndarray | None:
+        cells = free & ((od.distance >= t) | exempt)
+        labels, _ = ndimage.label(cells, structure=eight)
+        same = labels[r0, c0] != 0 and labels[r0, c0] == labels[r1, c1]
+        return cells if same else None
+
+    levels = np.unique(od.distance[free & ~exempt])
+    best = allowed(-np.inf)
+    lo, hi = 0, len(levels) - 1  # largest level that still connects: bisection
+    while best is not None and lo <= hi:
+        mid = (lo + hi) // 2
+        cells = allowed(float(levels[mid]))
+        if cells is None:
+            hi = mid - 1
+        else:
+            best, lo = cells, mid + 1
+    return best
 
 
 def close_passage(traversal: np.ndarray, od: ObstacleDistance, at: Bottleneck,
@@ -352,5 +386,5 @@ def refine_passages(costmap: Costmap, od: ObstacleDistance, poses: np.ndarray, c
 __all__ = [
     "Bottleneck", "ObstacleDistance", "PassageResult", "PassageTooNarrowError", "close_passage",
     "cross_widths", "footprint_width", "narrowest_passage", "obstacle_distance",
-    "refine_passages", "required_width",
+    "refine_passages", "required_width", "widest_route_cells",
 ]

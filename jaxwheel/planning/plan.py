@@ -24,6 +24,7 @@ from jaxwheel.planning.passages import (
     obstacle_distance,
     refine_passages,
     required_width,
+    widest_route_cells,
 )
 from jaxwheel.planning.path import (
     Path,
@@ -248,10 +249,20 @@ def _neck(od, xy: np.ndarray, start, goal, robot: WheelchairParams, cfg: Planner
 
 def _blocked_neck(costmap: Costmap, od, start_cell, goal_cell, start, goal,
                   robot: WheelchairParams, cfg: PlannerConfig):
-    """No path: the narrowest passage of the route through the inscribed-inflation cells (the
-    lethal cells alone block it), if that is what closed the way."""
+    """No path: the narrowest passage of the widest way through the inscribed-inflation cells
+    (the lethal cells alone block it; :func:`widest_route_cells`), if that is what closed it."""
+    reach = circumscribed_radius(robot)
+    rows, cols = np.indices(costmap.data.shape)
+    exempt = np.zeros(costmap.data.shape, dtype=bool)
+    for pose in (start, goal):  # not judged near the ends, as in narrowest_passage
+        centre = costmap.geometry.world_to_cell_float(pose[:2])
+        exempt |= np.hypot(rows + 0.5 - centre[0], cols + 0.5 - centre[1]) * costmap.resolution \
+            <= reach
+    route = widest_route_cells(od, start_cell, goal_cell, exempt)
+    if route is None:
+        return None
     opened = np.where(costmap.data == INSCRIBED_INFLATED_OBSTACLE, MAX_NON_OBSTACLE, costmap.data)
-    traversal = traversal_costs(opened, cfg)
+    traversal = np.where(route, traversal_costs(opened, cfg), np.inf)
     try:
         cells, _ = astar(traversal, start_cell, goal_cell, cfg.heuristic, min_cost=1.0)
     except NoPathError:

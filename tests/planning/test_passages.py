@@ -4,11 +4,17 @@ Maps are built with numpy (0.05 m cells). Every returned pose is checked with th
 exact rectangle test (jaxwheel.sim.collision.CollisionChecker), independent of the planner's.
 """
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from jaxwheel.config import CONFIG_DIR
 from jaxwheel.control.interface import STATUS_OK, ControlOutput
+from jaxwheel.data import data_path
 from jaxwheel.errors import ConfigError
+from jaxwheel.maps import load_map
 from jaxwheel.maps.costmap import inflate_costmap
 from jaxwheel.maps.grid import OccupancyGrid
 from jaxwheel.planning import NoPathError, PlannerConfig, plan
@@ -196,3 +202,61 @@ def test_episode_ends_safe_stop_with_the_verdict_at_once():
     assert s.outcome == "safe_stop"
     assert "0.55 m clear, the chair needs 0.614 m" in s.message
     assert s.sim_time_s <= 2 * sim.dt  # at the first plan, not after no_path_timeout_s
+
+
+# ------------------------------------------------------- verdicts on partly mapped narrow48 maps
+
+
+def _suite_case(name):
+    """A narrow48 entry's map (as an editable array), start, goal, true clear width."""
+    suite = json.loads((Path(CONFIG_DIR) / "suites" / "narrow48.json").read_text())
+    entry = next(e for e in suite["episodes"] if e["name"] == name)
+    grid = load_map(data_path(f"narrow/{name}.yaml"))
+    return grid, np.array(grid.data), entry["start"], entry["goal"], entry["clear_width_m"]
+
+
+def _verdict_on(grid, data, start, goal):
+    costmap = inflate_costmap(OccupancyGrid(data, grid.resolution, grid.origin), ROBOT,
+                              CFG.costmap)
+    with pytest.raises(PassageTooNarrowError) as info:
+        plan(costmap, start, goal, CFG, robot=ROBOT, unknown=data < 0)
+    return info.value
+
+
+def test_verdict_is_at_the_door_not_at_a_crevice_of_a_partly_mapped_wall():
+    # corner_door_00 as the chair first maps it: the wall's face seen with a 2-cell crevice
+    # (unobserved behind) nearer the start than the 0.45 m door. The shortest way through the
+    # inflation took the crevice: "passage at (5.12, 1.78): 0.10 m clear"; the widest way
+    # takes the door.
+    grid, data, start, goal, width = _suite_case("corner_door_00")
+    data[36:, :] = -1
+    data[35:38, 106:115] = 0  # the door (rows 35-37, cols 106-114), seen free
+    data[35, 102:104] = 0
+    err = _verdict_on(grid, data, start, goal)
+    assert err.clear_width_m == pytest.approx(width, abs=0.005)
+    assert np.allclose(err.location, (5.525, 1.80), atol=0.06)  # in the door
+
+
+def test_verdict_at_a_desk_gap_with_an_unobserved_corner_cell():
+    # office_gap_01 part-mapped: desks seen from the start's side only, the lower desk's top
+    # row mapped free but for its corner cell, the cell above that unobserved. The shortest way
+    # hugged the corner, whose cross-sections met the unobserved cell or ran diagonally
+    # (>= 0.636 m): no verdict, "no path from start pose ...". The gap's observed cells bound
+    # its width: the verdict at the gap, as mapped there (0.45 m true, 0.50 m with the free row).
+    grid, data, start, goal, width = _suite_case("office_gap_01")
+    data[:30, 60:74] = -1
+    data[41:, 61:73] = -1
+    data[30, 59:74] = 0
+    data[31, 58] = -1
+    err = _verdict_on(grid, data, start, goal)
+    assert width - 0.005 <= err.clear_width_m <= width + RES + 0.005
+    assert 2.9 <= err.location[0] <= 3.3 and 1.55 <= err.location[1] <= 2.0
+
+
+@pytest.mark.parametrize("name", ["door_00", "door_01", "side_door_00", "side_door_01",
+                                  "corner_door_00", "corner_door_01", "office_gap_00",
+                                  "office_gap_01"])
+def test_infeasible_narrow48_verdicts_give_the_true_width(name):
+    grid, data, start, goal, width = _suite_case(name)
+    # To the message's 0.01 m (a cross-section a little off the axis reads up to ~2 mm more).
+    assert _verdict_on(grid, data, start, goal).clear_width_m == pytest.approx(width, abs=0.005)
