@@ -14,6 +14,9 @@ and never touches (clearance >= 0): otherwise no motion at all would be allowed 
 
 from __future__ import annotations
 
+import math
+from dataclasses import replace
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -26,17 +29,34 @@ from jaxwheel.control.cost import (
     moving_clearance,
     step_margins,
 )
-from jaxwheel.control.exact_clearance import rectangle_clearance
+from jaxwheel.control.exact_clearance import rectangle_clearance, window_reach
 
 
 def static_clearance(field: ObstacleField, states: jax.Array, settings: CostSettings):
     """Clearance (m) of the footprint to the static obstacles at poses (..., 3) -> (...): exact
-    for ``safety_model`` rectangle (within the window's reach), else the cost's measure."""
+    for ``safety_model`` rectangle (within the window's reach), else the cost's measure.
+
+    The exact search runs only when some pose may be within its reach of an obstacle cell: the
+    covering circles contain the rectangle, and the bilinear field reads at most one cell above
+    the true distance (measured <= 2.5 cm at 5 cm cells), so circles clearing the reach by a
+    cell everywhere put every cell beyond it, where the search would return
+    ``max(sampled, reach)`` anyway (in open space the check then costs the circles' lookups)."""
     sampled = jnp.min(footprint_clearance(field, states, settings), axis=-1)
     if settings.safety_model != "rectangle" or settings.exact_window_cells <= 0:
         return sampled
-    return rectangle_clearance(field, states, settings.rectangle, settings.exact_window_cells,
-                               sampled)
+    x_min, x_max, half_width = settings.rectangle
+    reach = window_reach(settings.exact_window_cells, field.resolution,
+                         math.hypot(0.5 * (x_max - x_min), half_width))
+    circles = sampled if settings.footprint_model == "circles" else jnp.min(
+        footprint_clearance(field, states, replace(settings, footprint_model="circles")), axis=-1)
+    far = jnp.min(circles) >= reach + field.resolution
+
+    def exact(values):
+        return rectangle_clearance(field, states, settings.rectangle,
+                                   settings.exact_window_cells, values)
+
+    return jax.lax.cond(far, lambda values: jnp.maximum(values, reach).astype(values.dtype),
+                        exact, sampled)
 
 
 def pose_clearance(

@@ -126,6 +126,33 @@ def test_exact_clearance_within_half_a_centimetre_of_the_reference(cases):
     assert np.all(got[~near] >= reach - 1e-6)  # beyond the window: at least its reach
 
 
+def test_far_poses_skip_the_exact_search_with_the_same_result():
+    """The safety check skips the window search when the circles clear its reach by a cell
+    (static_clearance's cond): one pose at a time, near and far, the same values as the search."""
+    from jaxwheel.control.exact_clearance import rectangle_clearance
+
+    rng = np.random.default_rng(7)
+    checked = jax.jit(lambda f, p: static_clearance(f, p, SETTINGS))
+
+    @jax.jit
+    def searched(f, p):
+        sampled = jnp.min(footprint_clearance(f, p, SETTINGS), axis=-1)
+        return rectangle_clearance(f, p, SETTINGS.rectangle, SETTINGS.exact_window_cells, sampled)
+
+    got, want = [], []
+    for _ in range(3):
+        occupied, field = random_world(rng, shape=(90, 90), boxes=3)
+        poses = np.concatenate([poses_near_corners(rng, occupied, 10), np.stack(
+            [rng.uniform(0.8, 3.7, 30), rng.uniform(0.8, 3.7, 30), rng.uniform(-3, 3, 30)], -1)])
+        for p in jnp.asarray(poses[:, None, :], jnp.float32):
+            got.append(float(checked(field, p)[0]))
+            want.append(float(searched(field, p)[0]))
+    got, want = np.array(got), np.array(want)
+    reach = (SETTINGS.exact_window_cells - 0.5) * RES - np.hypot(0.4925, 0.277)
+    assert (want >= reach + 0.1).sum() > 10 and (want < reach).sum() > 10  # both branches ran
+    np.testing.assert_array_equal(got, want)
+
+
 def test_sdf_sampled_boundary_error_is_what_the_docs_say(cases):
     """The rectangle cost's measure: within ~2.5 cm of the exact clearance (above it near a cell's
     convex corner, below in a concave one), as documented in cost.footprint_clearance."""
