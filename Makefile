@@ -30,7 +30,7 @@ lint: $(STAMP)
 # fixtures (compiled controllers, exported artifacts) are built once. PYTEST_WORKERS=0 runs serially.
 PYTEST_WORKERS ?= 2
 test: $(STAMP) lint
-	$(PY) -m pytest -n $(PYTEST_WORKERS) --dist loadfile
+	$(PY) -m pytest -n $(PYTEST_WORKERS) --dist loadfile --durations=25
 
 bench: $(STAMP)
 	$(PY) experiments/bench.py

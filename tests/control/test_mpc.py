@@ -237,7 +237,9 @@ def test_run_time_loop_and_differentiated_loop_agree(ctl, sdf):
     """solve_mpc runs its iterations as a while_loop and differentiates the same iterations as
     scans of refine_block-sized blocks (a custom VJP): under jax.vjp the scans give the primal,
     which must be the while_loop's solution, cold and warm-started, whatever the block size (4
-    does not divide n_iters = 15, so the last block must stop at n_iters)."""
+    does not divide n_iters = 15, so the last block must stop at n_iters). The two are different
+    XLA programs of the same float32 iterations: equal to rounding (~1e-5 after 15 L-BFGS
+    steps; measured 2.2e-6 on controls of ~0.16), the same number of iterations exactly."""
     problem = problem_at(ctl, sdf, [2.0, 1.0, 0.0], straight_path(0.0, 10.0, 1.0), (0.2, 0.0))
     key = jax.random.PRNGKey(6)
     _, state = solve_mpc(problem, init_state(N), key, ctl.settings)
@@ -257,7 +259,7 @@ def test_run_time_loop_and_differentiated_loop_agree(ctl, sdf):
             assert int(iterations) == int(plain.iterations) > 1
             assert int(iterations) <= settings.n_iters
             np.testing.assert_allclose(np.asarray(controls), np.asarray(plain.controls),
-                                       atol=1e-6)
+                                       atol=1e-5)
 
 
 def _with_a_person(problem, settings):
