@@ -69,13 +69,9 @@ class ObstacleDistance(NamedTuple):
     unknown: np.ndarray | None = None
 
 
-def footprint_width(robot: WheelchairParams) -> float:
-    return 2.0 * (robot.footprint_half_width + robot.footprint_padding)
-
-
 def required_width(robot: WheelchairParams, cfg: PlannerConfig) -> float:
     """The narrowest passage the chair may take: its width + 2 ``passages.min_margin_m``."""
-    return footprint_width(robot) + 2.0 * cfg.passages.min_margin_m
+    return robot.width + 2.0 * cfg.passages.min_margin_m
 
 
 def obstacle_distance(costmap: Costmap, allow_unknown: bool = True,
@@ -385,6 +381,6 @@ def refine_passages(costmap: Costmap, od: ObstacleDistance, poses: np.ndarray, c
 
 __all__ = [
     "Bottleneck", "ObstacleDistance", "PassageResult", "PassageTooNarrowError", "close_passage",
-    "cross_widths", "footprint_width", "narrowest_passage", "obstacle_distance",
+    "cross_widths", "narrowest_passage", "obstacle_distance",
     "refine_passages", "required_width", "widest_route_cells",
 ]

@@ -19,7 +19,6 @@ from jaxwheel.planning.config import PlannerConfig
 from jaxwheel.planning.passages import (
     PassageTooNarrowError,
     close_passage,
-    footprint_width,
     narrowest_passage,
     obstacle_distance,
     refine_passages,
@@ -273,4 +272,4 @@ def _blocked_neck(costmap: Costmap, od, start_cell, goal_cell, start, goal,
 
 def _verdict(neck, robot: WheelchairParams, cfg: PlannerConfig) -> PassageTooNarrowError:
     return PassageTooNarrowError(neck.xy, neck.width, required_width(robot, cfg),
-                                 footprint_width(robot), cfg.passages.min_margin_m)
+                                 robot.width, cfg.passages.min_margin_m)
