@@ -19,6 +19,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from jaxwheel.angles import wrap
+
 
 class Odometry(NamedTuple):
     pose: np.ndarray  # (3,) x, y, theta in the odom frame
@@ -104,7 +106,7 @@ def parse_goal(value, bounds: MapBounds) -> np.ndarray:
     yaw = numbers[2] if len(numbers) == 3 else _yaw_of_quaternion(numbers[2:])
     if not bounds.contains(x, y):
         raise GoalError(f"({x:.4g}, {y:.4g}) is outside the map ({bounds.describe()})")
-    return np.array([x, y, math.atan2(math.sin(yaw), math.cos(yaw))])  # (-pi, pi]
+    return np.array([x, y, wrap(yaw)])  # (-pi, pi], the package's one wrap
 
 
 class SharedInputs:

@@ -44,6 +44,7 @@ def test_goals_as_yaw_or_unit_quaternion():
     q = [0.0, 0.0, math.sin(0.25), math.cos(0.25)]  # yaw 0.5
     np.testing.assert_allclose(parse_goal([1, -2, *q], ROOM), [1.0, -2.0, 0.5], atol=1e-12)
     assert parse_goal([0, 0, 3 * math.pi], ROOM)[2] == pytest.approx(math.pi)  # wrapped
+    assert parse_goal([0, 0, -math.pi], ROOM)[2] == math.pi  # (-pi, pi], as every pose
     rotated = MapBounds((0.0, 0.0, math.pi / 2), 2.0, 1.0)  # x in [-1, 0], y in [0, 2]
     assert rotated.contains(-0.5, 1.5) and not rotated.contains(0.5, 1.5)
 
