@@ -55,6 +55,7 @@ def run_config_episode(cfg: DictConfig, nav):
     return nav.run(
         grid, spec.start, spec.goals, name=spec.name, seed=int(cfg.seed),
         map_path=resolve_config_path(str(spec.map_path)), goal_tolerance=tolerance_for(nav.sim, {}),
+        objects3d=spec.objects3d,
     )
 
 

@@ -18,3 +18,7 @@ start: ???
 goal: ???
 # goals: [[x, y, theta], ...]  a goal sequence (the user sends the next goal after arrival)
 goals: ???
+# objects3d: [{type: box, center: [x, y], size: [sx, sy], yaw: a, z: [z_min, z_max]},
+#             {type: cylinder, center: [x, y], radius: r, z: [z_min, z_max]}, ...]
+# 3-D objects beyond the map (table tops, kerbs: jaxwheel.sim.objects3d); the map's cells stay walls.
+objects3d: ???

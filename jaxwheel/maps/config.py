@@ -7,7 +7,7 @@ Only ``map`` is a top-level Hydra group; the planner and simulator groups nest
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Optional
 
 from jaxwheel.errors import require
@@ -93,6 +93,49 @@ class CostmapConfig:
 
 
 @dataclass
+class HeliosConfig:
+    """The simulated RS-Helios 5515 (``sim.lidar.model=helios``; jaxwheel.sim.helios).
+
+    32 rings evenly across -55..+15 deg (the 70 deg vertical field of view; the real sensor's
+    rings are not evenly spaced, its finest step is 1.33 deg), 0.2 deg azimuth steps, 10 Hz.
+    Indoors we cast 20 m like the planar scan. The range limits and the noise are this
+    simulation's assumptions, not the data sheet's.
+    """
+
+    rings: int = 32
+    elevation_min_deg: float = -55.0
+    elevation_max_deg: float = 15.0
+    azimuth_step_deg: float = 0.2
+    rate_hz: float = 10.0  # frames per second (one per control step at sim.dt = 0.1 s)
+    range_min: float = 0.2  # m; nearer returns are NaN rows (the sensor's blind zone)
+    range_max: float = 20.0  # m; farther or no hit: NaN rows
+    noise_std: float = 0.01  # m, Gaussian noise on each return's range
+    # m above the floor; rays up to it return from a ceiling (indoors), null: open sky (NaN).
+    ceiling_height: Optional[float] = 2.6  # noqa: UP045 (OmegaConf)
+    person_height: float = 1.7  # m, people are upright cylinders this tall
+
+    def __post_init__(self) -> None:
+        require(self.rings >= 1, "rings", f"must be >= 1, got {self.rings}")
+        require(-90 < self.elevation_min_deg <= self.elevation_max_deg < 90, "elevation_min_deg",
+                f"must satisfy -90 < min <= max < 90, got {self.elevation_min_deg}, "
+                f"{self.elevation_max_deg}")
+        require(0 < self.azimuth_step_deg <= 10, "azimuth_step_deg",
+                f"must be in (0, 10] deg, got {self.azimuth_step_deg}")
+        require(math.isfinite(self.rate_hz) and self.rate_hz > 0, "rate_hz",
+                f"must be > 0 Hz, got {self.rate_hz}")
+        require(self.range_min >= 0, "range_min", f"must be >= 0 m, got {self.range_min}")
+        require(math.isfinite(self.range_max) and self.range_max > self.range_min, "range_max",
+                f"must be finite and > range_min, got {self.range_max}")
+        require(self.noise_std >= 0, "noise_std", f"must be >= 0 m, got {self.noise_std}")
+        require(self.ceiling_height is None or self.ceiling_height > 0, "ceiling_height",
+                f"must be > 0 m or null, got {self.ceiling_height}")
+        require(self.person_height > 0, "person_height", f"must be > 0 m, got {self.person_height}")
+
+
+LIDAR_MODELS = ("planar", "helios")
+
+
+@dataclass
 class LidarConfig:
     """A simulated 2-D scan; defaults follow the chair's RS-Helios 5515 (360 deg, 0.5 deg steps).
 
@@ -115,10 +158,21 @@ class LidarConfig:
     # scan) or "jax" (jaxwheel.maps.lidar.raycast_prepared, float32). Same ranges up to
     # rounding; the range noise is the same JAX draw either way.
     backend: str = "numba"
+    # "planar": the 2-D scan above; "helios": the simulated RS-Helios 5515 (``helios``), its
+    # cloud flattened to a scan of these n_beams bins for the mapper (jaxwheel.maps.cloud:
+    # ground removal, the floor_margin..max_obstacle_height band, the self-filter).
+    model: str = "planar"
+    helios: HeliosConfig = field(default_factory=HeliosConfig)
+    # m the self-filter pads the chair's body by: cloud points inside are the chair's own.
+    self_filter_margin: float = 0.05
 
     def __post_init__(self) -> None:
         require(self.backend in ("numba", "jax"), "backend",
                 f"must be 'numba' or 'jax', got {self.backend!r}")
+        require(self.model in LIDAR_MODELS, "model",
+                f"must be one of {list(LIDAR_MODELS)}, got {self.model!r}")
+        require(self.self_filter_margin >= 0, "self_filter_margin",
+                f"must be >= 0 m, got {self.self_filter_margin}")
         require(self.n_beams >= 1, "n_beams", f"must be >= 1, got {self.n_beams}")
         require(0 < self.fov_deg <= 360, "fov_deg", f"must be in (0, 360], got {self.fov_deg}")
         require(self.range_min >= 0, "range_min", f"must be >= 0 m, got {self.range_min}")

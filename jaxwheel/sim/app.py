@@ -116,6 +116,10 @@ def episode_from_config(cfg: DictConfig) -> EpisodeSpec:
         start=parse_pose(start, "start"),
         goals=parse_goals(_select(cfg, "goal"), _select(cfg, "goals"), ""),
     )
+    from jaxwheel.sim.objects3d import parse_objects3d
+
+    objects = _select(cfg, "objects3d")
+    spec.objects3d = parse_objects3d(objects, f"scenario {name}: ")
     return spec
 
 
@@ -160,6 +164,7 @@ def simulate_spec(
         map_path=str(spec.map_path or ""),
         goal_tolerance=tolerance_for(nav.sim, spec.goal_tolerance),
         time_limit_s=spec.time_limit_s,
+        objects3d=spec.objects3d,
     )
 
 

@@ -138,6 +138,29 @@ class GoalToleranceConfig:
 
 
 @dataclass
+class BodyConfig:
+    """The chair's 3-D body: its footprint split along x (base_link) into sections, each from
+    the floor up to its own height: the collision check against a world's ``objects3d`` and the
+    simulated 3-D LiDAR's self-occlusion and self-filter (jaxwheel.sim.objects3d). Defaults: the
+    WHILL's back and seat up to 0.945 m, armrests 0.75 m, the footrest low at the front (0.30 m,
+    feet included); the split points are assumptions. Sections are clipped to the footprint.
+    """
+
+    # [[x_min, x_max, z_max], ...] m (typed Any: OmegaConf rejects ints in nested float lists).
+    sections: list[Any] = field(default_factory=lambda: [
+        [-0.25, 0.10, 0.945], [0.10, 0.50, 0.75], [0.50, 0.735, 0.30]])
+
+    def __post_init__(self) -> None:
+        require(len(self.sections) >= 1, "sections", "needs >= 1 section")
+        for i, sec in enumerate(self.sections):
+            ok = (len(sec) == 3 and all(math.isfinite(float(v)) for v in sec)
+                  and float(sec[0]) < float(sec[1]) and float(sec[2]) > 0)
+            require(ok, f"sections[{i}]", f"must be [x_min, x_max, z_max] with x_min < x_max and "
+                    f"z_max > 0, got {list(sec)}")
+        self.sections = [[float(v) for v in sec] for sec in self.sections]
+
+
+@dataclass
 class SimConfig:
     """The closed loop: control/scan/replan rates, mapping, stop rules and the simulated world."""
 
@@ -200,6 +223,7 @@ class SimConfig:
     goal_tolerance: GoalToleranceConfig = field(default_factory=GoalToleranceConfig)
     chair: ChairConfig = field(default_factory=ChairConfig)
     lidar: LidarConfig = field(default_factory=LidarConfig)
+    body: BodyConfig = field(default_factory=BodyConfig)
     mapper: MapperConfig = field(default_factory=MapperConfig)
     disturbances: list[DisturbanceZone] = field(default_factory=list)
     people: list[PedestrianConfig] = field(default_factory=list)

@@ -285,7 +285,10 @@ class Navigator:
             controller = make_controller(controller_cfg, robot, dt=sim.dt)
         self.controller = controller
         self.controller_name = str(getattr(controller, "name", getattr(controller_cfg, "name", "?")))
-        self.scanner = _Scanner(sim, robot)
+        from jaxwheel.sim.helios import make_scanner
+
+        self.scanner = make_scanner(sim, robot, _Scanner(sim, robot))
+        self._objects: tuple = ()
         self.known = _KnownMap(sim)
         self.rect = chassis_rectangle(robot)
         self.inscribed = float(inscribed_radius(robot))
@@ -344,6 +347,7 @@ class Navigator:
         disturbances: list | None = None,
         people: list | None = None,
         keep_scans: bool = True,
+        objects3d: Any = None,
     ) -> EpisodeRecord:
         """One episode on the true map ``grid`` from ``start`` through ``goals`` (the stages of
         each control period: :mod:`jaxwheel.sim.stages`); the record, with ``record.summary``."""
@@ -355,6 +359,12 @@ class Navigator:
         world = pad_grid(grid, sim.shape_bucket)
         # Cells added by padding count as map border for collisions.
         checker = CollisionChecker(world, self.robot, sim.clearance_window_m)
+        # 3-D objects beyond the map (issue 20): the chair's 3-D body is checked against them.
+        from jaxwheel.sim.helios import with_body
+        from jaxwheel.sim.objects3d import parse_objects3d
+
+        self._objects = parse_objects3d(objects3d, f"{name}: ")
+        checker = with_body(checker, self._objects, sim, self.robot)
         validate_episode(grid, start, goals, checker)
         # A goal in collision is an input error unless nearest_free moves it (then an event).
         planner = self.planner_cfg
@@ -389,7 +399,9 @@ class Navigator:
                keep_scans: bool) -> EpisodeSetup:
         """Bind the scanner and the known map to the world; the episode's constants and keys."""
         sim = self.sim
-        self.scanner.bind(world)
+        from jaxwheel.sim.helios import bind_scanner
+
+        bind_scanner(self.scanner, world, self._objects, self.robot)
         self.known.reset(world, self.scanner.angles)
         people_cfg = sim.people if people is None else people
         crowd = None

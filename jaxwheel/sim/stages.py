@@ -119,6 +119,8 @@ class EpisodeState:
     vel_true: np.ndarray | None = None
     vel_meas: np.ndarray | None = None
     people_xy: np.ndarray | None = None  # (P, 2) people at t, None without people
+    # The 3-D LiDAR's latest frame (jaxwheel.sim.helios.CloudFrame; None with the planar scan).
+    cloud: Any = None
     min_clear: float = np.inf  # over the episode, people included
     last_plan_t: float = -np.inf
     replans: int = 0
@@ -251,19 +253,35 @@ class EpisodeLoop:
     # ------------------------------------------------------------------ sense, map
     def sense(self, s: EpisodeState) -> np.ndarray | None:
         """The LiDAR's ranges on the true map (every ``sim.scan_every`` periods, else None)."""
-        if s.step % self.sim.scan_every != 0:
-            return None
         scanner, clock = self.nav.scanner, self.clock
+        if s.step % getattr(scanner, "scan_every", self.sim.scan_every) != 0:
+            return None
         clock.start()
         sensor_true = scanner.sensor_pose(s.pose_true)
-        ranges = scanner.scan(self.setup.scan_key, s.step, sensor_true)
-        if self.crowd is not None and len(s.people_xy):
+        if getattr(scanner, "is_3d", False):
+            ranges = self._sense_cloud(s)
+        else:
+            ranges = scanner.scan(self.setup.scan_key, s.step, sensor_true)
+        if self.crowd is not None and len(s.people_xy) and not getattr(scanner, "is_3d", False):
             lidar = self.sim.lidar
             ranges = self.crowd.occlude_scan(ranges, scanner.angles, sensor_true, s.people_xy,
                                              lidar.range_max, lidar.range_min)
         clock.stop("scan")
         if self.setup.keep_scans:
             self.log.append_scan(s.t, ranges, sensor_true)
+        return ranges
+
+    def _sense_cloud(self, s: EpisodeState) -> np.ndarray:
+        """The 3-D LiDAR's frame (people are cylinders in it) into ``s.cloud``, and the scan the
+        mapper takes from it (ground removal, height band, self-filter: jaxwheel.maps.cloud)."""
+        scanner, clock, crowd = self.nav.scanner, self.clock, self.crowd
+        people = (s.people_xy, crowd.radii) if crowd is not None and len(s.people_xy) else (None, None)
+        s.cloud = scanner.cloud(self.setup.scan_key, s.step, s.pose_true, *people, t=s.t)
+        clock.stop("scan")
+        clock.start()
+        ranges = scanner.to_grid.scan(s.cloud.points)
+        clock.stop("mapping")
+        clock.start()
         return ranges
 
     def map(self, s: EpisodeState, ranges: np.ndarray | None) -> LocalView:

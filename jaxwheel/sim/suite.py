@@ -6,8 +6,10 @@ Each entry::
      "goals": [[x, y, theta], ...],                       # optional goal sequence (replaces goal)
      "goal_tolerance": {"position_m": 1.0, "heading_rad": null},   # optional (BARN)
      "time_limit_s": 100,                                  # optional
-     "expected_outcome": "safe_stop"}                      # optional: what a correct run ends
+     "expected_outcome": "safe_stop",                      # optional: what a correct run ends
                                                            # with (an infeasible passage)
+     "objects3d": [{"type": "box", "center": [x, y], "size": [sx, sy], "yaw": a,
+                    "z": [z_min, z_max]}, ...]}           # optional: jaxwheel.sim.objects3d
 
 ``map`` is absolute or relative to the suite file. A file may also be an object
 ``{"episodes": [...], "goal_tolerance": ..., "time_limit_s": ...}`` whose top-level rules apply to
@@ -45,6 +47,7 @@ class EpisodeSpec:
     goal_tolerance: dict[str, Any] = field(default_factory=dict)  # overrides of sim.goal_tolerance
     time_limit_s: float | None = None
     expected_outcome: str | None = None  # "reached" / "safe_stop"; None: reached, not scored
+    objects3d: tuple = ()  # jaxwheel.sim.objects3d.Object3D: 3-D objects beyond the map
     error: str = ""
 
 
@@ -143,6 +146,9 @@ def parse_entry(
         limit = entry.get("time_limit_s", defaults.get("time_limit_s"))
         spec.time_limit_s = _time_limit(limit, where)
         spec.expected_outcome = _expected(entry.get("expected_outcome"), where)
+        from jaxwheel.sim.objects3d import parse_objects3d
+
+        spec.objects3d = parse_objects3d(entry.get("objects3d"), where)
     except JaxwheelError as exc:
         spec.error = str(exc)
     return spec

@@ -165,6 +165,14 @@ def crossing_corridor(width: float = 2.5, length: float = 14.0, cross_width: flo
     return c.grid()
 
 
+def sensing_room() -> OccupancyGrid:
+    """A 9 m x 5 m empty room (walls only): the 2-D map of the 3-D sensing scenarios
+    (table_crossing, low_step), whose table and kerb are ``objects3d`` (issue 20)."""
+    c = _Canvas(-0.5, 8.5, -2.5, 2.5)
+    c.free(-0.35, 8.35, -2.35, 2.35)
+    return c.grid()
+
+
 # --------------------------------------------------------------------------------------------
 # Parametric worlds for the public suite
 
@@ -474,6 +482,7 @@ def generated_worlds() -> dict[str, OccupancyGrid]:
         "doorway_100": doorway(1.00),
         "corridor_straight": corridor(8.0, 1.2),
         "corridor_bend": corridor(8.0, 1.5, bend_length=4.0),
+        "sensing_room": sensing_room(),
     }
     for seed in OFFICE_SEEDS:
         worlds[f"office_{seed}"] = cluttered_office(seed, OFFICE_SIZE, keep_clear=keep)

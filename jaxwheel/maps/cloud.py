@@ -1,0 +1,108 @@
+"""A 3-D LiDAR cloud to the 2-D grid, as the paper's pipeline does (issue 20 item 3).
+
+Per frame (points (N, 3) in the LiDAR frame, NaN rows = no return):
+
+1. NaN rows are dropped;
+2. ground removal: points below ``floor_margin`` above the floor plane (base_link z = 0, the
+   chair stands on it) are floor;
+3. the height band: points up to ``max_obstacle_height`` (above the chair: it passes under) are
+   obstacles, so an overhang inside the band (a table top, a shelf) counts as well as a kerb;
+4. the self-filter: points inside the chair's body sections, padded by ``self_filter_margin``,
+   are the chair's own;
+5. the rest are flattened to a 360-deg scan (the nearest point's horizontal distance in each
+   bin, as pointcloud_to_laserscan; bins without one report range_max) and the existing
+   log-odds mapper (jaxwheel.maps.scan_insertion / mapper) takes that scan at the sensor's pose.
+
+:class:`CloudToGrid` holds the static numbers; :meth:`CloudToGrid.obstacle_mask` and
+:meth:`CloudToGrid.scan` are the two steps (numba, ~1 ms for a 57,600-point frame).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True, nogil=True)
+def _obstacle_mask(points, to_base, floor_margin, max_height, boxes, out):
+    """In-band, non-self, finite points (boxes (S, 6): x0, x1, y0, y1, z0, z1 in base_link)."""
+    for i in range(points.shape[0]):
+        px, py, pz = points[i, 0], points[i, 1], points[i, 2]
+        keep = math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)
+        if keep:
+            bx = to_base[0, 0] * px + to_base[0, 1] * py + to_base[0, 2] * pz + to_base[0, 3]
+            by = to_base[1, 0] * px + to_base[1, 1] * py + to_base[1, 2] * pz + to_base[1, 3]
+            bz = to_base[2, 0] * px + to_base[2, 1] * py + to_base[2, 2] * pz + to_base[2, 3]
+            keep = floor_margin <= bz <= max_height
+            for b in range(boxes.shape[0]):
+                if keep and (boxes[b, 0] <= bx <= boxes[b, 1] and boxes[b, 2] <= by <= boxes[b, 3]
+                             and boxes[b, 4] <= bz <= boxes[b, 5]):
+                    keep = False
+        out[i] = keep
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _flatten(points, mask, n_beams, angle_min, range_min, range_max, out):
+    """Nearest in-mask horizontal distance per azimuth bin (bin i centred on angle_min + i inc)."""
+    inc = 2.0 * math.pi / n_beams
+    out[:] = range_max
+    for i in range(points.shape[0]):
+        if not mask[i]:
+            continue
+        r = math.hypot(points[i, 0], points[i, 1])
+        if r < range_min or r >= range_max:
+            continue
+        a = math.atan2(points[i, 1], points[i, 0]) - angle_min + 0.5 * inc
+        a = a - 2.0 * math.pi * math.floor(a / (2.0 * math.pi))
+        b = min(int(a / inc), n_beams - 1)
+        if r < out[b]:
+            out[b] = r
+    return out
+
+
+class CloudToGrid:
+    """Cloud (LiDAR frame) -> the mapper's scan: ground removal, height band, self-filter,
+    flattening to ``n_beams`` bins from ``angle_min`` (the planar scan's beams, so the mapper,
+    the people tracker and the scan log stay as they are)."""
+
+    def __init__(self, lidar_to_base: np.ndarray, sections, half_width: float, *,
+                 floor_margin: float, max_height: float, self_filter_margin: float,
+                 n_beams: int, angle_min: float, range_min: float, range_max: float):
+        self.to_base = np.asarray(lidar_to_base, np.float64)
+        m = float(self_filter_margin)
+        self.self_boxes = np.asarray(
+            [(s.x_min - m, s.x_max + m, -half_width - m, half_width + m, -np.inf, s.z_max + m)
+             for s in sections], np.float64).reshape(-1, 6)
+        self.floor_margin, self.max_height = float(floor_margin), float(max_height)
+        self.n_beams, self.angle_min = int(n_beams), float(angle_min)
+        self.range_min, self.range_max = float(range_min), float(range_max)
+
+    def obstacle_mask(self, points: np.ndarray) -> np.ndarray:
+        """(N,) bool: the points that mark obstacles (finite, in the band, not the chair)."""
+        pts = np.asarray(points, np.float32).reshape(-1, 3)
+        out = np.empty(len(pts), np.bool_)
+        return _obstacle_mask(pts, self.to_base, self.floor_margin, self.max_height,
+                              self.self_boxes, out)
+
+    def scan(self, points: np.ndarray) -> np.ndarray:
+        """(n_beams,) float32 ranges of the obstacle points, for the log-odds mapper."""
+        pts = np.asarray(points, np.float32).reshape(-1, 3)
+        mask = self.obstacle_mask(pts)
+        out = np.empty(self.n_beams, np.float32)
+        return _flatten(pts, mask, self.n_beams, self.angle_min, self.range_min, self.range_max,
+                        out)
+
+
+def cloud_to_grid(sim, robot, sections) -> CloudToGrid:
+    """The :class:`CloudToGrid` of ``sim.lidar`` for ``robot`` (body ``sections``)."""
+    from jaxwheel.sim.helios import lidar_to_base_transform
+
+    lidar = sim.lidar
+    return CloudToGrid(lidar_to_base_transform(robot), sections, float(robot.footprint_half_width),
+                       floor_margin=lidar.floor_margin, max_height=lidar.max_obstacle_height,
+                       self_filter_margin=lidar.self_filter_margin, n_beams=lidar.n_beams,
+                       angle_min=math.radians(lidar.angle_min_deg), range_min=lidar.range_min,
+                       range_max=lidar.range_max)
