@@ -13,6 +13,7 @@ from typing import Any, Optional
 
 from jaxwheel.errors import require
 from jaxwheel.maps.config import LidarConfig, MapperConfig
+from jaxwheel.sim.localization import LocalizerConfig, normalize_mode
 
 LOCALIZATION_MODES = ("slam", "odom")
 
@@ -227,6 +228,12 @@ class SimConfig:
     mapper: MapperConfig = field(default_factory=MapperConfig)
     disturbances: list[DisturbanceZone] = field(default_factory=list)
     people: list[PedestrianConfig] = field(default_factory=list)
+    # The pose the mapper, the planner and the controller use: "true" = the chair's own
+    # estimate (sim.chair.localization: the true pose + white noise, or dead reckoning), for
+    # ablations and fast sweeps; "lidar" = KISS-ICP LiDAR odometry on the cloud with wheel
+    # odometry as its initial guess (jaxwheel.sim.localization, tuned by sim.localizer).
+    localization: str = "true"
+    localizer: LocalizerConfig = field(default_factory=LocalizerConfig)
 
     def __post_init__(self) -> None:
         require(math.isfinite(self.dt) and self.dt > 0, "dt", f"must be > 0 s, got {self.dt}")
@@ -263,6 +270,7 @@ class SimConfig:
             f"must be >= 0 m, got {self.moved_goal_clearance_m}",
         )
         require(self.shape_bucket >= 1, "shape_bucket", f"must be >= 1, got {self.shape_bucket}")
+        self.localization = normalize_mode(self.localization)
 
 
 CONFIG_SCHEMAS = {"sim": SimConfig}

@@ -292,6 +292,7 @@ class Navigator:
         self.known = _KnownMap(sim)
         self.rect = chassis_rectangle(robot)
         self.inscribed = float(inscribed_radius(robot))
+        self.localizer = _make_localizer(sim, robot)
 
     def _physics(self, checker: CollisionChecker):
         """The chair's dynamics (one jitted call per control step), then the exact collision
@@ -365,6 +366,7 @@ class Navigator:
 
         self._objects = parse_objects3d(objects3d, f"{name}: ")
         checker = with_body(checker, self._objects, sim, self.robot)
+        self.collision = checker
         validate_episode(grid, start, goals, checker)
         # A goal in collision is an input error unless nearest_free moves it (then an event).
         planner = self.planner_cfg
@@ -374,6 +376,8 @@ class Navigator:
         setup = self._setup(world, checker, seed, wall0, cpu0, goal_tolerance, time_limit_s,
                             disturbances, people, keep_scans)
         log = EpisodeLog(events=[(0.0, note) for note in goal_notes])
+        if self.localizer is not None:
+            self.localizer.reset(start, seed)
         loop = EpisodeLoop(self, setup, log)
         collides, clearance = checker.check(start)
         state = EpisodeState(chair=initial_state(start), goals=GoalSequence.start(goals, 0.0, start),
@@ -391,7 +395,8 @@ class Navigator:
         record.summary = EpisodeSummary.from_record(
             record, outcome=state.outcome, message=state.message, min_clearance_m=state.min_clear,
             goals_skipped=state.goals.skipped, replans=state.replans, timing=timing,
-            map_path=map_path)
+            map_path=map_path,
+            localization=self._localization_summary(record))
         return record
 
     def _setup(self, world: OccupancyGrid, checker: CollisionChecker, seed: int, wall0: float,
@@ -463,6 +468,21 @@ class Navigator:
                 return pose
         return start
 
+    def planar_cloud(self, ranges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The planar scan as LiDAR-frame 3-D points (z = 0) and the LiDAR -> base_link
+        transform at the mount height (what KISS-ICP takes without the 3-D LiDAR)."""
+        from jaxwheel.sim.localization import lidar_to_base_matrix, planar_scan_points
+
+        lidar = self.sim.lidar
+        points = planar_scan_points(ranges, self.scanner.angles, lidar.range_min, lidar.range_max)
+        return points, lidar_to_base_matrix(self.scanner.mount, float(self.robot.lidar_z))
+
+    def _localization_summary(self, record: EpisodeRecord) -> dict:
+        """The summary's ``localization`` (evo's ATE/RPE with sim.localization=lidar)."""
+        if self.localizer is None:
+            return {"mode": "true"}
+        return self.localizer.summary(record.t, record.pose_true, record.pose_est)
+
     def controller_horizon(self) -> tuple[int, float]:
         """(N, model dt) of the controller's prediction (for moving-obstacle predictions)."""
         cfg = getattr(self.controller, "cfg", None)
@@ -528,6 +548,19 @@ class Navigator:
             people_radius=people_radius,
             events=log.events,
         )
+
+
+def _make_localizer(sim: SimConfig, robot: WheelchairParams):
+    """KISS-ICP + wheel odometry with sim.localization=lidar (None: the chair's own estimate)."""
+    if sim.localization != "lidar":
+        return None
+    from jaxwheel.sim.localization import Localizer
+
+    corners = np.asarray(footprint_corners(replace(robot, footprint_padding=0.0)), float)
+    pad = sim.localizer.self_filter_margin_m
+    box = (corners[:, 0].min() - pad, corners[:, 0].max() + pad,
+           corners[:, 1].min() - pad, corners[:, 1].max() + pad)
+    return Localizer(sim.localizer, np.asarray(box))
 
 
 def run_episode(

@@ -151,6 +151,9 @@ class EpisodeSummary:
     # the first step (see realtime_factor).
     stage_ms: dict[str, float] = field(default_factory=dict)
     rms_jerk: float = float("nan")  # comfort: RMS of d(accel)/dt of the true forward velocity
+    # The estimated pose against the true one (sim.localization=lidar: evo's ATE/RPE, wheel
+    # odometry's alone, KISS-ICP frames; jaxwheel.sim.localization): {"mode": "true"} otherwise.
+    localization: dict[str, Any] = field(default_factory=dict)
     # What happened on the way (replans, safe stops, goals, a person walking into the stopped
     # chair): [{"t_s", "until_s", "event"}], an event repeated on consecutive steps collapsed
     # into one entry lasting from t_s to until_s (see collapse_events).
@@ -168,6 +171,7 @@ class EpisodeSummary:
         replans: int,
         timing: LoopTiming,
         map_path: str = "",
+        localization: dict[str, Any] | None = None,
     ) -> EpisodeSummary:
         """The summary of a finished episode: what the loop decided (outcome, message, skipped
         goals, replans), its clearance to people and walls, its wall-clock timing; the rest is
@@ -205,6 +209,7 @@ class EpisodeSummary:
             replans=int(replans),
             stage_ms=dict(timing.stage_ms),
             rms_jerk=rms_jerk(record.velocity_true[:, 0], dt),
+            localization=dict(localization or {}),
             events=collapse_events(record.events, dt),
         )
 

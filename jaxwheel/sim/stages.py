@@ -6,6 +6,8 @@ node of the period's sequence, as in Nav2's behaviour trees):
 - :meth:`~EpisodeLoop.outcome`: collision, people, goal test (then the next goal), time limit, on
   the *true* pose;
 - :meth:`~EpisodeLoop.sense`: the LiDAR scan of the true map (people occlude it);
+- :meth:`~EpisodeLoop.localize`: ``sim.localization=lidar``: KISS-ICP on the cloud corrects
+  the estimated pose (wheel odometry between frames, in the physics stage);
 - :meth:`~EpisodeLoop.map`: the scan fused into the known map at the *estimated* pose, the
   local SDF;
 - :meth:`~EpisodeLoop.replan`: A* when the :class:`ReplanPolicy` says so;
@@ -47,8 +49,8 @@ class StageClock:
 
     STAGES = ("scan", "mapping", "sdf", "planning", "controller", "physics")
 
-    def __init__(self) -> None:
-        self.total = dict.fromkeys(self.STAGES, 0.0)
+    def __init__(self, extra: tuple[str, ...] = ()) -> None:
+        self.total = dict.fromkeys(self.STAGES + tuple(extra), 0.0)  # extra: "localization"
         self.counting = False
         self._t = 0.0
 
@@ -173,7 +175,7 @@ class EpisodeLoop:
         self.crowd = setup.crowd
         self.log = log
         self.policy = ReplanPolicy.from_sim(nav.sim)
-        self.clock = StageClock()
+        self.clock = StageClock(("localization",) if nav.localizer is not None else ())
 
     def step(self, s: EpisodeState) -> EpisodeState:
         """One control period (``s.outcome`` is set when the episode ended in it)."""
@@ -183,7 +185,12 @@ class EpisodeLoop:
         if s.outcome is not None:
             self._log(s, np.zeros(2), 0.0, None)
             return s
-        view = self.map(s, self.sense(s))
+        ranges = self.sense(s)
+        self.localize(s, ranges)
+        if s.outcome is not None:  # localisation lost: a safe stop
+            self._log(s, np.zeros(2), 0.0, None)
+            return s
+        view = self.map(s, ranges)
         self.replan(s, view)
         command, stopped = self.control(s, view)
         command = self.give_up(s, command, self._why_give_up(s, stopped))
@@ -220,8 +227,10 @@ class EpisodeLoop:
         crowd = self.crowd
         s.people_xy = crowd.positions(s.t) if crowd is not None else None
         if s.collides:
+            # A 3-D object's contact says which (jaxwheel.sim.objects3d.CombinedCollision).
+            what = getattr(self.nav.collision, "contact", "") or "an occupied cell"
             s.outcome, s.message = OUTCOME_COLLISION, (
-                f"footprint touched an occupied cell at ({s.pose_true[0]:.2f}, {s.pose_true[1]:.2f})"
+                f"footprint touched {what} at ({s.pose_true[0]:.2f}, {s.pose_true[1]:.2f})"
             )
         if s.outcome is None and crowd is not None and len(s.people_xy):
             d = disc_clearance(s.pose_true, self.nav.rect, s.people_xy, crowd.radii)
@@ -283,6 +292,26 @@ class EpisodeLoop:
         clock.stop("mapping")
         clock.start()
         return ranges
+
+    def localize(self, s: EpisodeState, ranges: np.ndarray | None) -> None:
+        """``sim.localization=lidar``: KISS-ICP registers this period's cloud (the 3-D LiDAR's
+        frame, else the planar scan lifted to 3-D) and corrects the estimate (REP-105 map ->
+        odom, jaxwheel.sim.localization); rejected frames for too long: a safe stop."""
+        loc = self.nav.localizer
+        if loc is None or ranges is None:
+            return
+        self.clock.start()
+        cloud = getattr(s, "cloud", None)  # the 3-D LiDAR's frame, if it sensed one
+        if cloud is not None and abs(float(cloud.t) - s.t) < 1e-9:
+            points, lidar_to_base = cloud.points, cloud.lidar_to_base
+        else:
+            points, lidar_to_base = self.nav.planar_cloud(ranges)
+        s.pose_est, event = loc.correct(s.t, points, lidar_to_base)
+        self.clock.stop("localization")
+        if event:
+            self.log.events.append((s.t, event))
+        if loc.lost:
+            s.outcome, s.message = OUTCOME_SAFE_STOP, loc.lost
 
     def map(self, s: EpisodeState, ranges: np.ndarray | None) -> LocalView:
         """Fuse the scan at the estimated pose (the people tracker too); the local SDF."""
@@ -462,6 +491,8 @@ class EpisodeLoop:
         s.vel_true = np.asarray(info.velocity_true, dtype=float)
         s.vel_meas = np.asarray(info.velocity_measured, dtype=float)
         s.pose_est = np.asarray(info.pose_estimate, dtype=float)
+        if self.nav.localizer is not None:  # sim.localization=lidar: map -> odom ∘ wheel odometry
+            s.pose_est = self.nav.localizer.predict(np.asarray(s.chair.pose, dtype=float))
         clock.stop("physics")
         if s.step == 0:
             s.first_step_wall_s = time.perf_counter() - setup.wall0
