@@ -30,7 +30,10 @@ Metrics, per episode:
   (a failed run has no time to goal, and its path or heading say nothing comparable);
 - ``rms_jerk``: RMS jerk of the true forward speed (m/s^3), a ride-comfort measure, over every
   episode that ran; ``solve_ms``: the median controller compute time of each episode;
-- ``barn_score`` (BARN suites): the challenge's score (:mod:`jaxwheel.sim.barn`).
+- ``barn_score`` (BARN suites): the challenge's score (:mod:`jaxwheel.sim.barn`);
+- the comfort metrics (:data:`COMFORT_METRICS`, the summary's ``comfort`` entry,
+  :mod:`jaxwheel.sim.comfort`): over every episode that ran, in a table of their own
+  (``comfort.md``, also printed).
 
 Writes ``aggregate.md`` (Markdown tables), ``aggregate.csv``, ``aggregate.json`` (with the
 paired table under ``paired``) and ``aggregate.png`` (one panel per metric, error bars = the
@@ -65,6 +68,25 @@ METRICS: dict[str, tuple[str, str]] = {
     "solve_ms": ("solve time [ms]", "{:.1f}"),
     "barn_score": ("BARN score", "{:.3f}"),
 }
+# The summary's comfort entry (jaxwheel.sim.comfort; a table of their own in aggregate.md).
+COMFORT_METRICS: dict[str, tuple[str, str]] = {
+    "excess_rotation_rad": ("excess rotation [rad]", "{:.2f}"),
+    "total_heading_change_rad": ("total |heading change| [rad]", "{:.2f}"),
+    "w_saturated_fraction": ("w saturated [fraction]", "{:.3f}"),
+    "w_reversals": ("w reversals", "{:.1f}"),
+    "lin_accel_rms": ("lin. accel RMS [m/s^2]", "{:.3f}"),
+    "lin_accel_p95": ("lin. accel p95 [m/s^2]", "{:.3f}"),
+    "ang_accel_rms": ("ang. accel RMS [rad/s^2]", "{:.3f}"),
+    "ang_accel_p95": ("ang. accel p95 [rad/s^2]", "{:.3f}"),
+    "lin_jerk_rms": ("lin. jerk RMS [m/s^3]", "{:.2f}"),
+    "lin_jerk_p95": ("lin. jerk p95 [m/s^3]", "{:.2f}"),
+    "ang_jerk_rms": ("ang. jerk RMS [rad/s^3]", "{:.2f}"),
+    "ang_jerk_p95": ("ang. jerk p95 [rad/s^3]", "{:.2f}"),
+    "lat_accel_rms": ("lat. accel v*w RMS [m/s^2]", "{:.4f}"),
+    "lat_accel_p95": ("lat. accel v*w p95 [m/s^2]", "{:.4f}"),
+    "seat_wd_rms": ("seat W_d RMS [m/s^2]", "{:.4f}"),
+}
+METRICS.update(COMFORT_METRICS)
 RATES = ("success", "collision")  # binomial intervals; the others are bootstrapped
 OUTCOME_KEYS = ("reached", "collision", "safe_stop", "timeout", "error")
 
@@ -213,6 +235,8 @@ def episode_metrics(ep: dict[str, Any]) -> dict[str, float]:
         "rms_jerk": _num(ep.get("rms_jerk")) if ran else nan,
         "solve_ms": _num(solve.get("median")) if ran and isinstance(solve, dict) else nan,
         "barn_score": _num(ep.get("barn_score")),
+        # null (too short a ride, an old summary without comfort) -> NaN: left out of n
+        **{k: _num((ep.get("comfort") or {}).get(k)) if ran else nan for k in COMFORT_METRICS},
     }
 
 
@@ -576,12 +600,17 @@ def aggregate_dir(
     paired = paired_comparisons(groups, ref, varying) if ref is not None else []
     out = Path(out_dir) if out_dir else Path(sweep_dir) / "aggregate"
     out.mkdir(parents=True, exist_ok=True)
-    table = format_markdown(groups, varying, metrics, settings)
+    comfort = [m for m in metrics if m in COMFORT_METRICS]
+    table = format_markdown(groups, varying, [m for m in metrics if m not in comfort], settings)
     if scored:
         table += "\n\n" + format_barn(groups, varying, settings)
     if paired:
         table += "\n\n" + format_paired(paired)
+    comfort_table = ("### Ride comfort (jaxwheel.sim.comfort; every episode that ran)\n\n"
+                     + format_markdown(groups, varying, comfort, settings)) if comfort else ""
     (out / "aggregate.md").write_text(table + "\n")
+    if comfort_table:  # a file of its own: the main table's rows stay one per configuration
+        (out / "comfort.md").write_text(comfort_table + "\n")
     write_csv(out / "aggregate.csv", groups, varying, metrics)
     rows = to_json(groups, varying, metrics)
     paired_rows = [p.as_dict() for p in paired]
@@ -594,11 +623,12 @@ def aggregate_dir(
                                       "unit": "episode"}},
          "varying": varying, "groups": rows, "paired": paired_rows}, indent=2) + "\n")
     written = [out / "aggregate.md", out / "aggregate.csv", out / "aggregate.json"]
+    written += [out / "comfort.md"] if comfort_table else []
     if plots:
         written.append(plot_groups(out / "aggregate.png", groups, varying, metrics,
                                    settings.confidence))
-    return {"table": table, "groups": rows, "paired": paired_rows, "varying": varying,
-            "files": [str(p) for p in written]}
+    return {"table": table, "comfort_table": comfort_table, "groups": rows,
+            "paired": paired_rows, "varying": varying, "files": [str(p) for p in written]}
 
 
 # ----------------------------------------------------------------------------- app
@@ -620,6 +650,8 @@ def run(cfg) -> dict[str, Any]:
         float(cfg.confidence), cfg.barn, bool(cfg.plots), barn_cfg,
         cfg.get("compare", "first"), bootstrap)
     print(result["table"])
+    if result["comfort_table"]:
+        print("\n" + result["comfort_table"])
     for path in result["files"]:
         print(f"wrote {path}")
     return result

@@ -15,7 +15,7 @@ compare: first
 # Override keys (fnmatch patterns) that do not define a configuration: runs differing only in
 # these are pooled (their episodes are the samples of the intervals).
 ignore: [seed, seeds, progress, limit, threads, resume, keep_going, viz.*, log.*, tracking, hydra.*]
-metrics: null            # null = all: success, collision, time_to_goal_s, path_length_m,
+metrics: null            # null = all (comfort: a table of its own): success, collision, time_to_goal_s, path_length_m,
                          # goal_heading_error_rad, rms_jerk, solve_ms, barn_score
 barn: auto               # BARN score: auto (suites with reference_path_m) | true | false
 barn_score:              # jaxwheel.sim.barn.BarnScoreConfig (the challenge's constants)

@@ -23,6 +23,7 @@ from omegaconf import DictConfig, OmegaConf
 from jaxwheel.config import CONFIG_DIR, to_object
 from jaxwheel.errors import ConfigError, JaxwheelError
 from jaxwheel.maps.grid import OccupancyGrid
+from jaxwheel.sim.comfort import comfort_aggregate, comfort_line
 from jaxwheel.sim.config import GoalToleranceConfig, SimConfig
 from jaxwheel.sim.episode import Navigator
 from jaxwheel.sim.record import (
@@ -470,6 +471,7 @@ def aggregate(summaries: list[EpisodeSummary] | list[dict[str, Any]]) -> dict[st
     # Wilson 95 % interval (jaxwheel.stats): 18/18 is [0.82, 1.00], not "1.00 +- 0.00".
     iv = rate_ci(counts[OUTCOME_REACHED], scored)
     counts["success_ci95"] = [iv.low, iv.high] if scored else None
+    counts["comfort"] = comfort_aggregate([_as_dict(s) for s in summaries])
     judged = [s for s in map(_as_dict, summaries) if s.get("as_expected") is not None]
     if judged:  # the suite says which outcome is right (an infeasible passage: safe_stop)
         counts["as_expected"] = sum(bool(s["as_expected"]) for s in judged)
@@ -496,7 +498,8 @@ def format_table(summaries: list[EpisodeSummary] | list[dict[str, Any]]) -> str:
             f"{f(s['goal_position_error_m'], 7, 3)} {f(s['goal_heading_error_rad'], 8, 3)}  "
             f"{(s.get('message') or '')[:60]}"
         )
-    rows += ["-" * len(header), aggregate_line(aggregate(summaries))]
+    agg = aggregate(summaries)
+    rows += ["-" * len(header), aggregate_line(agg), comfort_line(agg["comfort"])]
     return "\n".join(rows)
 
 

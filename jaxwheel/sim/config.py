@@ -13,6 +13,7 @@ from typing import Any, Optional
 
 from jaxwheel.errors import require
 from jaxwheel.maps.config import LidarConfig, MapperConfig
+from jaxwheel.sim.comfort import ComfortConfig
 from jaxwheel.sim.localization import LocalizerConfig, normalize_mode
 
 LOCALIZATION_MODES = ("slam", "odom")
@@ -226,6 +227,7 @@ class SimConfig:
     lidar: LidarConfig = field(default_factory=LidarConfig)
     body: BodyConfig = field(default_factory=BodyConfig)
     mapper: MapperConfig = field(default_factory=MapperConfig)
+    comfort: ComfortConfig = field(default_factory=ComfortConfig)  # summary's comfort metrics
     disturbances: list[DisturbanceZone] = field(default_factory=list)
     people: list[PedestrianConfig] = field(default_factory=list)
     # The pose the mapper, the planner and the controller use: "true" = the chair's own

@@ -29,6 +29,7 @@ from jaxwheel.maps.grid import OccupancyGrid
 from jaxwheel.robot import WheelchairParams, footprint_corners, inscribed_radius
 from jaxwheel.sim.chair import chair_params, chair_step, initial_state
 from jaxwheel.sim.collision import CollisionChecker, chassis_rectangle
+from jaxwheel.sim.comfort import record_comfort
 from jaxwheel.sim.config import GoalToleranceConfig, SimConfig
 from jaxwheel.sim.endpoints import free_goals, start_clearance_note
 from jaxwheel.sim.goals import GoalSequence
@@ -395,7 +396,7 @@ class Navigator:
         record.summary = EpisodeSummary.from_record(
             record, outcome=state.outcome, message=state.message, min_clearance_m=state.min_clear,
             goals_skipped=state.goals.skipped, replans=state.replans, timing=timing,
-            map_path=map_path,
+            map_path=map_path, comfort=record_comfort(record, self.robot, sim.comfort),
             localization=self._localization_summary(record))
         return record
 

@@ -151,6 +151,9 @@ class EpisodeSummary:
     # the first step (see realtime_factor).
     stage_ms: dict[str, float] = field(default_factory=dict)
     rms_jerk: float = float("nan")  # comfort: RMS of d(accel)/dt of the true forward velocity
+    # Ride comfort from the executed motion (jaxwheel.sim.comfort.comfort_metrics): rotation
+    # beyond the plan, w saturation and reversals, accelerations, jerks, ISO 2631-1 W_d RMS.
+    comfort: dict[str, Any] = field(default_factory=dict)
     # The estimated pose against the true one (sim.localization=lidar: evo's ATE/RPE, wheel
     # odometry's alone, KISS-ICP frames; jaxwheel.sim.localization): {"mode": "true"} otherwise.
     localization: dict[str, Any] = field(default_factory=dict)
@@ -171,6 +174,7 @@ class EpisodeSummary:
         replans: int,
         timing: LoopTiming,
         map_path: str = "",
+        comfort: dict[str, Any] | None = None,
         localization: dict[str, Any] | None = None,
     ) -> EpisodeSummary:
         """The summary of a finished episode: what the loop decided (outcome, message, skipped
@@ -209,6 +213,7 @@ class EpisodeSummary:
             replans=int(replans),
             stage_ms=dict(timing.stage_ms),
             rms_jerk=rms_jerk(record.velocity_true[:, 0], dt),
+            comfort=dict(comfort or {}),
             localization=dict(localization or {}),
             events=collapse_events(record.events, dt),
         )
