@@ -9,9 +9,12 @@ Per frame (points (N, 3) in the LiDAR frame, NaN rows = no return):
    obstacles, so an overhang inside the band (a table top, a shelf) counts as well as a kerb;
 4. the self-filter: points inside the chair's body sections, padded by ``self_filter_margin``,
    are the chair's own;
-5. the rest are flattened to a 360-deg scan (the nearest point's horizontal distance in each
-   bin, as pointcloud_to_laserscan; bins without one report range_max) and the existing
-   log-odds mapper (jaxwheel.maps.scan_insertion / mapper) takes that scan at the sensor's pose.
+5. the rest are flattened to a 360-deg scan: per bin the nearest obstacle point's horizontal
+   distance (as pointcloud_to_laserscan); a bin without one clears to its farthest other
+   return (floor, ceiling: range_max when that is beyond it); a bin with no return at all, or
+   only the chair's own (behind its back), is NaN, which the mapper skips, so the chair's
+   shadow does not clear the map behind it. The existing log-odds mapper
+   (jaxwheel.maps.scan_insertion / mapper) takes that scan at the sensor's pose.
 
 :class:`CloudToGrid` holds the static numbers; :meth:`CloudToGrid.obstacle_mask` and
 :meth:`CloudToGrid.scan` are the two steps (numba, ~1 ms for a 57,600-point frame).
@@ -24,42 +27,61 @@ import math
 import numba
 import numpy as np
 
+# Point classes of :meth:`CloudToGrid.classify`.
+NO_RETURN, SEEN, OBSTACLE = 0, 1, 2  # NaN or the chair's own; floor/ceiling/above the band; band
+
 
 @numba.njit(cache=True, nogil=True)
-def _obstacle_mask(points, to_base, floor_margin, max_height, boxes, out):
-    """In-band, non-self, finite points (boxes (S, 6): x0, x1, y0, y1, z0, z1 in base_link)."""
+def _classify(points, to_base, floor_margin, max_height, boxes, out):
+    """Per point: NO_RETURN (NaN, or inside the padded body boxes (S, 6): x0, x1, y0, y1, z0, z1
+    in base_link), OBSTACLE (in the band) or SEEN (floor, above the band)."""
     for i in range(points.shape[0]):
         px, py, pz = points[i, 0], points[i, 1], points[i, 2]
-        keep = math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)
-        if keep:
-            bx = to_base[0, 0] * px + to_base[0, 1] * py + to_base[0, 2] * pz + to_base[0, 3]
-            by = to_base[1, 0] * px + to_base[1, 1] * py + to_base[1, 2] * pz + to_base[1, 3]
-            bz = to_base[2, 0] * px + to_base[2, 1] * py + to_base[2, 2] * pz + to_base[2, 3]
-            keep = floor_margin <= bz <= max_height
-            for b in range(boxes.shape[0]):
-                if keep and (boxes[b, 0] <= bx <= boxes[b, 1] and boxes[b, 2] <= by <= boxes[b, 3]
-                             and boxes[b, 4] <= bz <= boxes[b, 5]):
-                    keep = False
-        out[i] = keep
+        out[i] = NO_RETURN
+        if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
+            continue
+        bx = to_base[0, 0] * px + to_base[0, 1] * py + to_base[0, 2] * pz + to_base[0, 3]
+        by = to_base[1, 0] * px + to_base[1, 1] * py + to_base[1, 2] * pz + to_base[1, 3]
+        bz = to_base[2, 0] * px + to_base[2, 1] * py + to_base[2, 2] * pz + to_base[2, 3]
+        own = False
+        for b in range(boxes.shape[0]):
+            if (boxes[b, 0] <= bx <= boxes[b, 1] and boxes[b, 2] <= by <= boxes[b, 3]
+                    and boxes[b, 4] <= bz <= boxes[b, 5]):
+                own = True
+        if not own:
+            out[i] = OBSTACLE if floor_margin <= bz <= max_height else SEEN
     return out
 
 
 @numba.njit(cache=True, nogil=True)
-def _flatten(points, mask, n_beams, angle_min, range_min, range_max, out):
-    """Nearest in-mask horizontal distance per azimuth bin (bin i centred on angle_min + i inc)."""
+def _flatten(points, kind, n_beams, angle_min, range_min, range_max, out):
+    """Per azimuth bin (bin i centred on angle_min + i inc): the nearest OBSTACLE point's
+    horizontal distance; without one, the farthest SEEN point's (the beam clears to there;
+    range_max and beyond: a no-return beam); without either, NaN (no information: the bin is
+    hidden by the chair or has no return, and must not clear what it did not see)."""
     inc = 2.0 * math.pi / n_beams
-    out[:] = range_max
+    far = np.full(n_beams, -1.0)
+    out[:] = np.inf
     for i in range(points.shape[0]):
-        if not mask[i]:
+        if kind[i] == NO_RETURN:
             continue
         r = math.hypot(points[i, 0], points[i, 1])
-        if r < range_min or r >= range_max:
+        if r < range_min:
             continue
         a = math.atan2(points[i, 1], points[i, 0]) - angle_min + 0.5 * inc
         a = a - 2.0 * math.pi * math.floor(a / (2.0 * math.pi))
         b = min(int(a / inc), n_beams - 1)
-        if r < out[b]:
-            out[b] = r
+        if kind[i] == OBSTACLE:
+            out[b] = min(out[b], r)
+        else:
+            far[b] = max(far[b], r)
+    for b in range(n_beams):
+        if out[b] < range_max:
+            continue  # an obstacle
+        if far[b] < 0.0:
+            out[b] = np.nan  # nothing seen
+        else:
+            out[b] = min(max(far[b], range_min), range_max)
     return out
 
 
@@ -80,20 +102,26 @@ class CloudToGrid:
         self.n_beams, self.angle_min = int(n_beams), float(angle_min)
         self.range_min, self.range_max = float(range_min), float(range_max)
 
+    def classify(self, points: np.ndarray) -> np.ndarray:
+        """(N,) int8: NO_RETURN (NaN or the chair's own), SEEN (floor, ceiling, above the
+        band) or OBSTACLE (in the band) per point."""
+        pts = np.asarray(points, np.float32).reshape(-1, 3)
+        out = np.empty(len(pts), np.int8)
+        return _classify(pts, self.to_base, self.floor_margin, self.max_height, self.self_boxes,
+                         out)
+
     def obstacle_mask(self, points: np.ndarray) -> np.ndarray:
         """(N,) bool: the points that mark obstacles (finite, in the band, not the chair)."""
-        pts = np.asarray(points, np.float32).reshape(-1, 3)
-        out = np.empty(len(pts), np.bool_)
-        return _obstacle_mask(pts, self.to_base, self.floor_margin, self.max_height,
-                              self.self_boxes, out)
+        return self.classify(points) == OBSTACLE
 
     def scan(self, points: np.ndarray) -> np.ndarray:
-        """(n_beams,) float32 ranges of the obstacle points, for the log-odds mapper."""
+        """(n_beams,) float32 ranges for the log-odds mapper: the nearest obstacle point per bin,
+        else the farthest other return (clears to it; >= range_max: range_max, a no-return
+        beam), else NaN (the mapper skips it: hidden by the chair or no return at all)."""
         pts = np.asarray(points, np.float32).reshape(-1, 3)
-        mask = self.obstacle_mask(pts)
         out = np.empty(self.n_beams, np.float32)
-        return _flatten(pts, mask, self.n_beams, self.angle_min, self.range_min, self.range_max,
-                        out)
+        return _flatten(pts, self.classify(pts), self.n_beams, self.angle_min, self.range_min,
+                        self.range_max, out)
 
 
 def cloud_to_grid(sim, robot, sections) -> CloudToGrid:

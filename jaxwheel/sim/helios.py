@@ -140,6 +140,18 @@ def _cast_frame(px, py, pz, yaw, az, wall_h, ce, tan_e, boxes, cyls, ceiling, ou
     return out
 
 
+@numba.njit(cache=True, nogil=True)
+def _points(r, noise, noise_std, dirs, range_min, range_max, out):
+    """Noisy points along the unit rays ``dirs``; NaN rows outside [range_min, range_max]."""
+    for i in range(r.shape[0]):
+        ri = r[i] + noise_std * noise[i]
+        if math.isfinite(r[i]) and range_min <= ri <= range_max:
+            out[i, 0], out[i, 1], out[i, 2] = dirs[i, 0] * ri, dirs[i, 1] * ri, dirs[i, 2] * ri
+        else:
+            out[i, 0] = out[i, 1] = out[i, 2] = np.nan
+    return out
+
+
 def body_boxes(pose, sections: tuple[BodySection, ...], half_width: float) -> np.ndarray:
     """The chair's body sections at ``pose`` as yawed boxes (S, 8) for the ray caster."""
     x, y, th = (float(v) for v in pose)
@@ -218,12 +230,11 @@ class HeliosScanner:
         for rays without a valid return; seeded by (``base_key``, ``step``)."""
         cfg = self.cfg
         r = self.ranges(pose, people_xy, people_radii)
-        hit = np.isfinite(r)
-        if cfg.noise_std > 0:  # drawn for every ray (the same draw whatever hits: seeded per ray)
-            noise = self._rng(base_key, step).standard_normal(r.shape, dtype=np.float32)
-            r[hit] += cfg.noise_std * noise[hit]
-        r[~(hit & (r >= cfg.range_min) & (r <= cfg.range_max))] = np.nan
-        points = (self._dirs * r[:, None]).astype(np.float32)
+        # One draw per ray, whatever it hits: the same rays get the same noise.
+        noise = (self._rng(base_key, step).standard_normal(r.shape, dtype=np.float32)
+                 if cfg.noise_std > 0 else np.zeros(r.shape, np.float32))
+        points = np.empty((len(r), 3), np.float32)
+        _points(r, noise, cfg.noise_std, self._dirs, cfg.range_min, cfg.range_max, points)
         return CloudFrame(points, self.lidar_to_base, float(t), cfg.rings)
 
     def _rng(self, base_key, step: int) -> np.random.Generator:

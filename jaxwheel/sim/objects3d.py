@@ -235,12 +235,14 @@ class BodyCollision:
         self.sections = tuple(sections)
         self.half_width = float(half_width)
         self._outlines = [o.outline() for o in self.objects]
+        self.contact = ""
 
     def check(self, pose) -> tuple[bool, float]:
         clearance = np.inf
+        self.contact = ""  # what touched what, for the outcome's message
         for sec in self.sections:
             rect = None
-            for o, outline in zip(self.objects, self._outlines, strict=True):
+            for i, (o, outline) in enumerate(zip(self.objects, self._outlines, strict=True)):
                 if o.z[0] >= sec.z_max or o.z[1] <= 0.0:
                     continue  # the object passes over (or under) this part of the chair
                 if rect is None:
@@ -250,6 +252,10 @@ class BodyCollision:
                 else:
                     d = polygon_distance(rect, outline)
                 clearance = min(clearance, d)
+                if d <= 0.0 and not self.contact:
+                    self.contact = (f"objects3d[{i}] (a {o.type}, z {o.z[0]:g}-{o.z[1]:g} m) with "
+                                    f"the body section x {sec.x_min:g}..{sec.x_max:g} m "
+                                    f"(up to {sec.z_max:g} m)")
         return bool(clearance <= 0.0), float(clearance)
 
 
@@ -261,6 +267,7 @@ class CombinedCollision:
         self.walls = walls
         self.body = body
         self.window_m = walls.window_m
+        self.contact = ""
 
     def __getattr__(self, name: str) -> Any:  # the rest of the walls checker's interface
         return getattr(self.walls, name)
@@ -268,4 +275,5 @@ class CombinedCollision:
     def check(self, pose) -> tuple[bool, float]:
         hit, clearance = self.walls.check(pose)
         hit3, clearance3 = self.body.check(pose)
+        self.contact = "" if hit else self.body.contact
         return bool(hit or hit3), float(min(clearance, clearance3))

@@ -228,7 +228,7 @@ class EpisodeLoop:
         s.people_xy = crowd.positions(s.t) if crowd is not None else None
         if s.collides:
             # A 3-D object's contact says which (jaxwheel.sim.objects3d.CombinedCollision).
-            what = getattr(self.nav.collision, "contact", "") or "an occupied cell"
+            what = getattr(getattr(self.nav, "collision", None), "contact", "") or "an occupied cell"
             s.outcome, s.message = OUTCOME_COLLISION, (
                 f"footprint touched {what} at ({s.pose_true[0]:.2f}, {s.pose_true[1]:.2f})"
             )

@@ -100,6 +100,10 @@ def test_cloud_format_seeded_and_self_occluded(setup):
     walls = a.points[kept] @ a.lidar_to_base[:3, :3].T + a.lidar_to_base[:3, 3]
     assert len(walls) > 1000 and np.all((walls[:, 0] > 3.9) | (walls[:, 0] < -0.9)
                                         | (np.abs(walls[:, 1]) > 1.85))
+    # Straight back the chair's backrest hides everything: no information (NaN), not "free to
+    # range_max" (the mapper would clear the wall behind the chair).
+    ranges = scanner.to_grid.scan(a.points)
+    assert np.isnan(ranges[0]) and np.isfinite(ranges[360]) and np.isfinite(ranges[180])
 
 
 @pytest.mark.parametrize("objects, nearest", [(TABLE[:1], 2.1), (KERB, 2.35)])
@@ -124,3 +128,14 @@ def test_rate_must_be_whole_control_periods():
     sim.lidar.helios.rate_hz = 3.0
     with pytest.raises(ConfigError, match="rate_hz"):
         make_scanner(sim, robot, type("Planar", (), {"angles": np.zeros(720)})())
+
+
+def test_contact_names_the_object_and_section():
+    sim, robot = SimConfig(), WheelchairParams()
+    from jaxwheel.sim.collision import CollisionChecker
+
+    walls = CollisionChecker(room(), robot, sim.clearance_window_m)
+    table = with_body(walls, parse_objects3d(TABLE, ""), sim, robot)
+    assert table.check([2.1 - 0.45, 0.0, 0.0])[0]
+    assert table.contact.startswith("objects3d[0] (a box, z 0.72-0.76 m) with the body section x 0.1..0.5")
+    assert not table.check([0.0, 0.0, 0.0])[0] and table.contact == ""
