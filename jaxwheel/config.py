@@ -44,6 +44,7 @@ SCHEMA_MODULES = (
     "jaxwheel.maps.config",
     "jaxwheel.planning.config",
     "jaxwheel.control.config",
+    "jaxwheel.control.ipopt_config",
     "jaxwheel.sim.config",
 )
 OPTIONAL_SCHEMA_MODULES = ("jaxwheel.control.baselines.config",)

@@ -62,4 +62,5 @@ __all__ = [
     "via_steps",
 ]
 
-from jaxwheel.control import baselines  # noqa: E402, F401 (registers the baselines)
+# (registers the baselines and ipopt_mpc)
+from jaxwheel.control import baselines, ipopt_controller  # noqa: E402, F401

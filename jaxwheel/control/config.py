@@ -130,8 +130,37 @@ class ViaConfig:
 
 
 @dataclass
+class CostTermsConfig:
+    """Our cost terms beyond the paper's eq. (4)-(5), each switchable (``controller.cost.terms.
+    <term>=false`` zeroes its weight; jaxwheel.control.cost.EXTRA_TERMS). The paper's own terms
+    (tracking J1 + J2, effort_v J3, via J4 + J5, the eq. 5 window state_bounds) are always on.
+    ``controller/cost=paper`` switches every one off (and the acceleration limits,
+    ``use_accel_limits``: eq. 5 bounds the inputs only); ``controller/cost=ours`` (the
+    default) keeps them all."""
+
+    SECTION: ClassVar[str] = "cost.terms"
+
+    via_heading: bool = True
+    heading: bool = True
+    effort_w: bool = True  # weight omega
+    rate_v: bool = True
+    rate_w: bool = True
+    terminal: bool = True
+    terminal_heading: bool = True
+    obstacle: bool = True
+    moving_obstacle: bool = True
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            require(isinstance(value, bool), f"cost.terms.{f.name}",
+                    f"must be true or false, got {value!r}")
+
+
+@dataclass
 class CostConfig:
-    """Margins and sizes of the cost's obstacle and window terms (jaxwheel.control.cost)."""
+    """Margins and sizes of the cost's obstacle and window terms (jaxwheel.control.cost), and
+    which of our terms beyond the paper's are on (``terms``)."""
 
     SECTION: ClassVar[str] = "cost"
 
@@ -161,8 +190,10 @@ class CostConfig:
     max_moving_obstacles: int = 8  # static K of the moving-obstacle hook (nearest kept)
     local_window_half_size: float = 3.0  # m: eq. 5 state bounds = pose +- this, within the map
     state_bounds_margin: float = 0.3  # m kept inside the window before the penalty starts
+    terms: CostTermsConfig = field(default_factory=CostTermsConfig)
 
     def __post_init__(self) -> None:
+        sections_from_dicts(self)
         require(self.footprint_model in FOOTPRINT_MODELS, "cost.footprint_model",
                 f"must be one of {list(FOOTPRINT_MODELS)}, got {self.footprint_model!r}")
         _at_least(self, 0, "obstacle_margin", "min_obstacle_margin", "moving_obstacle_margin",

@@ -43,6 +43,7 @@ from jaxwheel.control.cost import (
     MPCProblem,
     ObstacleField,
     pack_sdf,
+    switched_weights,
 )
 from jaxwheel.control.interface import (
     STATUS_OK,
@@ -184,7 +185,7 @@ class SlerpMPCController(Supervisor):
         self.step_static = dict(settings=self.settings, taus=self._taus, method=cfg.via.method)
         self.step_fn = step if step is not None else partial(controller_step, **self.step_static)
         self.pack_fn = pack if pack is not None else pack_sdf
-        self.weights = CostWeights.from_config(cfg.weights)
+        self.weights = switched_weights(CostWeights.from_config(cfg.weights), cfg.cost.terms)
         scale = cfg.recovery.gamma_scale
         self.relaxed_weights = self.weights._replace(
             gamma=self.weights.gamma * scale, via_heading=self.weights.via_heading * scale

@@ -561,6 +561,18 @@ TERMS = {
     "moving_obstacle": ("moving_obstacle", moving_term),
 }
 TERM_NAMES = tuple(TERMS)
+# The paper's own terms (eq. 4-5: J1 + J2, J3, J4 + J5 and the window's bounds, here a
+# penalty); every other term is ours and switchable (controller.cost.terms.<term>, a field of
+# jaxwheel.control.config.CostTermsConfig for each; controller/cost=paper: all off).
+PAPER_TERMS = ("tracking", "effort_v", "via", "state_bounds")
+EXTRA_TERMS = tuple(name for name in TERM_NAMES if name not in PAPER_TERMS)
+
+
+def switched_weights(weights: CostWeights, terms) -> CostWeights:
+    """``weights`` with the weight of every extra term that ``terms`` (a CostTermsConfig)
+    switches off at zero (a zero weight removes the term from the cost and its gradient)."""
+    off = [TERMS[name][0] for name in EXTRA_TERMS if not getattr(terms, name)]
+    return weights._replace(**{k: jnp.zeros_like(getattr(weights, k)) for k in off})
 
 
 # Up to this many sequences (leading batch size) the obstacle term looks all footprint circles up

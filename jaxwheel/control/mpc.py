@@ -614,10 +614,19 @@ def _solve(problem: MPCProblem, state: MPCState, key: jax.Array, settings: MPCSe
     pick = jnp.argmin(pool_cost)
     controls = pool[pick]
     terms = dict(zip(TERM_NAMES, pool_terms[pick], strict=True))
+    result = judge(problem, controls, terms, cands[2:5], settings,
+                   jnp.asarray(cands.shape[0], jnp.int32), best.count)
+    return result, MPCState(controls=result.controls, valid=result.status != STATUS_CODES["nan"])
+
+
+def judge(problem: MPCProblem, controls, terms: dict, fallback, settings: MPCSettings,
+          n_candidates, iterations) -> MPCResult:
+    """A solution (N, 2) with its weighted ``terms`` as an :class:`MPCResult`: its prediction,
+    the safety layer's verdict (status ``ok`` / ``infeasible`` / ``nan``) and that of the
+    ``fallback`` motions (3, N, 2: brake, rotate left, rotate right). The gradient solve's last
+    step, and what ``controller=ipopt_mpc`` does with Ipopt's solution."""
     cost = sum(terms.values())
     cost_settings = settings.cost
-
-    fallback = cands[2:5]
     motions = jnp.concatenate([controls[None], fallback], axis=0)
     states = predict_states(problem.x0, motions, cost_settings.dt)
     safe, clearance, now = check_predictions(
@@ -636,7 +645,7 @@ def _solve(problem: MPCProblem, state: MPCState, key: jax.Array, settings: MPCSe
     ).astype(jnp.int32)
     controls = jnp.where(finite, controls, 0.0)
     pred = states[0].at[:, 2].set(wrap(states[0, :, 2]))
-    result = MPCResult(
+    return MPCResult(
         command=controls[0],
         controls=controls,
         states=pred,
@@ -647,10 +656,9 @@ def _solve(problem: MPCProblem, state: MPCState, key: jax.Array, settings: MPCSe
         clearance_now=now[0],
         fallback_controls=fallback,
         fallback_safe=safe[1:],
-        n_candidates=jnp.asarray(cands.shape[0], jnp.int32),
-        iterations=best.count,
+        n_candidates=n_candidates,
+        iterations=iterations,
     )
-    return result, MPCState(controls=controls, valid=finite)
 
 
 _solve_jit = jax.jit(_solve, static_argnames=("settings",))

@@ -3,6 +3,7 @@
 defaults:
   - base_controller
   - _self_
+  - cost: ours              # controller/cost=paper: the paper's terms only (configs/controller/cost/)
 
 name: slerp_mpc
 horizon: 30                 # N steps of dt: a 3 s prediction
