@@ -1,6 +1,6 @@
 """The paper's simulation experiment: 8 trials on paper_corridor per controller, Tables 1-2, Figs. 10-12.
 
-    python experiments/paper_tables.py                                  # slerp_mpc and teb
+    python experiments/paper_tables.py          # slerp_mpc, ipopt_mpc (ours, paper cost), teb
     python experiments/paper_tables.py controllers=[slerp_mpc,teb,dwa] trials=8
     python experiments/paper_tables.py +controller_overrides.slerp_mpc.horizon=20
 
@@ -40,7 +40,9 @@ register_configs()
 
 # The paper's reported results on this scenario (section 4.2, Tables 1 and 2).
 PAPER_REPORTED = {"teb": (4, 8, "Table 1: 4 hits of the wall"),
-                  "slerp_mpc": (5, 8, "Table 2: 3 pauses at a safe area, no collision")}
+                  "slerp_mpc": (5, 8, "Table 2: 3 pauses at a safe area, no collision"),
+                  # the paper's own controller: its SLERP MPC, eq. (4)-(5), solved by Ipopt
+                  "ipopt_mpc_paper": (5, 8, "Table 2: 3 pauses at a safe area, no collision")}
 ROTATION_FOOTNOTE = "Before reaching the target, the wheelchair rotates significantly."
 
 
@@ -165,13 +167,66 @@ def format_paired(results: dict[str, list[Trial]]) -> str:
     return "\n".join(lines)
 
 
+def step_percentiles(solve_ms) -> dict[str, float]:
+    """p50 / p90 / p99 / max (ms) of one trial's controller step times (the record's
+    ``solve_ms``: the whole ``compute`` call)."""
+    x = np.asarray(solve_ms, float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return {}
+    return {**{f"p{p}": float(np.percentile(x, p)) for p in (50, 90, 99)},
+            "max": float(np.max(x))}
+
+
+def _over_trials(stats: list[dict], key: str) -> str:
+    """``p50 / p90 / p99 / max`` over trials: the median of the trials' p50 and p90, the
+    largest of their p99 and max."""
+    rows = [s[key] for s in stats if s.get(key)]
+    if not rows:
+        return "-"
+    med = [float(np.median([r[p] for r in rows])) for p in ("p50", "p90")]
+    top = [max(r[p] for r in rows) for p in ("p99", "max")]
+    return " / ".join(f"{v:.1f}" for v in med + top)
+
+
+def format_solve_times(results: dict[str, list[Trial]]) -> str:
+    """Step times of every controller and, for Ipopt controllers (``controller=ipopt_mpc``),
+    its solves: how many failed (not solved or late) and the solve's CPU and wall time."""
+    lines = ["| Controller | step ms p50 / p90 / p99 / max | Ipopt solves | failed (late) | "
+             "Ipopt CPU ms p50 / p90 / p99 / max | wall ms p50 / p90 / p99 / max | "
+             "iterations p50 / p99 | statuses |", "|---|---|---|---|---|---|---|---|"]
+    for name, trials in results.items():
+        steps = [{"s": t.summary.get("step_ms") or {}} for t in trials]
+        ipopt = [t.summary["ipopt"] for t in trials if t.summary.get("ipopt", {}).get("solves")]
+        row = [name, _over_trials(steps, "s")]
+        if ipopt:
+            statuses: dict[str, int] = {}
+            for st in ipopt:
+                for k, v in st["statuses"].items():
+                    statuses[k] = statuses.get(k, 0) + v
+            its = [st["iterations"] for st in ipopt]
+            row += [str(sum(st["solves"] for st in ipopt)),
+                    f"{sum(st['failed'] for st in ipopt)} ({sum(st['late'] for st in ipopt)})",
+                    _over_trials(ipopt, "cpu_ms"), _over_trials(ipopt, "wall_ms"),
+                    f"{np.median([i['p50'] for i in its]):.0f} / {max(i['p99'] for i in its):.0f}",
+                    ", ".join(f"{k} {v}" for k, v in sorted(statuses.items()))]
+        else:
+            row += ["-"] * 6
+        lines.append("| " + " | ".join(row) + " |")
+    lines += ["", "Step: the controller's whole compute call per cycle; Ipopt: the solve "
+              "(parameters, warm start, nlpsol), CPU time of the solving thread and wall time "
+              "(a shared, loaded host inflates the wall time). p50/p90: median over trials, "
+              "p99/max: the largest over trials."]
+    return "\n".join(lines)
+
+
 def format_document(scenario: str, results: dict[str, list[Trial]], cfg_text: str,
                     rotation_threshold_rad: float) -> str:
     parts = [f"# The paper's simulation experiment on {scenario}", "",
              "Trials share seeds across controllers (seed = initial-pose perturbation and sensor "
              "noise), so Test k is the same test for every controller. Our simulator is "
              "kinematic with actuator lag and sensor noise, not Gazebo.", "",
-             format_summary(results), ""]
+             format_summary(results), "", format_solve_times(results), ""]
     paired = format_paired(results)
     if paired:
         parts += [paired, ""]
@@ -292,6 +347,9 @@ def run_trial(nav, name: str, test: int, seed: int, start: np.ndarray, planned: 
 
     trial_spec = EpisodeSpec(name=f"{spec.name}_test{test}", map_path=spec.map_path,
                              start=np.asarray(start, float), goals=spec.goals)
+    solve_log = getattr(nav.controller, "solve_log", None)  # ipopt_mpc's solves
+    if solve_log is not None:
+        solve_log.clear()
     result = run_spec(nav, trial_spec, seed, keep_going=True)
     extra = {"entry": trial_entry(name, test), "test": test,
              "start": [float(v) for v in start], "excess_rotation_rad": 0.0}
@@ -299,6 +357,11 @@ def run_trial(nav, name: str, test: int, seed: int, start: np.ndarray, planned: 
         driven = total_rotation(result.record.pose_true[:, 2])
         extra["excess_rotation_rad"] = max(driven - planned, 0.0)
         extra["trace"] = save_trace(out, name, test, result.record)
+        extra["step_ms"] = step_percentiles(result.record.solve_ms)
+    if solve_log is not None:
+        from jaxwheel.control.ipopt_controller import solve_stats
+
+        extra["ipopt"] = solve_stats(solve_log)
     return store.add({**result.summary.to_dict(), **extra}, result.error_text)
 
 

@@ -4,7 +4,9 @@ defaults:
   - config
   - _self_
 
-controllers: [slerp_mpc, teb]   # configs/controller/<name>.yaml, each built and compiled once
+# configs/controller/<name>.yaml, each built and compiled once; ipopt_mpc: Ipopt every cycle
+# with our cost, ipopt_mpc_paper: with the paper's eq. (4)-(5) cost only (controller/cost=paper)
+controllers: [slerp_mpc, ipopt_mpc, ipopt_mpc_paper, teb]
 trials: 8                       # the paper ran 8 tests per controller
 base_seed: 0                    # test k uses seed base_seed + k - 1 (same for every controller)
 # Per-controller values merged over its configs/controller/<name>.yaml, e.g.

@@ -14,6 +14,7 @@ from jaxwheel.errors import require
 IPOPT_BACKENDS = ("native", "callback")
 COLD_STARTS = ("follow", "zeros")
 SHOOTINGS = ("single", "multiple")
+TIME_CLOCKS = ("cpu", "wall")
 
 
 @dataclass
@@ -29,9 +30,13 @@ class IpoptControlConfig:
     SECTION: ClassVar[str] = "ipopt"
 
     backend: str = "native"
-    # s per solve: Ipopt's max_wall_time, and a solve whose wall time exceeds it is late
-    # (failed). One control period of the simulator (10 Hz).
+    # s per solve, one control period of the simulator (10 Hz): a solve that took longer is
+    # late (failed), on the clock ``time_clock``: cpu = the solving thread's CPU time (what the
+    # solve costs; on a shared, loaded host the wall time mostly measures the other processes),
+    # wall = elapsed time, also Ipopt's own max_wall_time (it stops there). On a dedicated core
+    # (the chair) the two agree.
     time_limit_s: float = 0.1
+    time_clock: str = "cpu"
     tol: float = 1e-6  # Ipopt tol; the JAX solve is float32 (cost ~1e-6 relative)
     acceptable_tol: float = 1e-1  # see jaxwheel.control.ipopt.IpoptSettings (SDF cell kinks)
     acceptable_iter: int = 5
@@ -55,6 +60,8 @@ class IpoptControlConfig:
             value = getattr(self, name)
             require(isinstance(value, int | float) and math.isfinite(value) and value > 0,
                     f"ipopt.{name}", f"must be a finite number > 0, got {value!r}")
+        require(self.time_clock in TIME_CLOCKS, "ipopt.time_clock",
+                f"must be one of {list(TIME_CLOCKS)}, got {self.time_clock!r}")
         require(self.shooting in SHOOTINGS, "ipopt.shooting",
                 f"must be one of {list(SHOOTINGS)}, got {self.shooting!r}")
         for name in ("acceptable_iter", "max_iter", "max_grid_cells"):

@@ -16,13 +16,14 @@ safe stop). One cycle:
    fails the cycle exactly as an unsafe MPC solution does (brake / recover / safe stop) and
    drops the warm start; a solved one goes through the same safety check as ours.
 
-``solve_log`` keeps one :class:`SolveRecord` per solve since the last ``reset`` (a new goal):
-the closed-loop tables' solve-time percentiles and statuses.
+``solve_log`` keeps one :class:`SolveRecord` per solve (across goals; the caller clears it):
+the closed-loop tables' solve-time percentiles and statuses (:func:`solve_stats`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import time
 from functools import partial
 from typing import NamedTuple
 
@@ -50,8 +51,9 @@ class SolveRecord(NamedTuple):
     status: str  # Ipopt's return status
     ok: bool  # solved (SUCCESS) and within the time limit
     iterations: int
-    ipopt_ms: float  # inside the solver call
+    ipopt_ms: float  # inside the solver call (wall)
     wall_ms: float  # the whole solve (parameters, warm start, solver)
+    cpu_ms: float  # the whole solve, this thread's CPU time
     warm: bool  # warm-started from the previous cycle
 
 
@@ -73,7 +75,7 @@ def ipopt_options(cfg: IpoptMPCConfig):
     c = cfg.ipopt
     wanted = dict(tol=c.tol, acceptable_tol=c.acceptable_tol, acceptable_iter=c.acceptable_iter,
                   max_iter=c.max_iter, warm_mu_init=c.warm_mu_init,
-                  max_wall_time=c.time_limit_s, backend=c.backend, shooting=c.shooting,
+                  max_wall_time=c.time_limit_s if c.time_clock == "wall" else 0.0, backend=c.backend, shooting=c.shooting,
                   max_grid_cells=c.max_grid_cells)
     known = {f.name for f in dataclasses.fields(IpoptSettings)}
     return IpoptSettings(**{k: v for k, v in wanted.items() if k in known})
@@ -119,8 +121,6 @@ class CallbackBackend:
         """(No interpolant: the callbacks read the JAX field of any size.)"""
 
     def solve(self, problem, warm, u0) -> _Solved:
-        import time
-
         start = time.perf_counter()
         r = self._ipopt.solve_ipopt(problem, None, self.settings, u0=u0, warm=warm,
                                     options=self.options)
@@ -129,6 +129,26 @@ class CallbackBackend:
 
 
 BACKENDS = {"native": NativeBackend, "callback": CallbackBackend}
+
+
+def solve_stats(log: list[SolveRecord], percentiles=(50, 90, 99)) -> dict:
+    """Counts and time percentiles (ms) of solves: ``cpu_ms`` / ``wall_ms`` / ``iterations``
+    ``{p50, p90, p99, max}``, ``failed`` (not solved or late), ``late`` (solved, too slow),
+    ``statuses`` ({status: count})."""
+    if not log:
+        return {"solves": 0}
+    out: dict = {"solves": len(log), "failed": sum(not r.ok for r in log),
+                 "late": sum(r.status in SUCCESS and not r.ok for r in log),
+                 "warm": sum(r.warm for r in log)}
+    for key in ("cpu_ms", "wall_ms", "iterations"):
+        x = np.array([getattr(r, key) for r in log], float)
+        out[key] = {**{f"p{p}": float(np.percentile(x, p)) for p in percentiles},
+                    "max": float(np.max(x))}
+    statuses: dict[str, int] = {}
+    for r in log:
+        statuses[r.status] = statuses.get(r.status, 0) + 1
+    out["statuses"] = statuses
+    return out
 
 
 @partial(jax.jit, static_argnames=("settings",))
@@ -168,6 +188,7 @@ class IpoptMPCController(SlerpMPCController):
         if not isinstance(cfg, IpoptMPCConfig):
             raise ConfigError(f"controller: ipopt_mpc needs an IpoptMPCConfig, got "
                               f"{type(cfg).__name__}")
+        self.solve_log: list[SolveRecord] = []
         super().__init__(cfg, robot, dt)
         self.ipopt_cfg = cfg.ipopt
         self.backend = BACKENDS[cfg.ipopt.backend](self.settings, ipopt_options(cfg))
@@ -179,7 +200,6 @@ class IpoptMPCController(SlerpMPCController):
         super()._reset_step()
         self._warm = None  # the previous solve's result (None: cold start)
         self._last: SolveRecord | None = None
-        self.solve_log: list[SolveRecord] = []
 
     def _on_brake(self, outputs: dict) -> None:
         super()._on_brake(outputs)
@@ -204,14 +224,16 @@ class IpoptMPCController(SlerpMPCController):
         u0 = None
         if warm is None and self.ipopt_cfg.cold_start == "follow":
             u0 = np.asarray(follow_controls(problem, settings=self.settings), float)
+        cpu_start = time.thread_time()
         try:
             solved = self.backend.solve(problem, warm, u0)
         except (ValueError, RuntimeError) as exc:  # CasADi's evaluation errors: a failed solve
             solved = _Solved(np.zeros((self.cfg.horizon, 2)), f"error: {exc}", 0, 0.0, 0.0, None)
-        in_time = solved.wall_ms <= 1e3 * self.ipopt_cfg.time_limit_s
-        ok = solved.status in SUCCESS and in_time
+        cpu_ms = 1e3 * (time.thread_time() - cpu_start)
+        taken = cpu_ms if self.ipopt_cfg.time_clock == "cpu" else solved.wall_ms
+        ok = solved.status in SUCCESS and taken <= 1e3 * self.ipopt_cfg.time_limit_s
         self._last = SolveRecord(solved.status, ok, solved.iterations, solved.ipopt_ms,
-                                 solved.wall_ms, warm is not None)
+                                 solved.wall_ms, cpu_ms, warm is not None)
         self.solve_log.append(self._last)
         self._warm = solved.state if ok else None
         out = judge_step(problem, jnp.asarray(solved.controls, jnp.float32),
@@ -225,8 +247,10 @@ class IpoptMPCController(SlerpMPCController):
         last = self._last
         if step.nan or last is None or last.ok:
             return step
+        clock = self.ipopt_cfg.time_clock
+        taken = last.cpu_ms if clock == "cpu" else last.wall_ms
         late = "" if last.status not in SUCCESS else (
-            f", late: {last.wall_ms:.0f} ms > {1e3 * self.ipopt_cfg.time_limit_s:.0f} ms")
+            f", late: {taken:.0f} ms {clock} > {1e3 * self.ipopt_cfg.time_limit_s:.0f} ms")
         return dataclasses.replace(
             step, ok=False,
             message=f"ipopt: {last.status} after {last.iterations} iterations{late}")

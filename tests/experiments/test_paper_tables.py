@@ -48,6 +48,32 @@ def test_table_layout_matches_the_paper():
     assert paper_tables.ROTATION_FOOTNOTE in text
 
 
+def test_solve_times_table_pools_trials_and_ipopt_solves():
+    def trial(k, step, ipopt=None):
+        t = _trial(k, "reached")
+        t.summary["step_ms"] = dict(zip(("p50", "p90", "p99", "max"), step, strict=True))
+        if ipopt:
+            t.summary["ipopt"] = ipopt
+        return t
+
+    def ipopt(failed, late, cpu_max):
+        times = {"p50": 10.0, "p90": 20.0, "p99": 30.0, "max": cpu_max}
+        return {"solves": 100, "failed": failed, "late": late, "warm": 99, "cpu_ms": times,
+                "wall_ms": times, "iterations": {"p50": 4, "p90": 6, "p99": 9, "max": 12},
+                "statuses": {"Solve_Succeeded": 100 - failed, "Maximum_Iterations_Exceeded":
+                             failed - late}}
+
+    results = {"slerp_mpc": [trial(1, (3, 4, 5, 6)), trial(2, (5, 6, 9, 20))],
+               "ipopt_mpc": [trial(1, (12, 20, 35, 40), ipopt(3, 1, 40.0)),
+                             trial(2, (14, 22, 33, 90), ipopt(2, 2, 80.0))]}
+    rows = {ln.split("|")[1].strip(): [c.strip() for c in ln.split("|")[1:-1]]
+            for ln in paper_tables.format_solve_times(results).splitlines()[2:4]}
+    assert rows["slerp_mpc"][1:3] == ["4.0 / 5.0 / 9.0 / 20.0", "-"]
+    assert rows["ipopt_mpc"][1:5] == ["13.0 / 21.0 / 35.0 / 90.0", "200", "5 (3)",
+                                      "10.0 / 20.0 / 30.0 / 80.0"]
+    assert rows["ipopt_mpc"][7] == "Maximum_Iterations_Exceeded 2, Solve_Succeeded 195"
+
+
 def test_summary_counts_failure_modes():
     results = {
         "slerp_mpc": [_trial(1, "reached"), _trial(2, "safe_stop"), _trial(3, "reached")],

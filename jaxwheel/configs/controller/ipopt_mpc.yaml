@@ -10,7 +10,8 @@ defaults:
 name: ipopt_mpc
 ipopt:
   backend: native             # native (CasADi expressions) | callback (JAX cost via callbacks)
-  time_limit_s: 0.1           # per solve (Ipopt max_wall_time); a later solve fails the cycle
+  time_limit_s: 0.1           # per solve; a later solve fails the cycle
+  time_clock: cpu             # cpu (the solve's thread CPU time) | wall (also Ipopt's max_wall_time)
   tol: 1.0e-6
   acceptable_tol: 0.1
   acceptable_iter: 5
