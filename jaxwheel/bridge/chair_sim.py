@@ -39,7 +39,7 @@ import numpy as np
 
 from jaxwheel.bridge import protocol as P
 from jaxwheel.bridge.config import ChairSimConfig, default_config_path, load_config
-from jaxwheel.bridge.scan_link import ScanMessage, ScanPublisher
+from jaxwheel.bridge.scan_link import CloudMessage, ScanMessage, ScanPublisher
 from jaxwheel.errors import JaxwheelError
 from jaxwheel.maps.grid import OccupancyGrid
 from jaxwheel.robot.params import WheelchairParams
@@ -245,10 +245,37 @@ class ChairSimulator:
         self._raycast = raycast
         self._angles = beam_angles(lid)
         self._occ_dev = np.asarray(self.model.occ)
+        self.helios = self._setup_helios() if lid.model == "helios" else None
         self.scan(time.monotonic())  # compile before the first client can connect
         self.publisher.seq = 0
 
-    def scan(self, now: float) -> ScanMessage:
+    def _setup_helios(self):
+        """The simulated RS-Helios on the true world (sim.lidar.helios and sim.body defaults);
+        the publisher's backlog holds 4 of its frames."""
+        import jax
+
+        from jaxwheel.maps.config import HeliosConfig
+        from jaxwheel.sim.config import BodyConfig
+        from jaxwheel.sim.helios import HeliosScanner
+        from jaxwheel.sim.objects3d import body_sections
+
+        cfg = HeliosConfig()
+        sections = body_sections(BodyConfig().sections, self.robot)
+        scanner = HeliosScanner(cfg, np.asarray(self._angles), self.robot, sections,
+                                cfg.person_height)
+        scanner.bind(self.world)
+        self._helios_key = jax.random.PRNGKey(self.cfg.seed)
+        self.publisher.max_backlog = max(self.publisher.max_backlog,
+                                         4 * (40 + 12 * len(scanner._dirs)))
+        return scanner
+
+    def scan(self, now: float) -> ScanMessage | CloudMessage:
+        if self.helios is not None:
+            r, frame = self.robot, self.helios.cloud(self._helios_key, self.publisher.seq,
+                                                     np.asarray(self.model.pose, float))
+            return CloudMessage(seq=self.publisher.seq, stamp=now, rings=frame.rings,
+                                mount=(r.lidar_x, r.lidar_y, r.lidar_z, r.lidar_yaw),
+                                points=frame.points)
         lid, r = self.lidar, self.robot  # the mount pose is the robot's (robot.lidar_*)
         x, y, th = self.model.pose
         c, s = math.cos(th), math.sin(th)

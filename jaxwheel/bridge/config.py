@@ -75,6 +75,9 @@ class SimLidarConfig:
     range_min: float = 0.1
     range_max: float = 10.0
     noise_std: float = 0.01
+    # "planar" (these beams) or "helios": the simulated RS-Helios 5515's clouds (issue 20;
+    # jaxwheel.sim.helios with sim.lidar.helios's defaults), sent as point-cloud frames.
+    model: str = "planar"
 
     def to_lidar_config(self):
         """The maps package's LidarConfig (validates the values)."""
@@ -167,6 +170,31 @@ class GuardianConfig:
 
 
 @dataclass
+class BridgeCloudConfig:
+    """Point-cloud frames (a 3-D LiDAR) to the mapper's scan (jaxwheel.maps.cloud, the
+    simulator's pipeline): ground removal below floor_margin, obstacles up to
+    max_obstacle_height, the chair's own points (sim.body's sections + self_filter_margin)
+    removed, flattened to n_beams bins over 360 deg from -180 deg. A frame with no usable
+    point is dropped (the scan watchdog stops the chair if none comes)."""
+
+    n_beams: int = 720
+    floor_margin: float = 0.05
+    max_obstacle_height: float = 1.0
+    self_filter_margin: float = 0.05
+    range_min: float = 0.1
+    range_max: float = 20.0
+
+    def __post_init__(self) -> None:
+        require(self.n_beams >= 1, "cloud.n_beams", f"must be >= 1, got {self.n_beams}")
+        require(self.max_obstacle_height > self.floor_margin, "cloud.max_obstacle_height",
+                f"must be > floor_margin, got {self.max_obstacle_height}")
+        _non_negative("cloud.self_filter_margin", self.self_filter_margin)
+        _non_negative("cloud.range_min", self.range_min)
+        require(self.range_max > self.range_min, "cloud.range_max",
+                f"must be > range_min, got {self.range_max}")
+
+
+@dataclass
 class BridgeMapConfig:
     """The bridge's own map, built from scans (an unknown world), or a prior map file."""
 
@@ -201,6 +229,7 @@ class BridgeConfig:
     blocked_check_m: float = 4.0
     scan_host: str = "127.0.0.1"
     scan_port: int = 0  # 0 = no scans; else watchdog.scan_stale_s must be > 0
+    cloud: BridgeCloudConfig = field(default_factory=BridgeCloudConfig)  # point-cloud frames
     initial_pose: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # odometry start
     goal: list[float] = field(default_factory=list)  # [x, y, theta] in the odom frame
     goal_host: str = "127.0.0.1"

@@ -155,12 +155,19 @@ class ChairGeometry(NamedTuple):
     lidar_x: float
     lidar_y: float
     lidar_yaw: float
+    # The footprint, for the self-filter of point clouds (WheelchairParams' defaults when an
+    # older manifest lacks them).
+    footprint_x_min: float = -0.25
+    footprint_x_max: float = 0.735
+    footprint_half_width: float = 0.277
 
     @classmethod
     def from_manifest(cls, manifest: dict, path: str = "") -> ChairGeometry:
         robot = manifest.get("robot") or {}
+        defaults = cls._field_defaults
         try:
-            return cls(*(float(robot[k]) for k in cls._fields))
+            return cls(*(float(robot[k] if k in robot or k not in defaults else defaults[k])
+                         for k in cls._fields))
         except (KeyError, TypeError, ValueError) as exc:
             raise ArtifactError(f"{os.path.join(path, MANIFEST)}: robot parameters incomplete "
                                 f"({exc!r}; expected {list(cls._fields)})") from None

@@ -53,7 +53,7 @@ from jaxwheel.bridge.odometry import (
 )
 from jaxwheel.bridge.planner_worker import PlannerProcess, PlanReply, PlanRequest
 from jaxwheel.bridge.priorities import StartupPriority, ThreadPriorities
-from jaxwheel.bridge.scan_link import ScanMessage, ScanSubscriber
+from jaxwheel.bridge.scan_link import CloudMessage, ScanMessage, ScanSubscriber
 from jaxwheel.bridge.timing import (
     GcMonitor,
     LoopTimer,
@@ -129,6 +129,7 @@ class Bridge:
         self.artifact = None
         self.controller = None
         self.inputs = SharedInputs(cfg.initial_pose, cfg.goal)
+        self._clouds = None  # point-cloud frames -> scans (jaxwheel.bridge.cloud_scans), lazily
         self.odo = WheelOdometry(chair.wheel_radius, chair.tread, cfg.initial_pose,
                                  max_wheel_speed=cfg.odometry_max_wheel_speed_mps,
                                  min_interval=1e-3 * cfg.stream_interval_ms)  # serial thread's
@@ -188,7 +189,15 @@ class Bridge:
         if self.bag is not None:
             self.bag.put("write_odom", now, pose, velocity)
 
-    def _on_scan(self, msg: ScanMessage, now: float) -> None:
+    def _on_scan(self, msg: ScanMessage | CloudMessage, now: float) -> None:
+        if isinstance(msg, CloudMessage):  # a 3-D LiDAR: its cloud flattened for the mapper
+            if self._clouds is None:
+                from jaxwheel.bridge.cloud_scans import CloudScans
+
+                self._clouds = CloudScans(self.cfg.cloud, self.robot)
+            msg = self._clouds.scan(msg)
+            if msg is None:  # nothing usable: as no frame (the scan watchdog's staleness)
+                return
         if self.inputs.add_scan(msg, now):
             self.mark("first_scan")
         if self.bag is not None:

@@ -15,7 +15,21 @@ Wire format (version 1), all little-endian, one message after another on the str
     32     4    f32      range_max (m): a beam with no return reports exactly range_max
     36     4*n  f32[n]   ranges (m)
 
-A message is 36 + 4 * n_beams bytes. The publisher binds loopback only and sends each scan to
+A message is 36 + 4 * n_beams bytes.
+
+A 3-D LiDAR's point cloud (issue 20) is the second message kind on the same stream::
+
+    offset size type       field
+    0      4    char[4]    magic  b"JWPC"
+    4      2    u16        version (1)
+    6      2    u16        rings
+    8      4    u32        n_points
+    12     4    u32        seq
+    16     8    f64        stamp (as above)
+    24     16   f32[4]     the LiDAR's mount in base_link: x, y, z (m), yaw (rad)
+    40     12*n f32[n, 3]  points (m, LiDAR frame, x forward, z up); NaN rows: no return
+
+The publisher binds loopback only and sends each scan to
 every connected client; a client that cannot keep up (more than ``max_backlog`` bytes queued)
 is dropped, so a stalled subscriber never stalls the LiDAR side.
 """
@@ -35,6 +49,8 @@ from jaxwheel.errors import JaxwheelError
 MAGIC = b"JWSC"
 VERSION = 1
 HEADER = struct.Struct("<4sHHIdffff")
+CLOUD_MAGIC = b"JWPC"
+CLOUD_HEADER = struct.Struct("<4sHHIIdffff")
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
@@ -55,6 +71,47 @@ class ScanMessage(NamedTuple):
     def angles(self) -> np.ndarray:
         return (self.angle_min + self.angle_increment * np.arange(len(self.ranges))).astype(
             np.float32)
+
+
+class CloudMessage(NamedTuple):
+    """One 3-D LiDAR frame (jaxwheel.sim.helios.CloudFrame on the wire)."""
+
+    seq: int
+    stamp: float
+    rings: int
+    mount: tuple[float, float, float, float]  # x, y, z, yaw of the LiDAR in base_link
+    points: np.ndarray  # (n, 3) float32, LiDAR frame; NaN rows: no return
+
+    def lidar_to_base(self) -> np.ndarray:
+        """(4, 4) homogeneous transform LiDAR -> base_link."""
+        x, y, z, yaw = self.mount
+        c, s = np.cos(yaw), np.sin(yaw)
+        return np.array([[c, -s, 0, x], [s, c, 0, y], [0, 0, 1, z], [0, 0, 0, 1]], float)
+
+
+def encode_cloud(msg: CloudMessage) -> bytes:
+    points = np.ascontiguousarray(msg.points, dtype="<f4").reshape(-1, 3)
+    head = CLOUD_HEADER.pack(CLOUD_MAGIC, VERSION, msg.rings, len(points), msg.seq & 0xFFFFFFFF,
+                             float(msg.stamp), *(float(v) for v in msg.mount))
+    return head + points.tobytes()
+
+
+def decode_message(buf: bytes) -> tuple[ScanMessage | CloudMessage | None, int]:
+    """A scan or a cloud from the front of ``buf`` -> (message or None if incomplete, bytes
+    used); ScanFormatError for anything else."""
+    if len(buf) >= 4 and bytes(buf[:4]) == CLOUD_MAGIC:
+        if len(buf) < CLOUD_HEADER.size:
+            return None, 0
+        _, version, rings, n, seq, stamp, mx, my, mz, myaw = CLOUD_HEADER.unpack_from(buf)
+        if version != VERSION:
+            raise ScanFormatError(f"cloud stream: bad version {version}")
+        size = CLOUD_HEADER.size + 12 * n
+        if len(buf) < size:
+            return None, 0
+        points = np.frombuffer(buf, dtype="<f4", count=3 * n, offset=CLOUD_HEADER.size)
+        return CloudMessage(seq, stamp, rings, (mx, my, mz, myaw),
+                            points.reshape(n, 3).astype(np.float32)), size
+    return decode_scan(buf)
 
 
 def encode_scan(msg: ScanMessage) -> bytes:
@@ -107,8 +164,9 @@ class ScanPublisher:
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             self.clients.append((conn, bytearray()))
 
-    def publish(self, msg: ScanMessage) -> None:
-        data = encode_scan(msg._replace(seq=self.seq))
+    def publish(self, msg: ScanMessage | CloudMessage) -> None:
+        encode = encode_cloud if isinstance(msg, CloudMessage) else encode_scan
+        data = encode(msg._replace(seq=self.seq))
         self.seq += 1
         alive = []
         for conn, backlog in self.clients:
@@ -184,7 +242,7 @@ class ScanSubscriber:
                         break
                     buf += chunk
                     while True:
-                        msg, used = decode_scan(buf)
+                        msg, used = decode_message(buf)
                         if msg is None:
                             break
                         del buf[:used]

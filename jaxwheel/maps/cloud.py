@@ -54,11 +54,12 @@ def _classify(points, to_base, floor_margin, max_height, boxes, out):
 
 
 @numba.njit(cache=True, nogil=True)
-def _flatten(points, kind, n_beams, angle_min, range_min, range_max, out):
+def _flatten(points, kind, bins, n_beams, angle_min, range_min, range_max, out):
     """Per azimuth bin (bin i centred on angle_min + i inc): the nearest OBSTACLE point's
     horizontal distance; without one, the farthest SEEN point's (the beam clears to there;
     range_max and beyond: a no-return beam); without either, NaN (no information: the bin is
-    hidden by the chair or has no return, and must not clear what it did not see)."""
+    hidden by the chair or has no return, and must not clear what it did not see). ``bins``:
+    each point's bin if known (a sensor's fixed azimuths; saves the atan2), else empty."""
     inc = 2.0 * math.pi / n_beams
     far = np.full(n_beams, -1.0)
     out[:] = np.inf
@@ -68,9 +69,12 @@ def _flatten(points, kind, n_beams, angle_min, range_min, range_max, out):
         r = math.hypot(points[i, 0], points[i, 1])
         if r < range_min:
             continue
-        a = math.atan2(points[i, 1], points[i, 0]) - angle_min + 0.5 * inc
-        a = a - 2.0 * math.pi * math.floor(a / (2.0 * math.pi))
-        b = min(int(a / inc), n_beams - 1)
+        if bins.shape[0] == points.shape[0]:
+            b = bins[i]
+        else:
+            a = math.atan2(points[i, 1], points[i, 0]) - angle_min + 0.5 * inc
+            a = a - 2.0 * math.pi * math.floor(a / (2.0 * math.pi))
+            b = min(int(a / inc), n_beams - 1)
         if kind[i] == OBSTACLE:
             out[b] = min(out[b], r)
         else:
@@ -114,14 +118,22 @@ class CloudToGrid:
         """(N,) bool: the points that mark obstacles (finite, in the band, not the chair)."""
         return self.classify(points) == OBSTACLE
 
-    def scan(self, points: np.ndarray) -> np.ndarray:
+    def bins_of(self, azimuths: np.ndarray) -> np.ndarray:
+        """(N,) int32 bin of each azimuth (rad, LiDAR frame), for :meth:`scan`'s ``bins``."""
+        inc = 2 * math.pi / self.n_beams
+        a = np.mod(np.asarray(azimuths, float) - self.angle_min + 0.5 * inc, 2 * math.pi)
+        return np.minimum((a / inc).astype(np.int32), self.n_beams - 1)
+
+    def scan(self, points: np.ndarray, bins: np.ndarray | None = None) -> np.ndarray:
         """(n_beams,) float32 ranges for the log-odds mapper: the nearest obstacle point per bin,
         else the farthest other return (clears to it; >= range_max: range_max, a no-return
-        beam), else NaN (the mapper skips it: hidden by the chair or no return at all)."""
+        beam), else NaN (the mapper skips it: hidden by the chair or no return at all).
+        ``bins``: each point's bin when the sensor's azimuths are fixed (:meth:`bins_of`)."""
         pts = np.asarray(points, np.float32).reshape(-1, 3)
         out = np.empty(self.n_beams, np.float32)
-        return _flatten(pts, self.classify(pts), self.n_beams, self.angle_min, self.range_min,
-                        self.range_max, out)
+        bins = np.empty(0, np.int32) if bins is None else np.asarray(bins, np.int32)
+        return _flatten(pts, self.classify(pts), bins, self.n_beams, self.angle_min,
+                        self.range_min, self.range_max, out)
 
 
 def cloud_to_grid(sim, robot, sections) -> CloudToGrid:

@@ -266,6 +266,8 @@ def make_scanner(sim: Any, robot: Any, planar: Any) -> Any:
     scanner = HeliosScanner(cfg, planar.angles, robot, sections, cfg.person_height)
     scanner.scan_every = int(round(every))
     scanner.to_grid = cloud_to_grid(sim, robot, sections)
+    # Each row's bin of the flattened scan (the rays' azimuths are fixed; noise is along them).
+    scanner.row_bins = scanner.to_grid.bins_of(np.repeat(scanner.azimuths, cfg.rings))
     return scanner
 
 

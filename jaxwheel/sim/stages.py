@@ -288,7 +288,7 @@ class EpisodeLoop:
         s.cloud = scanner.cloud(self.setup.scan_key, s.step, s.pose_true, *people, t=s.t)
         clock.stop("scan")
         clock.start()
-        ranges = scanner.to_grid.scan(s.cloud.points)
+        ranges = scanner.to_grid.scan(s.cloud.points, scanner.row_bins)
         clock.stop("mapping")
         clock.start()
         return ranges

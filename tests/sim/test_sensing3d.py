@@ -113,6 +113,9 @@ def test_flattened_scan_sees_overhangs_and_kerbs(setup, objects, nearest):
     pose = np.array([0.3, 0.0, 0.0])
     frame = scanner.cloud(jax.random.PRNGKey(0), 0, pose)
     ranges = scanner.to_grid.scan(frame.points)
+    # The sensor's fixed azimuths give the same bins without the atan2 (the sim's fast path).
+    assert np.array_equal(ranges, scanner.to_grid.scan(frame.points, scanner.row_bins),
+                          equal_nan=True)
     ahead = ranges[len(ranges) // 2]  # beam 360: straight ahead (angle 0)
     sensor_x = pose[0] + robot.lidar_x
     assert ahead == pytest.approx(nearest - sensor_x, abs=0.06)

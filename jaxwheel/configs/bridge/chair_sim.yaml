@@ -30,6 +30,7 @@ lidar:
   n_beams: 360
   range_max: 10.0
   noise_std: 0.01
+  model: planar            # helios: RS-Helios 5515 point clouds (jaxwheel.sim.helios), 10 Hz at scan_rate_hz 10
 seed: 0
 corrupt_probability: 0.0
 status_interval_s: 0.0
