@@ -87,6 +87,23 @@ class LocalizerConfig:
     threads: int = 1  # KISS-ICP's TBB threads (the MPC and the mapper share the CPU)
     # Cloud points inside the chair's footprint padded by this much are its own body (dropped).
     self_filter_margin_m: float = 0.05
+    # Registration uses points in this base_link height band (m): the floor and the ceiling
+    # carry no x/y/yaw on a flat floor, and their ring pattern travels with the sensor, so
+    # point-to-point matches on them pull the estimate back (RS-Helios on paper_corridor with
+    # them: ATE 0.18 m after 2 s, ~100 ms a frame). A planar scan at the mount height is inside.
+    height_band_m: tuple[float, float] = (0.1, 2.0)
+    # Register the band's points projected to the mount height's plane (the chair moves in
+    # SE(2); the rings' lines on a wall move up and down as the chair drives).
+    flatten: bool = True
+    # KISS-ICP's voxel downsampling keeps the first point of each voxel. In a dense cloud that
+    # is the same ring and azimuth, so the same place in the chair's frame, frame after frame;
+    # with the chair moving a few cm a frame (less than a voxel) that pulls the estimate towards
+    # no motion. "shuffle" (seeded) keeps a random point per voxel, "first" KISS-ICP's order.
+    # Measured offline on paper_corridor's true path, 2 odometry seeds (RS-Helios) / 4 (planar):
+    # RS-Helios first ATE RMSE 0.071-0.112 m flattened, 0.036-0.037 in 3-D (~40 ms a frame);
+    # shuffle 0.013-0.014 m flattened (~20 ms), 0.038-0.040 in 3-D; planar first 0.007-0.016,
+    # shuffle 0.017-0.030; lab_loop planar (3 seeds) first 0.026-0.034, shuffle 0.031-0.036.
+    downsample: str = "shuffle"
     # Divergence: a frame whose registration moved the estimate farther than this from the wheel
     # odometry guess, or that had fewer than min_points points, is rejected.
     max_jump_m: float = 0.25
@@ -108,6 +125,11 @@ class LocalizerConfig:
             require(getattr(self, name) >= 1, name, f"must be >= 1, got {getattr(self, name)}")
         require(self.fixed_threshold_m is None or self.fixed_threshold_m > 0, "fixed_threshold_m",
                 f"must be > 0 m or null, got {self.fixed_threshold_m}")
+        band = self.height_band_m
+        require(len(band) == 2 and band[0] < band[1], "height_band_m",
+                f"must be [z_min, z_max] with z_min < z_max (m), got {list(band)}")
+        require(self.downsample in ("shuffle", "first"), "downsample",
+                f"must be 'shuffle' or 'first', got {self.downsample!r}")
         require(self.threads >= 0, "threads", f"must be >= 0 (0 = all cores), got {self.threads}")
 
 
@@ -190,9 +212,10 @@ def planar_scan_points(ranges: np.ndarray, angles: np.ndarray, range_min: float,
     return np.stack([r * np.cos(a), r * np.sin(a), np.zeros_like(r)], axis=1)
 
 
-def base_points(points_lidar: np.ndarray, lidar_to_base: np.ndarray, body_box: np.ndarray
-                ) -> np.ndarray:
-    """LiDAR-frame points -> base_link, NaN rows and the chair's own body dropped.
+def base_points(points_lidar: np.ndarray, lidar_to_base: np.ndarray, body_box: np.ndarray,
+                band: tuple[float, float] = (-np.inf, np.inf)) -> np.ndarray:
+    """LiDAR-frame points -> base_link, NaN rows, the chair's own body and points outside the
+    height ``band`` dropped.
 
     ``body_box``: (x_min, x_max, y_min, y_max) of the padded footprint in base_link."""
     p = np.asarray(points_lidar, np.float64).reshape(-1, 3)
@@ -200,7 +223,8 @@ def base_points(points_lidar: np.ndarray, lidar_to_base: np.ndarray, body_box: n
     p = p @ lidar_to_base[:3, :3].T + lidar_to_base[:3, 3]
     x0, x1, y0, y1 = body_box
     own = (p[:, 0] > x0) & (p[:, 0] < x1) & (p[:, 1] > y0) & (p[:, 1] < y1)
-    return p[~own]
+    keep = ~own & (p[:, 2] > band[0]) & (p[:, 2] < band[1])
+    return p[keep]
 
 
 def lidar_to_base_matrix(mount: tuple[float, float, float], height: float) -> np.ndarray:
@@ -239,6 +263,7 @@ class LidarOdometry:
                                                        fixed_threshold=cfg.fixed_threshold_m),
         )
         self.cfg = cfg
+        self.rng = np.random.default_rng(0)  # the downsampling's shuffle (reproducible)
         self.voxel = float(cfg.voxel_size_m)
         self._down = voxel_down_sample
         self.map = get_voxel_hash_map(kiss)
@@ -248,6 +273,8 @@ class LidarOdometry:
     def register(self, points_base: np.ndarray, guess: np.ndarray) -> tuple[np.ndarray, Any]:
         """The planar pose that aligns the cloud (base_link) to the map from ``guess`` (x, y,
         theta); and the frame's downsampled points to :meth:`accept`."""
+        if self.cfg.downsample == "shuffle":  # see LocalizerConfig.downsample
+            points_base = points_base[self.rng.permutation(len(points_base))]
         frame = self._down(points_base, 0.5 * self.voxel)
         source = self._down(frame, 1.5 * self.voxel)
         sigma = self.threshold.get_threshold()
@@ -296,7 +323,9 @@ class Localizer:
         """Register a cloud (LiDAR frame, NaN rows allowed); the estimate and an event text
         ("" when nothing worth telling happened)."""
         self.frames += 1
-        pts = base_points(points_lidar, lidar_to_base, self.body_box)
+        pts = base_points(points_lidar, lidar_to_base, self.body_box, self.cfg.height_band_m)
+        if self.cfg.flatten:
+            pts[:, 2] = lidar_to_base[2, 3]
         guess = self.estimate
         why = ""
         if len(pts) < self.cfg.min_points:

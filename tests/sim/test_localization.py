@@ -18,6 +18,7 @@ from jaxwheel.sim.localization import (
     LocalizerConfig,
     WheelOdometry,
     WheelOdometryConfig,
+    base_points,
     lidar_to_base_matrix,
     se2_compose,
     trajectory_errors,
@@ -122,6 +123,16 @@ def test_a_jump_falls_back_to_wheel_odometry_and_persistent_rejection_is_lost():
     assert loc.lost.startswith("localization lost: KISS-ICP rejected every frame for 0.5 s")
     assert "0 points (< min_points 30)" in events[-2] and events[-1] == loc.lost
     assert loc.rejected == 1 + 13  # the jump, then frames 12-24 (lost at 1.7 s, 0.5 s after 1.2)
+
+
+def test_registration_points_drop_nan_the_chair_floor_and_ceiling():
+    lidar = np.array([[2.0, 0.0, 0.0],  # a wall 2.6 m ahead of base_link, at the mount height
+                      [np.nan, np.nan, np.nan],  # no return
+                      [-0.5, -0.2, -0.3],  # the chair's own seat
+                      [1.5, 0.0, -0.8],  # the floor
+                      [1.5, 0.0, 1.8]])  # the ceiling (2.6 m)
+    kept = base_points(lidar, MOUNT, BODY, (0.1, 2.0))
+    assert np.allclose(kept, [[2.6, 0.2, 0.8]])
 
 
 def test_trajectory_errors_by_evo():
