@@ -105,10 +105,14 @@ class ReferenceConfig:
     # leaves); false: blend the reference headings over heading_blend_distance (paper style).
     turn_at_goal: bool = True
     turn_release_distance: float = 0.3  # m: the final turn ends only this far from the goal
+    # Gaussian smoothing (std, m of arclength) of a forward path's positions before the
+    # reference follows it, headings from the smoothed tangents (jaxwheel.control.reference.
+    # smooth_path); 0: the path as planned. Manoeuvres (reverse, in-place turns) never.
+    path_smoothing_m: float = 0.0
 
     def __post_init__(self) -> None:
         _above(self, 0, "nominal_speed", "goal_decel")
-        _at_least(self, 0, "heading_blend_distance", "turn_release_distance")
+        _at_least(self, 0, "heading_blend_distance", "turn_release_distance", "path_smoothing_m")
 
 
 @dataclass

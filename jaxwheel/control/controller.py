@@ -228,11 +228,13 @@ class SlerpMPCController(Supervisor):
         """The reference's pose-independent work on the plan, done once per plan and goal."""
         if not len(self.plan):  # pose -> goal: depends on the pose, not kept
             return prepare_path(self.plan, pose, goal,
-                                goal_heading=not self.cfg.reference.turn_at_goal)
+                                goal_heading=not self.cfg.reference.turn_at_goal,
+                                smoothing_m=self.cfg.reference.path_smoothing_m)
         # (the goal is compared, 3 numbers: a caller may move it without a new plan)
         if self._prepared is None or not np.array_equal(self._prepared[0], goal):
             self._prepared = (goal.copy(), prepare_path(
-                self.plan, pose, goal, goal_heading=not self.cfg.reference.turn_at_goal))
+                self.plan, pose, goal, goal_heading=not self.cfg.reference.turn_at_goal,
+                smoothing_m=self.cfg.reference.path_smoothing_m))
         return self._prepared[1]
 
     def _moving(self, inp: ControlInput, pose: np.ndarray) -> MovingObstacles:

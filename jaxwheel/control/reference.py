@@ -226,12 +226,56 @@ class PreparedPath(NamedTuple):
     unwrapped_heading: np.ndarray  # (M,) np.unwrap of the headings
 
 
+def smooth_path(poses: np.ndarray, sigma_m: float, start_heading: float | None = None
+                ) -> np.ndarray:
+    """A forward path's positions smoothed by a Gaussian of ``sigma_m`` metres of arclength
+    (resampled every sigma/4, at most 5 cm), headings the smoothed tangents; the first and last
+    positions and the last heading (the goal's) kept. Rounds the A* path's corners (straight
+    stretches at grid angles) into turns of radius ~ sigma / corner angle.
+
+    Heading-aware: the path is extended 3 sigma backwards along ``start_heading`` (the chair's;
+    None or more than 90 deg off the first segment: along the first segment) and forwards
+    along its last segment before smoothing, so the smoothed path leaves the chair along its
+    heading (no turn on the spot to the planner's first segment) and ends straight."""
+    from scipy.ndimage import gaussian_filter1d
+
+    seg = np.hypot(*np.diff(poses[:, :2], axis=0).T)
+    keep = np.concatenate([[True], seg > 1e-9])
+    poses, seg = poses[keep], seg[seg > 1e-9]
+    if len(poses) < 3:
+        return poses
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    ds = min(0.05, sigma_m / 4.0)
+    grid = np.linspace(0.0, s[-1], max(int(np.ceil(s[-1] / ds)) + 1, 2))
+    xy = np.stack([np.interp(grid, s, poses[:, i]) for i in (0, 1)], axis=1)
+    first = np.arctan2(*(xy[1] - xy[0])[::-1])
+    back = first if start_heading is None or abs(wrap(start_heading - first)) > 0.5 * np.pi \
+        else float(start_heading)
+    last = np.arctan2(*(xy[-1] - xy[-2])[::-1])
+    tail = ds * np.arange(int(np.ceil(3.0 * sigma_m / ds)), 0, -1)[:, None]
+    xy = np.concatenate([xy[0] - tail * [np.cos(back), np.sin(back)], xy,
+                         xy[-1] + tail[::-1] * [np.cos(last), np.sin(last)]])
+    xy = gaussian_filter1d(xy, sigma_m / ds, axis=0, mode="nearest")[len(tail):-len(tail)]
+    # the chair's and the goal's positions exactly: the offsets the smoothing left at the two
+    # ends, faded out over sigma
+    for end, dist in ((0, grid), (-1, grid[-1] - grid)):
+        xy += np.clip(1.0 - dist / sigma_m, 0.0, 1.0)[:, None] * (poses[end, :2] - xy[end])
+    d = np.gradient(xy, axis=0)
+    out = np.column_stack([xy, np.arctan2(d[:, 1], d[:, 0])])
+    out[-1, 2] = poses[-1, 2]
+    return out
+
+
 def prepare_path(path: np.ndarray, pose: np.ndarray, goal: np.ndarray,
-                 goal_heading: bool = True) -> PreparedPath:
+                 goal_heading: bool = True, smoothing_m: float = 0.0) -> PreparedPath:
     """The pose-independent part of :func:`build_reference` for ``path`` and ``goal`` (same
-    arguments; ``pose`` is only used when ``path`` is empty: the path is then pose -> goal)."""
+    arguments; ``pose`` is only used when ``path`` is empty: the path is then pose -> goal).
+    ``smoothing_m`` > 0: a forward path is :func:`smooth_path`-ed first (manoeuvres never)."""
     poses = _clean_path(path, np.asarray(pose, dtype=float), goal)
     manoeuvre = is_manoeuvre(poses)
+    if not manoeuvre and smoothing_m > 0 and len(poses) > 2:
+        near = np.hypot(*(np.asarray(pose[:2], float) - poses[0, :2])) <= smoothing_m
+        poses = smooth_path(poses, smoothing_m, float(pose[2]) if near else None)
     if not manoeuvre and not goal_heading:
         last = poses[-1, :2] - poses[-2, :2]
         if np.hypot(*last) > 1e-3:
