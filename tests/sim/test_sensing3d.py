@@ -142,3 +142,38 @@ def test_contact_names_the_object_and_section():
     assert table.check([2.1 - 0.45, 0.0, 0.0])[0]
     assert table.contact.startswith("objects3d[0] (a box, z 0.72-0.76 m) with the body section x 0.1..0.5")
     assert not table.check([0.0, 0.0, 0.0])[0] and table.contact == ""
+
+
+class _Straight:
+    """Drives straight at 0.3 m/s whatever it is told (no MPC to compile)."""
+
+    name = "straight"
+
+    def reset(self):
+        pass
+
+    def set_plan(self, path):
+        pass
+
+    def compute(self, inp):
+        from jaxwheel.control.interface import ControlOutput
+
+        return ControlOutput(command=np.array([0.3, 0.0]))
+
+
+@pytest.mark.parametrize("model", ["helios", "planar"])
+def test_episode_maps_the_kerb_only_with_the_3d_lidar(model):
+    from jaxwheel.planning import PlannerConfig
+    from jaxwheel.sim.episode import Navigator
+
+    sim = SimConfig(time_limit_s=8.0)
+    sim.lidar.model = model
+    nav = Navigator(WheelchairParams(), sim, PlannerConfig(), controller=_Straight())
+    rec = nav.run(room(), [0.0, 0.0, 0.0], [[4.0, 0.0, 0.0]], objects3d=KERB, keep_scans=False)
+    s = rec.summary
+    assert s.outcome == "collision" and "objects3d[0] (a box, z 0-0.08 m)" in s.message
+    # The kerb's face at x = 2.35 m: the nose (x_max 0.735) stopped there.
+    assert rec.pose_true[-1, 0] == pytest.approx(2.35 - 0.735, abs=0.04)
+    kerb_cells = slice_mask(parse_objects3d(KERB, ""), 0.04, rec.known_map.geometry)
+    occupied = rec.known_map.occupied_mask()[kerb_cells].mean()
+    assert occupied > 0.2 if model == "helios" else occupied == 0.0
