@@ -237,17 +237,17 @@ def test_run_time_loop_and_differentiated_loop_agree(ctl, sdf):
     """solve_mpc runs its iterations as a while_loop and differentiates the same iterations as
     scans of refine_block-sized blocks (a custom VJP): under jax.vjp the scans give the primal,
     which must be the while_loop's solution, cold and warm-started, whatever the block size (4
-    does not divide n_iters = 15, so the last block must stop at n_iters). The two are different
+    does not divide n_iters = 15, so the last block must stop at n_iters; the gradient test
+    below runs the dividing default of 5). The two are different
     XLA programs of the same float32 iterations: equal to rounding (~1e-5 after 15 L-BFGS
     steps; measured 2.2e-6 on controls of ~0.16), the same number of iterations exactly."""
     problem = problem_at(ctl, sdf, [2.0, 1.0, 0.0], straight_path(0.0, 10.0, 1.0), (0.2, 0.0))
     key = jax.random.PRNGKey(6)
-    _, state = solve_mpc(problem, init_state(N), key, ctl.settings)
-    starts = (init_state(N), state)
-    # The while_loop does not depend on refine_block: one compile of it serves both blocks.
     run_time = dataclasses.replace(ctl.settings, refine_keep=0)
+    _, state = solve_mpc(problem, init_state(N), key, run_time)
+    starts = (init_state(N), state)
     plains = [solve_mpc(problem, start, key, run_time)[0] for start in starts]
-    for block in (1, 4):
+    for block in (4,):
         settings = dataclasses.replace(run_time, refine_block=block)
 
         def solved(weights, start, settings=settings):
