@@ -44,8 +44,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from jaxwheel.maps.grid import LETHAL_OBSTACLE, NO_INFORMATION, Costmap, OccupancyGrid
-from jaxwheel.maps.sdf import signed_distance_field
+from jaxwheel.maps.costmap import signed_distance
+from jaxwheel.maps.grid import LETHAL_OBSTACLE, NO_INFORMATION, Costmap
 from jaxwheel.planning.config import ApproachConfig
 from jaxwheel.planning.heap import heap_pop, heap_push
 from jaxwheel.planning.path import wrap_angle
@@ -146,8 +146,7 @@ def approach_field(
         if not allow_unknown:
             lethal |= data == NO_INFORMATION
         obstacle[rs - r0 : re - r0, cs - c0 : ce - c0] = lethal
-    local = OccupancyGrid(np.where(obstacle, 100, 0).astype(np.int8), res, (0.0, 0.0, 0.0))
-    values = np.asarray(signed_distance_field(local).values, dtype=np.float64)
+    values = _crop_sdf(obstacle, res)
     ox, oy, yaw = costmap.origin
     c, s = math.cos(yaw), math.sin(yaw)
     gx, gy = c0 * res, r0 * res
@@ -166,6 +165,18 @@ def approach_field(
                          goal_floor=min(required, float(cfg.goal_min_clearance_m)),
                          slope=float(cfg.goal_clearance_slope),
                          sample_step=res)  # samples at most one cell of motion apart
+
+
+def _crop_sdf(obstacle: np.ndarray, res: float) -> np.ndarray:
+    """The crop's signed distance field on the host, as jaxwheel.maps.sdf builds it (float32
+    values, here as float64). Not through ``signed_distance_field``: its device copy was read
+    straight back, and its transfer program compiled anew for every crop size (0.05-0.46 s
+    each, ~8 sizes per paper_corridor episode, measured with jax_log_compiles)."""
+    if not obstacle.any():
+        return np.full(obstacle.shape, np.float32(res * float(sum(obstacle.shape))), np.float64)
+    if obstacle.all():
+        return np.full(obstacle.shape, np.float32(-0.5 * res), np.float64)
+    return signed_distance(obstacle, res).astype(np.float32).astype(np.float64)
 
 
 def with_goal(field: ApproachField, goal_world) -> ApproachField:

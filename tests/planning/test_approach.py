@@ -259,3 +259,16 @@ def test_approach_config_validation_names_the_field():
         ApproachConfig(xy_resolution_m=0.0)
     with pytest.raises(ConfigError, match="primitive_length_m"):
         ApproachConfig(primitive_length_m=5.0, search_radius_m=3.0)
+
+
+@pytest.mark.parametrize("fill", [0.0, 0.1, 1.0])
+def test_crop_sdf_is_the_maps_field(fill):
+    """The crop's field is built on the host (no device round trip, no compile per crop size)
+    with the same values as jaxwheel.maps.sdf.signed_distance_field, empty and full crops too."""
+    from jaxwheel.maps.sdf import signed_distance_field
+    from jaxwheel.planning.approach import _crop_sdf
+
+    occupied = np.random.default_rng(3).random((37, 37)) < fill
+    grid = OccupancyGrid(np.where(occupied, 100, 0).astype(np.int8), RES, (0.0, 0.0, 0.0))
+    reference = np.asarray(signed_distance_field(grid).values, dtype=np.float64)
+    np.testing.assert_array_equal(_crop_sdf(occupied, RES), reference)
