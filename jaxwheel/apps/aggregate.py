@@ -71,7 +71,7 @@ METRICS: dict[str, tuple[str, str]] = {
 # The summary's comfort entry (jaxwheel.sim.comfort; a table of their own in aggregate.md).
 COMFORT_METRICS: dict[str, tuple[str, str]] = {
     "excess_rotation_rad": ("excess rotation [rad]", "{:.2f}"),
-    "total_heading_change_rad": ("total |heading change| [rad]", "{:.2f}"),
+    "total_heading_change_rad": ("total abs. heading change [rad]", "{:.2f}"),
     "w_saturated_fraction": ("w saturated [fraction]", "{:.3f}"),
     "w_reversals": ("w reversals", "{:.1f}"),
     "lin_accel_rms": ("lin. accel RMS [m/s^2]", "{:.3f}"),
