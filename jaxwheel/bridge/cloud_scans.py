@@ -40,7 +40,8 @@ class CloudScans:
                 msg.lidar_to_base(), sections, float(self.chair.footprint_half_width),
                 floor_margin=cfg.floor_margin, max_height=cfg.max_obstacle_height,
                 self_filter_margin=cfg.self_filter_margin, n_beams=cfg.n_beams,
-                angle_min=-math.pi, range_min=cfg.range_min, range_max=cfg.range_max)
+                angle_min=-math.pi, range_min=cfg.range_min, range_max=cfg.range_max,
+                cluster_m=cfg.cluster_m)
             self._mount = msg.mount
         return self._to_grid
 

@@ -183,8 +183,10 @@ class BridgeCloudConfig:
     self_filter_margin: float = 0.05
     range_min: float = 0.1
     range_max: float = 20.0
+    cluster_m: float = 0.05  # as sim.lidar.cloud_cluster_m (jaxwheel.maps.cloud)
 
     def __post_init__(self) -> None:
+        _non_negative("cloud.cluster_m", self.cluster_m)
         require(self.n_beams >= 1, "cloud.n_beams", f"must be >= 1, got {self.n_beams}")
         require(self.max_obstacle_height > self.floor_margin, "cloud.max_obstacle_height",
                 f"must be > floor_margin, got {self.max_obstacle_height}")

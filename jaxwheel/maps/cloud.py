@@ -53,13 +53,25 @@ def _classify(points, to_base, floor_margin, max_height, boxes, out):
     return out
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _bin_of(points, i, bins, n_beams, angle_min, inc):
+    """Point i's azimuth bin: ``bins[i]`` when given, else from its atan2."""
+    if bins.shape[0] == points.shape[0]:
+        return bins[i]
+    a = math.atan2(points[i, 1], points[i, 0]) - angle_min + 0.5 * inc
+    a = a - 2.0 * math.pi * math.floor(a / (2.0 * math.pi))
+    return min(int(a / inc), n_beams - 1)
+
+
 @numba.njit(cache=True, nogil=True)
-def _flatten(points, kind, bins, n_beams, angle_min, range_min, range_max, out):
+def _flatten(points, kind, bins, n_beams, angle_min, range_min, range_max, cluster, out):
     """Per azimuth bin (bin i centred on angle_min + i inc): the nearest OBSTACLE point's
     horizontal distance; without one, the farthest SEEN point's (the beam clears to there;
     range_max and beyond: a no-return beam); without either, NaN (no information: the bin is
     hidden by the chair or has no return, and must not clear what it did not see). ``bins``:
-    each point's bin if known (a sensor's fixed azimuths; saves the atan2), else empty."""
+    each point's bin if known (a sensor's fixed azimuths; saves the atan2), else empty.
+    The obstacle distance is the mean of the bin's obstacle points within ``cluster`` of the
+    nearest: the nearest of many noisy points alone lies ~2 sigma short of the surface."""
     inc = 2.0 * math.pi / n_beams
     far = np.full(n_beams, -1.0)
     out[:] = np.inf
@@ -69,16 +81,24 @@ def _flatten(points, kind, bins, n_beams, angle_min, range_min, range_max, out):
         r = math.hypot(points[i, 0], points[i, 1])
         if r < range_min:
             continue
-        if bins.shape[0] == points.shape[0]:
-            b = bins[i]
-        else:
-            a = math.atan2(points[i, 1], points[i, 0]) - angle_min + 0.5 * inc
-            a = a - 2.0 * math.pi * math.floor(a / (2.0 * math.pi))
-            b = min(int(a / inc), n_beams - 1)
+        b = _bin_of(points, i, bins, n_beams, angle_min, inc)
         if kind[i] == OBSTACLE:
             out[b] = min(out[b], r)
         else:
             far[b] = max(far[b], r)
+    if cluster > 0.0:
+        total, count = np.zeros(n_beams), np.zeros(n_beams)
+        for i in range(points.shape[0]):
+            if kind[i] != OBSTACLE:
+                continue
+            r = math.hypot(points[i, 0], points[i, 1])
+            b = _bin_of(points, i, bins, n_beams, angle_min, inc)
+            if r >= range_min and r <= out[b] + cluster:
+                total[b] += r
+                count[b] += 1.0
+        for b in range(n_beams):
+            if count[b] > 0.0:
+                out[b] = total[b] / count[b]
     for b in range(n_beams):
         if out[b] < range_max:
             continue  # an obstacle
@@ -96,7 +116,8 @@ class CloudToGrid:
 
     def __init__(self, lidar_to_base: np.ndarray, sections, half_width: float, *,
                  floor_margin: float, max_height: float, self_filter_margin: float,
-                 n_beams: int, angle_min: float, range_min: float, range_max: float):
+                 n_beams: int, angle_min: float, range_min: float, range_max: float,
+                 cluster_m: float = 0.0):
         self.to_base = np.asarray(lidar_to_base, np.float64)
         m = float(self_filter_margin)
         self.self_boxes = np.asarray(
@@ -105,6 +126,7 @@ class CloudToGrid:
         self.floor_margin, self.max_height = float(floor_margin), float(max_height)
         self.n_beams, self.angle_min = int(n_beams), float(angle_min)
         self.range_min, self.range_max = float(range_min), float(range_max)
+        self.cluster_m = float(cluster_m)
 
     def classify(self, points: np.ndarray) -> np.ndarray:
         """(N,) int8: NO_RETURN (NaN or the chair's own), SEEN (floor, ceiling, above the
@@ -133,7 +155,7 @@ class CloudToGrid:
         out = np.empty(self.n_beams, np.float32)
         bins = np.empty(0, np.int32) if bins is None else np.asarray(bins, np.int32)
         return _flatten(pts, self.classify(pts), bins, self.n_beams, self.angle_min,
-                        self.range_min, self.range_max, out)
+                        self.range_min, self.range_max, self.cluster_m, out)
 
 
 def cloud_to_grid(sim, robot, sections) -> CloudToGrid:
@@ -145,4 +167,4 @@ def cloud_to_grid(sim, robot, sections) -> CloudToGrid:
                        floor_margin=lidar.floor_margin, max_height=lidar.max_obstacle_height,
                        self_filter_margin=lidar.self_filter_margin, n_beams=lidar.n_beams,
                        angle_min=math.radians(lidar.angle_min_deg), range_min=lidar.range_min,
-                       range_max=lidar.range_max)
+                       range_max=lidar.range_max, cluster_m=lidar.cloud_cluster_m)

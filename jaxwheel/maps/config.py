@@ -165,6 +165,10 @@ class LidarConfig:
     helios: HeliosConfig = field(default_factory=HeliosConfig)
     # m the self-filter pads the chair's body by: cloud points inside are the chair's own.
     self_filter_margin: float = 0.05
+    # m: a flattened bin's obstacle distance is the mean of its obstacle points within this of
+    # the nearest one (the nearest of a bin's ~50 noisy returns alone is ~2 sigma short, and the
+    # mapper's hit push is tuned for one return; jaxwheel.maps.cloud). 0 = the nearest point.
+    cloud_cluster_m: float = 0.05
 
     def __post_init__(self) -> None:
         require(self.backend in ("numba", "jax"), "backend",
@@ -173,6 +177,8 @@ class LidarConfig:
                 f"must be one of {list(LIDAR_MODELS)}, got {self.model!r}")
         require(self.self_filter_margin >= 0, "self_filter_margin",
                 f"must be >= 0 m, got {self.self_filter_margin}")
+        require(math.isfinite(self.cloud_cluster_m) and self.cloud_cluster_m >= 0,
+                "cloud_cluster_m", f"must be >= 0 m, got {self.cloud_cluster_m}")
         require(self.n_beams >= 1, "n_beams", f"must be >= 1, got {self.n_beams}")
         require(0 < self.fov_deg <= 360, "fov_deg", f"must be in (0, 360], got {self.fov_deg}")
         require(self.range_min >= 0, "range_min", f"must be >= 0 m, got {self.range_min}")

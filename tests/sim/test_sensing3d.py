@@ -177,3 +177,25 @@ def test_episode_maps_the_kerb_only_with_the_3d_lidar(model):
     kerb_cells = slice_mask(parse_objects3d(KERB, ""), 0.04, rec.known_map.geometry)
     occupied = rec.known_map.occupied_mask()[kerb_cells].mean()
     assert occupied > 0.2 if model == "helios" else occupied == 0.0
+
+
+def test_flattened_walls_are_not_pulled_short_by_the_noise(setup):
+    import copy
+
+    sim, robot, scanner = setup
+    bind_scanner(scanner, room(), (), robot)
+    pose = np.array([1.0, 0.0, 0.0])
+    frame = scanner.cloud(jax.random.PRNGKey(1), 0, pose)
+    sx, sy = pose[0] + robot.lidar_x, robot.lidar_y
+    angles = scanner.angles
+    # The room's walls' faces: x = 4.95 ahead, y = +-1.95 to the sides.
+    ahead = np.abs(angles) < np.radians(60)
+    a = angles[ahead]
+    side = np.where(np.sin(a) > 0, (1.95 - sy) / np.maximum(np.sin(a), 1e-9),
+                    (-1.95 - sy) / np.minimum(np.sin(a), -1e-9))
+    exact = np.minimum((4.95 - sx) / np.cos(a), side)
+    nearest_only = copy.copy(scanner.to_grid)
+    nearest_only.cluster_m = 0.0
+    err = scanner.to_grid.scan(frame.points, scanner.row_bins)[ahead] - exact
+    err0 = nearest_only.scan(frame.points, scanner.row_bins)[ahead] - exact
+    assert abs(np.mean(err)) < 0.004 and np.mean(err0) < -0.01  # the nearest of ~50: -2 sigma
