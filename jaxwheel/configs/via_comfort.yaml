@@ -8,7 +8,7 @@ out: outputs/via_comfort # one directory per setting and suite below it (resume=
 reference: sclerp        # the setting every other is paired against
 # setting name -> evaluate overrides. The via methods, the gamma grid and the tau sets of the
 # existing sweeps (experiment/via_ablation, gamma_sweep, tau_sweep); sclerp is the default MPC.
-settings:
+settings:                # names: letters, digits, _ (a ~settings.<name> override removes one)
   sclerp: []
   decoupled: [controller=mpc_decoupled]
   paper_appendix: [controller=mpc_paper_appendix]
@@ -17,8 +17,8 @@ settings:
   gamma_1: [controller.weights.gamma=1]
   gamma_2: [controller.weights.gamma=2]
   gamma_5: [controller.weights.gamma=5]
-  taus_0.5: ["controller.via.taus=[0.5]"]
-  taus_0.2-0.8: ["controller.via.taus=[0.2,0.4,0.6,0.8]"]
+  taus_mid: ["controller.via.taus=[0.5]"]
+  taus_four: ["controller.via.taus=[0.2,0.4,0.6,0.8]"]
 # suite name -> evaluate overrides (the paper corridor with its 8 noisy trials, the public suite)
 suites:
   paper_corridor: [seeds=8, sim.start_noise_xy=0.05, sim.start_noise_theta=0.05]
