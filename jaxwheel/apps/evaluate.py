@@ -111,8 +111,9 @@ def run_store(cfg: DictConfig, store, jobs, nav, write_outputs, hashed) -> None:
 
 def finish(store, jobs, hashed: DictConfig, partial: bool) -> dict:
     """results.json rebuilt from the store's records (this configuration's episodes)."""
+    from jaxwheel.io.records import write_json
     from jaxwheel.provenance import provenance
-    from jaxwheel.sim.app import build_results, write_json
+    from jaxwheel.sim.app import build_results
 
     results = build_results(store.reload(), jobs, partial, provenance=provenance(hashed))
     write_json(store.run_dir / "results.json", results)

@@ -421,7 +421,8 @@ def write_figures(out: Path, results: dict[str, list[Trial]], grid, spec,
 def write_results(out: Path, name: str, trials: list[Trial], partial: bool = False,
                   provenance: dict | None = None) -> Path:
     """``<name>/results.json`` like evaluate's, plus the override file aggregate.py groups by."""
-    from jaxwheel.sim.app import aggregate, write_json
+    from jaxwheel.io.records import write_json
+    from jaxwheel.sim.app import aggregate
 
     run_dir = out / name
     (run_dir / ".hydra").mkdir(parents=True, exist_ok=True)

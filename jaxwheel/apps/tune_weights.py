@@ -244,7 +244,7 @@ def navigate_command(run_dir: str) -> str:
 def run(cfg: DictConfig, out_dir: str | None = None, verbose: bool = True) -> dict:
     """The app without Hydra's decorator (tests call it with a composed config)."""
     from jaxwheel.control.tuning import METRIC_NAMES
-    from jaxwheel.sim.app import write_json
+    from jaxwheel.io.records import write_json
 
     out_dir = out_dir or HydraConfig.get().runtime.output_dir
     result = tune(cfg, verbose=verbose)

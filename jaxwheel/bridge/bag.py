@@ -16,7 +16,6 @@ atomically (:func:`write_json_atomic`: temp file + rename).
 from __future__ import annotations
 
 import itertools
-import json
 import os
 import queue
 import threading
@@ -42,11 +41,11 @@ def fresh_path(path: str) -> str:
 
 
 def write_json_atomic(path: str, obj: dict) -> None:
-    """``obj`` as JSON at ``path``, through a temp file beside it and a rename."""
-    from jaxwheel.io.rosbag_split import write_atomic
+    """``obj`` as strict JSON at ``path`` (NaN -> null), durably: temp file, fsync, rename
+    (the package's one writer, :func:`jaxwheel.io.records.write_json`)."""
+    from jaxwheel.io.records import write_json
 
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    write_atomic(path, json.dumps(obj, indent=2))
+    write_json(path, obj, durable=True)
 
 
 class BagLogger:

@@ -43,13 +43,39 @@ def to_jsonable(value: Any) -> Any:
     return value
 
 
-def write_json(path: str | os.PathLike, value: Any, indent: int = 2) -> Path:
-    """Write ``value`` as strict JSON (see :func:`to_jsonable`); creates parent folders."""
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def write_atomic(path: str | os.PathLike, text: str, durable: bool = True) -> Path:
+    """``text`` to ``path`` through a temp file in the same directory and a rename (a reader,
+    or a kill at any moment, sees the old file or the new one, never half of one). ``durable``
+    also fsyncs the file and its directory (a power cut keeps it: the bridge's records)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "w", encoding="utf8") as f:
+        f.write(text)
+        if durable:
+            f.flush()
+            os.fsync(f.fileno())
+    os.replace(tmp, path)
+    if durable:
+        _fsync_dir(path.parent)
+    return path
+
+
+def write_json(path: str | os.PathLike, value: Any, indent: int = 2,
+               durable: bool = False) -> Path:
+    """The package's one JSON writer: ``value`` as strict JSON (:func:`to_jsonable`: NaN and
+    inf become null), atomically (:func:`write_atomic`); creates parent folders."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(to_jsonable(value), indent=indent, allow_nan=False)
-    path.write_text(text + "\n")
-    return path
+    return write_atomic(path, text + "\n", durable)
 
 
 def read_json(path: str | os.PathLike) -> Any:

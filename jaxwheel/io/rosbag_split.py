@@ -42,6 +42,8 @@ from rosbags.rosbag2.metadata import dump_qos_v8, dump_qos_v9
 from rosbags.rosbag2.storage_mcap import McapReader
 from ruamel.yaml import YAML
 
+from jaxwheel.io.records import write_atomic
+
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 OP_DATA_END, OP_FOOTER = 0x0F, 0x02
 
@@ -50,27 +52,6 @@ def _yaml() -> YAML:
     yaml = YAML(typ="safe")
     yaml.default_flow_style = False
     return yaml
-
-
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """``text`` to ``path`` through a temp file in the same directory and a rename (a reader,
-    or a kill at any moment, sees the old file or the new one, never half of one)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w", encoding="utf8") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
 
 
 def empty_metadata(version: int = 8) -> dict[str, Any]:

@@ -8,7 +8,6 @@
 from __future__ import annotations
 
 import difflib
-import json
 import os
 import sys
 import traceback
@@ -22,6 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from jaxwheel.config import CONFIG_DIR, to_object
 from jaxwheel.errors import ConfigError, JaxwheelError
+from jaxwheel.io.records import write_json
 from jaxwheel.maps.grid import OccupancyGrid
 from jaxwheel.sim.comfort import comfort_aggregate, comfort_line
 from jaxwheel.sim.config import GoalToleranceConfig, SimConfig
@@ -195,16 +195,6 @@ def run_spec(
     summary = error_summary(spec.name, int(seed), nav.controller_name, message,
                             str(spec.map_path or ""))
     return SpecResult(None, summary, text)
-
-
-def write_json(path: str | os.PathLike, payload: Any) -> None:
-    """Written to a temporary file, then renamed: a kill mid-write leaves the old file whole."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "w") as fh:
-        json.dump(payload, fh, indent=2, allow_nan=False)
-        fh.write("\n")
-    os.replace(tmp, path)
 
 
 def write_episode_outputs(record: EpisodeRecord, out_dir: str, cfg: DictConfig | None = None) -> list[str]:

@@ -33,6 +33,16 @@ def test_json_encodes_numpy_and_non_finite(tmp_path):
     assert to_jsonable(np.array([[1.0, np.nan]])) == [[1.0, None]]
 
 
+@pytest.mark.parametrize("durable", [False, True])
+def test_json_write_replaces_whole_files_and_leaves_no_temp(tmp_path, durable):
+    """A reader sees the old file or the new one: the text goes to a temp file, then a rename."""
+    path = tmp_path / "stats.json"
+    write_json(path, {"rate": float("nan")}, durable=durable)
+    write_json(path, {"rate": 20.0}, durable=durable)
+    assert json.loads(path.read_text()) == {"rate": 20.0}
+    assert [p.name for p in tmp_path.iterdir()] == ["stats.json"]
+
+
 def test_read_json_errors(tmp_path):
     with pytest.raises(RecordError, match="not found"):
         read_json(tmp_path / "missing.json")
