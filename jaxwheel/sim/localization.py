@@ -218,13 +218,18 @@ def base_points(points_lidar: np.ndarray, lidar_to_base: np.ndarray, body_box: n
     height ``band`` dropped.
 
     ``body_box``: (x_min, x_max, y_min, y_max) of the padded footprint in base_link."""
-    p = np.asarray(points_lidar, np.float64).reshape(-1, 3)
-    p = p[np.all(np.isfinite(p), axis=1)]
-    p = p @ lidar_to_base[:3, :3].T + lidar_to_base[:3, 3]
+    p = np.asarray(points_lidar).reshape(-1, 3)
+    R, t = lidar_to_base[:3, :3], lidar_to_base[:3, 3]
+    # Column by column (no BLAS call: its threads fight the MPC's for the CPU); NaN fails every
+    # comparison, so NaN rows drop with the band test.
+    z = R[2, 0] * p[:, 0] + R[2, 1] * p[:, 1] + R[2, 2] * p[:, 2] + t[2]
+    p = p[(z > band[0]) & (z < band[1])].astype(np.float64)
+    x = R[0, 0] * p[:, 0] + R[0, 1] * p[:, 1] + R[0, 2] * p[:, 2] + t[0]
+    y = R[1, 0] * p[:, 0] + R[1, 1] * p[:, 1] + R[1, 2] * p[:, 2] + t[1]
+    z = R[2, 0] * p[:, 0] + R[2, 1] * p[:, 1] + R[2, 2] * p[:, 2] + t[2]
     x0, x1, y0, y1 = body_box
-    own = (p[:, 0] > x0) & (p[:, 0] < x1) & (p[:, 1] > y0) & (p[:, 1] < y1)
-    keep = ~own & (p[:, 2] > band[0]) & (p[:, 2] < band[1])
-    return p[keep]
+    keep = ~((x > x0) & (x < x1) & (y > y0) & (y < y1)) & np.isfinite(x) & np.isfinite(y)
+    return np.column_stack([x[keep], y[keep], z[keep]])
 
 
 def lidar_to_base_matrix(mount: tuple[float, float, float], height: float) -> np.ndarray:
