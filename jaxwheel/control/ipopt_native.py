@@ -27,11 +27,17 @@ so a new map or a new cycle costs no construction. ``MPCSettings.cost`` fixes th
 model, the speed-dependent margin curve and the via steps, as in the JAX cost.
 
 The obstacle term reads the SDF with the bilinear interpolation of
-:func:`jaxwheel.control.cost.field_distance_grid` (same clamping): the four corner values come
-from a parametric ``casadi.interpolant`` (linear, evaluated at the cell's integer corner, i.e.
-the grid values), the weights are the exact bilinear ones. Not the interpolant's own bilinear
-output: its Hessian drops the bilinear cross term (v11 - v10 - v01 + v00; measured against
-finite differences), so Ipopt's "exact" Hessian would not be. A grid above
+:func:`jaxwheel.control.cost.field_distance_grid` (same clamping, same values): the four corner
+values of each point are gathered from the SDF's values (a parameter) with a symbolic index
+(floor of the continuous cell index, no derivative) and weighted bilinearly in SX. CasADi's
+``casadi.interpolant`` was measured and rejected for this (casadi 3.8.2): with the values as a
+parameter ("parametric" linear interpolant) one lookup cost ~0.6 ms on a 160 x 160 grid (it
+grows with the grid: 1 / 13 / 209 ms for 360 lookups at 20^2 / 80^2 / 160^2 cells, loaded
+host), its ``batch_x`` option returned only the first point, and its Hessian drops the bilinear
+cross term (v11 - v10 - v01 + v00; checked against finite differences); with the values
+embedded (constant data) it is fast but every map update would rebuild the solver (~4-6 s).
+The gradient and the Lagrangian's Hessian are SX functions of (z, p, corner values) handed to
+Ipopt (``grad_f``, ``hess_lag``): exact, sparse, the corner values held. A grid above
 ``IpoptSettings.max_grid_cells`` cells is a ConfigError naming the shape (the SDF's values are
 copied into the parameter vector at every solve).
 
@@ -49,11 +55,10 @@ from __future__ import annotations
 import time
 from typing import NamedTuple
 
-import casadi
 import numpy as np
 
 from jaxwheel.control.cost import CostSettings, CostWeights, MPCProblem
-from jaxwheel.control.ipopt import IpoptSettings, shift
+from jaxwheel.control.ipopt import IpoptSettings, casadi, shift  # (names the extra if missing)
 from jaxwheel.control.mpc import MPCSettings
 from jaxwheel.errors import ConfigError
 

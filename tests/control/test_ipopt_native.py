@@ -1,0 +1,140 @@
+"""The CasADi-native NLP (jaxwheel.control.ipopt_native): its objective equals the JAX
+total_cost in float64 (the independent check of cost.py), its gradient equals jax.grad, and Ipopt
+solves it (warm starts, bounds, bad input)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxwheel.control.config import ControllerConfig
+from jaxwheel.control.controller import SlerpMPCController
+from jaxwheel.control.cost import CostWeights, MovingObstacles, total_cost
+from jaxwheel.control.ipopt import IpoptSettings, evaluate_cost, max_violation
+from jaxwheel.control.ipopt_native import SUCCESS, NativeNLP, check_grid
+from jaxwheel.control.problems import ProblemConfig, random_scenario, scenario_problem
+from jaxwheel.errors import ConfigError
+
+SEED = 21
+N_PROBLEMS = 3
+N_CONTROLS = 4
+
+
+def _settings(robot, **cost):
+    cfg = ControllerConfig()
+    cfg = dataclasses.replace(cfg, cost=dataclasses.replace(cfg.cost, **cost)) if cost else cfg
+    return SlerpMPCController(cfg, robot).settings, cfg
+
+
+def _random_controls(rng, settings):
+    return rng.uniform([settings.v_min, settings.w_min], [settings.v_max, settings.w_max],
+                       size=(settings.horizon, 2))
+
+
+def _with_people_and_weights(rng, problem, controls, settings):
+    """The problem with people near the chair's predicted path (one masked out), random
+    positive weights, random margins and a rotated SDF origin: every parameter exercised."""
+    from jaxwheel.control.cost import predict_states
+
+    states = np.asarray(predict_states(jnp.asarray(problem.x0), jnp.asarray(controls),
+                                       settings.cost.dt))
+    n1, k = settings.horizon + 1, np.shape(problem.moving.radii)[0]  # the slots are static
+    drift = rng.normal(0.0, 0.02, size=(k, 1, 2)) * np.arange(n1)[None, :, None]
+    centres = states[None, :, :2] + rng.normal(0.0, 0.4, size=(k, 1, 2)) + drift
+    mask = (np.arange(k) % 3 != 1).astype(float)  # some slots empty
+    moving = MovingObstacles(centres=centres, radii=rng.uniform(0.15, 0.35, k), mask=mask)
+    weights = CostWeights(*rng.uniform(0.1, 3.0, len(CostWeights._fields)))
+    field = problem.field._replace(origin=np.asarray(problem.field.origin, float)
+                                   + np.array([0.05, -0.03, rng.uniform(-0.3, 0.3)]))
+    margins = rng.uniform([0.03, 0.02], [0.12, 0.06])
+    return problem._replace(moving=moving, weights=weights, field=field, margins=margins)
+
+
+def _jax_cost(controls, problem, settings):
+    with jax.enable_x64(True):
+        cast = lambda a: jnp.asarray(a, jnp.float64)  # noqa: E731
+        p = jax.tree_util.tree_map(cast, problem)
+        value, grad = jax.value_and_grad(total_cost)(cast(controls), p, p.weights, settings.cost)
+        return float(value), np.asarray(grad)
+
+
+VARIANTS = {
+    "circles": {},  # the default: covering circles, speed-dependent margins
+    "rectangle": {"footprint_model": "rectangle"},
+}
+
+
+@pytest.fixture(scope="module", params=list(VARIANTS))
+def variant(request, robot):
+    settings, cfg = _settings(robot, **VARIANTS[request.param])
+    scenarios = [random_scenario(np.random.default_rng([SEED, i]), ProblemConfig(), robot)
+                 for i in range(N_PROBLEMS)]
+    problems = [scenario_problem(SlerpMPCController(cfg, robot), sc) for sc in scenarios]
+    nlp = NativeNLP.for_problem(settings, IpoptSettings(), problems[0])
+    return settings, problems, nlp
+
+
+def test_native_objective_equals_total_cost_in_float64_people_included(variant):
+    settings, problems, nlp = variant
+    rng = np.random.default_rng(SEED)
+    worst = 0.0
+    for problem in problems:
+        for _ in range(N_CONTROLS):
+            u = _random_controls(rng, settings)
+            full = _with_people_and_weights(rng, problem, u, settings)
+            expected, _ = _jax_cost(u, full, settings)
+            worst = max(worst, abs(nlp.cost(u, full) - expected) / abs(expected))
+            plain, _ = _jax_cost(u, problem, settings)  # no people, the problem's own weights
+            worst = max(worst, abs(nlp.cost(u, problem) - plain) / abs(plain))
+    assert worst <= 1e-9
+
+
+def test_native_gradient_equals_jax_gradient(variant):
+    settings, problems, nlp = variant
+    rng = np.random.default_rng(SEED + 1)
+    u = _random_controls(rng, settings)
+    problem = _with_people_and_weights(rng, problems[0], u, settings)
+    _, expected = _jax_cost(u, problem, settings)
+    got = nlp.gradient(u, problem)
+    assert np.allclose(got, expected, rtol=1e-7, atol=1e-9 * np.abs(expected).max())
+
+
+def test_ipopt_solves_the_native_nlp_and_warm_starts(variant, robot):
+    settings, problems, nlp = variant
+    problem = problems[1]
+    cold = nlp.solve(problem)
+    assert cold.success and cold.status in SUCCESS
+    assert max_violation(cold.controls, problem.u_prev, settings) <= 1e-7
+    # the native objective at the solution is the JAX cost there
+    assert abs(cold.cost - evaluate_cost(cold.controls, problem, None, settings)) <= (
+        1e-9 * abs(cold.cost))
+    warm = nlp.solve(problem, warm=cold)
+    assert warm.success
+    assert warm.iterations <= cold.iterations
+    assert warm.cost <= cold.cost * (1 + 1e-6)
+
+
+def test_single_and_multiple_shooting_reach_the_same_optimum(robot):
+    settings, cfg = _settings(robot)
+    sc = random_scenario(np.random.default_rng([SEED, 1]), ProblemConfig(), robot)
+    problem = scenario_problem(SlerpMPCController(cfg, robot), sc)
+    single = NativeNLP.for_problem(settings, IpoptSettings(shooting="single"), problem)
+    multiple = NativeNLP.for_problem(settings, IpoptSettings(shooting="multiple"), problem)
+    a, b = single.solve(problem), multiple.solve(problem)
+    assert a.success and b.success
+    assert abs(a.cost - b.cost) <= 1e-4 * abs(a.cost)
+
+
+def test_bad_input_is_a_config_error(robot):
+    with pytest.raises(ConfigError, match="backend"):
+        IpoptSettings(backend="xyz")
+    with pytest.raises(ConfigError, match="shooting"):
+        IpoptSettings(shooting="double")
+    with pytest.raises(ConfigError, match="fatrop needs shooting=multiple"):
+        IpoptSettings(solver="fatrop", shooting="single")
+    with pytest.raises(ConfigError, match=r"ipopt.max_grid_cells: .* 2000 x 1000 = 2000000 cells"):
+        check_grid((2000, 1000), IpoptSettings())
