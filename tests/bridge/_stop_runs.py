@@ -1,5 +1,6 @@
 """Shared by the shutdown and guardian tests: one simulated chair per module, a bridge driving it
-towards a far goal, and the logs a user already had (which must survive every run)."""
+towards a far goal, and the logs a user already had (which must survive every run). The
+``chair`` fixture (tests/bridge/conftest.py) is :func:`simulated_chair`."""
 
 from __future__ import annotations
 

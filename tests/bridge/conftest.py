@@ -87,26 +87,12 @@ class ChairSim(Proc):
         return self.read_json("status")
 
 
-@pytest.fixture
-def start_sim():
+def _starting(make):
+    """A fixture body: ``start(...)`` -> ``make(...)``, every process started killed at the end."""
     started: list[Proc] = []
 
-    def start(*overrides: str) -> ChairSim:
-        sim = ChairSim(list(overrides))
-        started.append(sim)
-        return sim
-
-    yield start
-    for p in started:
-        p.kill()
-
-
-@pytest.fixture
-def start_proc():
-    started: list[Proc] = []
-
-    def start(args: list[str], **kw) -> Proc:
-        p = Proc(args, **kw)
+    def start(*args, **kw):
+        p = make(*args, **kw)
         started.append(p)
         return p
 
@@ -115,19 +101,28 @@ def start_proc():
         p.kill()
 
 
+@pytest.fixture
+def start_sim():
+    yield from _starting(lambda *overrides: ChairSim(list(overrides)))
+
+
+@pytest.fixture
+def start_proc():
+    yield from _starting(Proc)
+
+
 @pytest.fixture(scope="module")
 def start_module_sim():
     """Simulators that live for a whole test module (killed at its end)."""
-    started: list[Proc] = []
+    yield from _starting(lambda *overrides: ChairSim(list(overrides)))
 
-    def start(*overrides: str) -> ChairSim:
-        sim = ChairSim(list(overrides))
-        started.append(sim)
-        return sim
 
-    yield start
-    for p in started:
-        p.kill()
+@pytest.fixture(scope="module")
+def chair(start_module_sim, room_map, tmp_path_factory):
+    """The shutdown and guardian tests' simulated chair, one per module (_stop_runs)."""
+    from _stop_runs import simulated_chair
+
+    return simulated_chair(start_module_sim, room_map, tmp_path_factory)
 
 
 @pytest.fixture(scope="module")

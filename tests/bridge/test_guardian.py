@@ -7,24 +7,16 @@ from __future__ import annotations
 import signal
 import time
 
-import pytest
 from _stop_runs import (
     bag_counts,
     driving_bridge,
     read_stats,
-    simulated_chair,
     tree,
     users_logs,
     wait_sim,
 )
 
 from jaxwheel.io.rosbag_split import repair_bag
-
-
-@pytest.fixture(scope="module", name="chair")
-def _chair(start_module_sim, room_map, tmp_path_factory):
-    return simulated_chair(start_module_sim, room_map, tmp_path_factory)
-
 
 
 def kill9(bridge) -> float:

@@ -17,17 +17,10 @@ from _stop_runs import (
     bridge_args,
     driving_bridge,
     read_stats,
-    simulated_chair,
     tree,
     users_logs,
     wait_sim,
 )
-
-
-@pytest.fixture(scope="module", name="chair")
-def _chair(start_module_sim, room_map, tmp_path_factory):
-    return simulated_chair(start_module_sim, room_map, tmp_path_factory)
-
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT],
