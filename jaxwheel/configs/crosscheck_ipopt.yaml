@@ -1,16 +1,18 @@
 # The gradient MPC vs Ipopt (CasADi) on seeded random problems (experiments/crosscheck_ipopt.py).
 #   python experiments/crosscheck_ipopt.py n_problems=50 seed=0
-#   python experiments/crosscheck_ipopt.py n_problems=20 controller.solver.n_iters=100 ipopt.hessian=limited-memory
+#   python experiments/crosscheck_ipopt.py n_problems=20 cycles=4 ipopt.backend=callback
 # Schemas: problems -> jaxwheel.control.problems.ProblemConfig, ipopt -> jaxwheel.control.ipopt.IpoptSettings.
 defaults:
   - robot: whill_c2
   - controller: slerp_mpc
   - _self_
 
-n_problems: 50
-seed: 0              # problem i is drawn from numpy default_rng([seed, i])
+n_problems: 50       # scenarios
+cycles: 4            # closed-loop cycles per scenario: cycle 0 cold, the rest warm problems
+seed: 0              # scenario i is drawn from numpy default_rng([seed, i])
 repeats: 3           # timed calls per solver and problem (median; JAX after one untimed call)
-pass_ratio: 1.01     # a problem passes when jax_cost <= pass_ratio * ipopt_cost
+pass_ratio: 1.01     # a solved problem passes when jax_cost <= pass_ratio * ipopt_cost
+fatrop: false        # also run fatrop (native multiple shooting; its structure detection rejects this NLP so far: docs/ipopt.md)
 threads: 1           # XLA/BLAS threads (the machine is shared)
 
 problems:
@@ -37,7 +39,12 @@ problems:
   max_tries: 100
 
 ipopt:
-  hessian: exact               # exact (jax.hessian) | limited-memory
+  backend: native              # native (CasADi expressions) | callback (the JAX cost via callbacks)
+  shooting: multiple           # native: multiple | single (docs/ipopt.md)
+  solver: ipopt
+  max_grid_cells: 1000000      # native: largest SDF grid accepted
+  max_wall_time: 0.0           # per solve (s), 0 = no limit
+  hessian: exact               # exact (CasADi / jax.hessian) | limited-memory
   tol: 1.0e-8
   acceptable_tol: 0.1
   acceptable_obj_change_tol: 1.0e-9

@@ -23,7 +23,8 @@ API (stable: ``controller=ipopt_mpc`` builds on it)::
 A ``NativeNLP`` is keyed by (``MPCSettings``, ``IpoptSettings``, SDF grid shape, number of via
 points, number of moving discs): everything else of the problem (pose, reference, via poses and
 mask, margins, window, people, weights, the SDF's values, origin and resolution) is a parameter,
-so a new map or a new cycle costs no construction. ``MPCSettings.cost`` fixes the footprint
+so a new map or a new cycle costs no construction (the SDF's values are converted for CasADi
+again only when ``problem.field.values`` is another object: do not modify them in place). ``MPCSettings.cost`` fixes the footprint
 model, the speed-dependent margin curve and the via steps, as in the JAX cost.
 
 The obstacle term reads the SDF with the bilinear interpolation of
@@ -341,7 +342,9 @@ def check_grid(grid_shape, options: IpoptSettings) -> None:
 def _solver_options(options: IpoptSettings, nlp) -> dict:
     common = {"print_time": False, "verbose": False, "record_time": True}
     if options.solver == "fatrop":
+        n_accel = 2 * nlp.horizon if nlp.accel else 0
         return {**common, "structure_detection": "auto", "expand": False,
+                "equality": [True] * nlp.n_dyn + [False] * n_accel,
                 "fatrop": {"tol": options.tol, "max_iter": options.max_iter,
                            "print_level": options.print_level}}
     ipopt = {
@@ -499,20 +502,37 @@ class NativeNLP:
 
     def parameters(self, problem: MPCProblem, weights: CostWeights | None = None) -> np.ndarray:
         """The parameter vector of a problem (its SDF values last)."""
-        values = np.asarray(problem.field.values, dtype=float)
-        if values.shape != self.grid_shape:
+        values = np.asarray(problem.field.values, dtype=float).reshape(-1)
+        return np.concatenate([self._small_parameters(problem, weights), values])
+
+    def _small_parameters(self, problem: MPCProblem, weights: CostWeights | None) -> np.ndarray:
+        """The parameters except the SDF values (sizes checked against this NLP's)."""
+        shape = tuple(np.shape(problem.field.values))
+        if shape != self.grid_shape:
             raise ConfigError(f"native NLP built for an SDF of {self.grid_shape} cells, got "
-                              f"{values.shape}: build one per grid shape (NativeNLP.for_problem)")
-        for name, shape in (("via_poses", np.shape(problem.via_poses)),
-                            ("moving.radii", np.shape(problem.moving.radii))):
+                              f"{shape}: build one per grid shape (NativeNLP.for_problem)")
+        for name, rows in (("via_poses", np.shape(problem.via_poses)),
+                           ("moving.radii", np.shape(problem.moving.radii))):
             block = self.layout.blocks[name.split(".")[-1]]
-            if shape[0] != block[0]:
-                raise ConfigError(f"native NLP built for {block[0]} {name} rows, got {shape[0]}: "
+            if rows[0] != block[0]:
+                raise ConfigError(f"native NLP built for {block[0]} {name} rows, got {rows[0]}: "
                                   "build one per problem size (NativeNLP.for_problem)")
         weights = problem.weights if weights is None else weights
         margin = (self.settings.cost.obstacle_margin if problem.margins is None
                   else float(np.asarray(problem.margins)[0]))
-        return np.concatenate([self.layout.pack(problem, weights, margin), values.reshape(-1)])
+        return self.layout.pack(problem, weights, margin)
+
+    def _parameter_dm(self, problem: MPCProblem, weights: CostWeights | None) -> casadi.DM:
+        """The parameters as a CasADi DM, the SDF's part converted again only when the values
+        object changed (identity; converting 26k values costs ~1-5 ms a solve)."""
+        small = self._small_parameters(problem, weights)
+        values = problem.field.values
+        if getattr(self, "_values_ref", None) is not values:
+            full = np.concatenate([small, np.asarray(values, dtype=float).reshape(-1)])
+            self._p_dm, self._values_ref = casadi.DM(full), values
+        else:
+            self._p_dm[: self.layout.size] = small
+        return self._p_dm
 
     def cost(self, controls, problem: MPCProblem, weights: CostWeights | None = None) -> float:
         """The native objective of controls (N, 2) on a problem (float64; the rollout inside
@@ -547,7 +567,7 @@ class NativeNLP:
         else ``warm`` (a previous result: primal and multipliers shifted one step, Ipopt's warm
         start), else zeros. ``weights`` None: ``problem.weights``."""
         start = time.perf_counter()
-        params = self.parameters(problem, weights)
+        params = self._parameter_dm(problem, weights)
         args = {"p": params, "lbx": self.lbx, "ubx": self.ubx}
         if warm is not None:
             args["x0"], args["lam_x0"], args["lam_g0"] = self._shifted(warm)

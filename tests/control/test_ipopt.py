@@ -132,22 +132,34 @@ def test_ipopt_settings_are_validated():
 
 def test_app_writes_crosscheck_json(repo_dir, tmp_path):
     env = dict(os.environ, JAXWHEEL_THREADS="1")
-    cmd = [sys.executable, str(repo_dir / "experiments" / "crosscheck_ipopt.py"), "n_problems=2",
-           "seed=5", "repeats=1", "ipopt.hessian=limited-memory", "ipopt.max_iter=60",
-           f"hydra.run.dir={tmp_path}"]
+    cmd = [sys.executable, str(repo_dir / "experiments" / "crosscheck_ipopt.py"), "n_problems=1",
+           "cycles=2", "seed=5", "repeats=1", "ipopt.max_iter=60", f"hydra.run.dir={tmp_path}"]
     proc = subprocess.run(cmd, cwd=repo_dir, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = json.loads((tmp_path / "crosscheck.json").read_text())
-    assert len(out["problems"]) == 2
+    assert [(r["cycle"], r["kind"]) for r in out["problems"]] == [(0, "cold"), (1, "warm")]
     for row in out["problems"]:
-        for key in ("jax_cost", "ipopt_cost", "jax_ms", "ipopt_ms", "jax_max_violation"):
+        for key in ("jax_cost", "jax_ms", "jax_max_violation"):
             assert isinstance(row[key], float) and np.isfinite(row[key])
-        assert isinstance(row["ipopt_status"], str)
-        assert row["rel_gap"] == pytest.approx(
-            (row["jax_cost"] - row["ipopt_cost"]) / abs(row["ipopt_cost"]))
-    for key in ("median_rel_gap", "p95_rel_gap", "median_speedup"):
-        assert np.isfinite(out["summary"][key])
+        for peer in ("ipopt", "from_jax"):
+            assert isinstance(row[peer]["status"], str)
+            for key in ("cost", "solve_ms", "eval_ms", "ipopt_ms", "wall_ms"):
+                assert np.isfinite(row[peer][key])
+            assert row[peer]["rel_gap"] == pytest.approx(
+                (row["jax_cost"] - row[peer]["cost"]) / abs(row[peer]["cost"]))
+    summary = out["summary"]
+    assert summary["backend"] == "native"
+    for kind in ("cold", "warm"):
+        ipopt = summary[kind]["ipopt"]
+        solved = [r for r in out["problems"] if r["kind"] == kind and r["ipopt"]["success"]]
+        assert ipopt["n_solved"] == len(solved)
+        if solved:  # the pass rate counts the solved problems only
+            assert ipopt["pass_rate"] == np.mean(
+                [r["jax_cost"] <= 1.01 * r["ipopt"]["cost"] + 1e-9 for r in solved])
     assert len(out["provenance"]["config_hash"]) == 16 and out["provenance"]["git_commit"]
+    bad = subprocess.run(cmd[:2] + ["ipopt.backend=xyz", f"hydra.run.dir={tmp_path}"],
+                         cwd=repo_dir, env=env, capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "ipopt.backend" in bad.stderr and "xyz" in bad.stderr
     bad = subprocess.run(cmd[:2] + ["n_problems=0", f"hydra.run.dir={tmp_path}"], cwd=repo_dir,
                          env=env, capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "n_problems" in bad.stderr
