@@ -124,17 +124,22 @@ def directional_sentence(ref: str, name: str, rows: dict, tests: dict) -> str:
         if m not in tests:
             continue
         t, mine, theirs = tests[m], rows[ref][m]["estimate"], rows[name][m]["estimate"]
-        less = "less" if mine < theirs else "more"
         sig = "significant" if t["p_value"] < 0.05 else "not significant"
-        parts.append(f"{LABELS[m].split(' [')[0]} {mine:.2f} vs {theirs:.2f} rad ({less} by "
-                     f"{abs(theirs - mine):.2f} rad, {100 * abs(theirs - mine) / max(theirs, 1e-9):.0f} %;"
-                     f" paired median {name} - {ref} {t['median_difference']:+.2f} rad, Wilcoxon "
-                     f"p = {t['p_value']:.3g}, n = {t['n']}: {sig})")
-    more = rows[ref]["total_heading_change_rad"]["estimate"] < \
+        parts.append(f"{LABELS[m].split(' [')[0]}: {ref} {mine:.2f} vs {name} {theirs:.2f} rad, "
+                     f"{ref} turns {abs(mine - theirs):.2f} rad "
+                     f"({100 * abs(mine - theirs) / max(theirs, 1e-9):.0f} %) "
+                     f"{'less' if mine < theirs else 'more'} (paired median {name} - {ref} "
+                     f"{t['median_difference']:+.2f} rad, Wilcoxon p = {t['p_value']:.3g}, "
+                     f"n = {t['n']}: {sig})")
+    total = tests["total_heading_change_rad"]
+    less = rows[ref]["total_heading_change_rad"]["estimate"] < \
         rows[name]["total_heading_change_rad"]["estimate"]
-    verdict = ("more directional" if more and tests["total_heading_change_rad"]["p_value"] < 0.05
-               else "not measurably more directional")
-    return f"- {ref} vs {name}: {ref}'s ride is {verdict}: " + "; ".join(parts) + "."
+    if total["p_value"] >= 0.05:
+        verdict = f"not measurably more directional than {name}'s"
+    else:
+        verdict = (f"more directional than {name}'s" if less
+                   else f"less directional than {name}'s (it turns more)")
+    return f"- {ref} vs {name}: {ref}'s ride is {verdict}; " + "; ".join(parts) + "."
 
 
 def format_report(rows, tests, metrics, ref) -> str:

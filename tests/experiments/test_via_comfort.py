@@ -43,7 +43,8 @@ def test_report_pairs_the_same_episodes_and_says_which_turns_less(cfg):
     assert test["n"] == 10 and test["median_difference"] == pytest.approx(0.5)
     assert test["p_value"] < 0.01
     text = (via_comfort.Path(cfg.out) / "via_comfort.md").read_text()
-    assert "sclerp's ride is more directional" in text and "less by 0.50 rad" in text
+    assert "sclerp's ride is more directional than none's" in text
+    assert "sclerp turns 0.50 rad (12 %) less" in text
     assert (via_comfort.Path(cfg.out) / "via_comfort.png").read_bytes()[:4] == b"\x89PNG"
 
 
