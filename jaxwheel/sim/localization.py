@@ -16,7 +16,8 @@ for ablations and fast sweeps). Per control period:
 
 The pose the mapper, the planner and the controller use is ``map -> odom`` composed with
 ``odom -> base_link``. Bad input: NaN rows are dropped; a registration on too few points, a
-non-finite result or a correction jump beyond ``max_jump_m`` / ``max_jump_rad`` is rejected
+non-finite result, a correction jump beyond ``max_jump_m`` / ``max_jump_rad`` or an overlap
+with the map below ``min_overlap`` is rejected
 (the frame is not added to the map) and the estimate follows wheel odometry, with an event;
 after ``max_fallback_s`` of rejected frames :attr:`Localizer.lost` says why (a safe stop).
 
@@ -68,18 +69,25 @@ class LocalizerConfig:
     """KISS-ICP LiDAR odometry and its fallback (``sim.localizer``; used when
     ``sim.localization=lidar``). KISS-ICP's own defaults where not said otherwise."""
 
-    # KISS-ICP's voxel map: voxel edge (KISS-ICP's default is max_range / 100; 0.2 m measured
-    # best of 0.1-0.5 on paper_corridor's planar scans), points per voxel, the map's reach.
+    # KISS-ICP's voxel map: voxel edge (KISS-ICP's default is max_range / 100; 0.1-0.5 m
+    # measured, see fixed_threshold_m), points per voxel, the map's reach.
     voxel_size_m: float = 0.2
     max_points_per_voxel: int = 20
     max_range_m: float = 20.0
     # The registration's threshold sigma (correspondences within 3 sigma, robust kernel sigma):
     # fixed, since wheel odometry's guess is good to a few cm a frame. KISS-ICP's adaptive one
     # (null: initial_threshold_m, updated past min_motion_m; its model error weighs rotation by
-    # max_range) stayed at ~1 m here and followed the odometry's drift: paper_corridor (4 wheel
-    # odometry seeds, offline on recorded scans) ATE RMSE 0.019-0.060 m adaptive, 0.007-0.016 m
-    # fixed at 0.1, 0.007-0.010 at 0.05; lab_loop 0.032-0.034 at 0.1, 0.029-0.032 at 0.05.
-    fixed_threshold_m: Optional[float] = 0.1  # noqa: UP045 (OmegaConf)
+    # max_range) stayed at ~1 m here and followed the odometry's drift (paper_corridor planar,
+    # KISS-ICP's downsampling: ATE RMSE 0.019-0.060 m adaptive, 0.007-0.016 fixed at 0.1).
+    # Offline on recorded true paths, ATE RMSE (max) with the shuffled downsampling, voxel 0.2 /
+    # 0.1 m and this threshold 0.1 / 0.05 m: RS-Helios paper_corridor 0.2/0.1 0.013-0.014,
+    # 0.2/0.05 0.007-0.009 (0.021), 0.1/0.05 0.019-0.023; lab_loop 0.2/0.1 0.054 (0.111),
+    # 0.2/0.05 0.015 (0.048), 0.1/0.1 0.087; planar paper_corridor 0.2/0.1 0.017-0.030,
+    # 0.2/0.05 0.010-0.023, 0.1/0.05 0.018-0.021; lab_loop 0.2/0.05 0.031-0.033 (0.061); a
+    # straight 13 m corridor (synthetic path) 0.2/0.1 0.092-0.095, 0.2/0.05 0.026-0.049
+    # (0.078), 0.1/0.05 0.016-0.017. 0.2/0.05: the best with the RS-Helios, within the targets
+    # with the planar scan.
+    fixed_threshold_m: Optional[float] = 0.05  # noqa: UP045 (OmegaConf)
     initial_threshold_m: float = 2.0
     min_motion_m: float = 0.1
     max_iterations: int = 500
@@ -109,6 +117,10 @@ class LocalizerConfig:
     max_jump_m: float = 0.25
     max_jump_rad: float = 0.2
     min_points: int = 30
+    # A failed registration: fewer than this fraction of the frame's points fall in a voxel of
+    # the map at the registered pose (a wrong match or a view the map has never seen; with
+    # correspondences limited to 3 threshold, a cloud 0.6 m off stays at the guess otherwise).
+    min_overlap: float = 0.3
     # Rejected frames for this long in a row: localisation is lost, the episode stops safely.
     max_fallback_s: float = 2.0
     odometry: WheelOdometryConfig = field(default_factory=WheelOdometryConfig)
@@ -118,6 +130,8 @@ class LocalizerConfig:
                      "max_jump_m", "max_jump_rad", "max_fallback_s"):
             value = getattr(self, name)
             require(math.isfinite(value) and value > 0, name, f"must be > 0, got {value}")
+        require(0 <= self.min_overlap <= 1, "min_overlap",
+                f"must be in [0, 1], got {self.min_overlap}")
         for name in ("min_motion_m", "self_filter_margin_m"):
             value = getattr(self, name)
             require(math.isfinite(value) and value >= 0, name, f"must be >= 0, got {value}")
@@ -232,6 +246,18 @@ def base_points(points_lidar: np.ndarray, lidar_to_base: np.ndarray, body_box: n
     return np.column_stack([x[keep], y[keep], z[keep]])
 
 
+def footprint_box(robot, margin: float) -> np.ndarray:
+    """(x_min, x_max, y_min, y_max) of the chair's unpadded footprint + ``margin`` in base_link:
+    the self-filter of :func:`base_points`."""
+    from dataclasses import replace
+
+    from jaxwheel.robot import footprint_corners
+
+    corners = np.asarray(footprint_corners(replace(robot, footprint_padding=0.0)), float)
+    return np.array([corners[:, 0].min() - margin, corners[:, 0].max() + margin,
+                     corners[:, 1].min() - margin, corners[:, 1].max() + margin])
+
+
 def lidar_to_base_matrix(mount: tuple[float, float, float], height: float) -> np.ndarray:
     """The LiDAR frame in base_link: mount (x, y, yaw) at ``height``."""
     T = se2_to_matrix(np.asarray(mount, float))
@@ -274,6 +300,7 @@ class LidarOdometry:
         self.map = get_voxel_hash_map(kiss)
         self.registration = get_registration(kiss)
         self.threshold = get_threshold_estimator(kiss)
+        self.voxels = np.zeros(0, np.int64)  # keys of the voxels the map was given points in
 
     def register(self, points_base: np.ndarray, guess: np.ndarray) -> tuple[np.ndarray, Any]:
         """The planar pose that aligns the cloud (base_link) to the map from ``guess`` (x, y,
@@ -293,6 +320,20 @@ class LidarOdometry:
         T = se2_to_matrix(pose)
         self.threshold.update_model_deviation(np.linalg.inv(se2_to_matrix(guess)) @ T)
         self.map.update(frame, T)
+        self.voxels = np.union1d(self.voxels, self._keys(frame, pose))
+
+    def overlap(self, frame: np.ndarray, pose: np.ndarray) -> float:
+        """The fraction of the frame's points (base_link) in a voxel of the map at ``pose``
+        (1 while the map is empty: the first frame starts it)."""
+        if not len(self.voxels):
+            return 1.0
+        return float(np.mean(np.isin(self._keys(frame, pose), self.voxels)))
+
+    def _keys(self, frame: np.ndarray, pose: np.ndarray) -> np.ndarray:
+        T = se2_to_matrix(pose)
+        cells = np.floor((frame @ T[:3, :3].T + T[:3, 3]) / self.voxel).astype(np.int64)
+        cells += 1 << 20  # non-negative within +-200 km at 0.2 m voxels
+        return (cells[:, 0] << 42) | (cells[:, 1] << 21) | cells[:, 2]
 
 
 # ---------------------------------------------------------------------------- the localiser
@@ -305,10 +346,15 @@ class Localizer:
         self.body_box = np.asarray(body_box, float)
 
     def reset(self, start: np.ndarray, seed: int) -> None:
-        self.odometry = WheelOdometry(self.cfg.odometry, start, seed)
+        self.follow(WheelOdometry(self.cfg.odometry, start, seed))
+
+    def follow(self, odometry) -> None:
+        """Start over on ``odometry``: anything whose ``pose`` is ``odom -> base_link`` (the
+        simulator's :class:`WheelOdometry`; the bridge's chair odometry, set per frame)."""
+        self.odometry = odometry
         self.lidar = LidarOdometry(self.cfg)
         self.map_to_odom = np.zeros(3)
-        self.odom_log: list[np.ndarray] = [self.odometry.pose.copy()]
+        self.odom_log: list[np.ndarray] = [np.array(odometry.pose, float)]
         self.frames = self.rejected = 0
         self.fallback_since: float | None = None
         self.lost = ""  # why localisation is lost ("" while it is not)
@@ -337,7 +383,7 @@ class Localizer:
             why = f"{len(pts)} points (< min_points {self.cfg.min_points})"
         else:
             pose, frame = self.lidar.register(pts, guess)
-            why = self._veto(guess, pose)
+            why = self._veto(guess, pose, frame)
         if why:
             return self.estimate, self._reject(t, why)
         self.lidar.accept(frame, guess, pose)
@@ -348,7 +394,7 @@ class Localizer:
         self.fallback_since = None
         return self.estimate, event
 
-    def _veto(self, guess: np.ndarray, pose: np.ndarray) -> str:
+    def _veto(self, guess: np.ndarray, pose: np.ndarray, frame: np.ndarray) -> str:
         if not np.all(np.isfinite(pose)):
             return "registration failed (non-finite pose)"
         step = se2_between(guess, pose)
@@ -356,6 +402,10 @@ class Localizer:
         if jump > self.cfg.max_jump_m or turn > self.cfg.max_jump_rad:
             return (f"jump of {jump:.2f} m / {turn:.2f} rad from the wheel odometry guess "
                     f"(bound {self.cfg.max_jump_m:g} m / {self.cfg.max_jump_rad:g} rad)")
+        overlap = self.lidar.overlap(frame, pose)
+        if overlap < self.cfg.min_overlap:
+            return (f"registration failed: {100 * overlap:.0f} % of the points on the map "
+                    f"(min_overlap {self.cfg.min_overlap:g})")
         return ""
 
     def _reject(self, t: float, why: str) -> str:

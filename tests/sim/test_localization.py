@@ -109,12 +109,14 @@ def test_kiss_icp_corrects_wheel_odometry_drift_and_drops_nan_rows():
 def test_a_jump_falls_back_to_wheel_odometry_and_persistent_rejection_is_lost():
     poses = drive()[:25]
     clouds = [cloud_at(p, seed=k) for k, p in enumerate(poses)]
-    # Frame 10 sees the room shifted by 0.6 m (e.g. a wrong match): rejected, odometry carries on.
-    clouds[10] = cloud_at(se2_compose(poses[10], np.array([0.6, 0.0, 0.0])), seed=10)
+    # Frame 10 sees the room from 0.5 m and 0.3 rad off (e.g. a wrong match): with
+    # correspondences within 3 x 0.05 m the registration stays near the guess, where too few
+    # points fall on the map: rejected, odometry carries on.
+    clouds[10] = cloud_at(se2_compose(poses[10], np.array([0.5, 0.5, 0.3])), seed=10)
     cfg = LocalizerConfig(odometry=DRIFTY, max_fallback_s=0.5)
     loc, est, events = localize(poses, clouds, cfg)
     assert loc.rejected == 1 and not loc.lost
-    assert events[0].startswith("localization: KISS-ICP frame rejected (jump of")
+    assert events[0].startswith("localization: KISS-ICP frame rejected (registration failed: ")
     assert "registering again" in events[1]
     assert np.hypot(*(est[10, :2] - poses[10, :2])) < 0.05
     # No points from frame 12 on (a blinded sensor): lost after max_fallback_s.
