@@ -143,7 +143,9 @@ class ChairModel:
         th = P.wrap_angle(th + self.w * dt)
         self.pose = np.array([x, y, th])
         half = 0.5 * cfg.tread
-        v_right, v_left = self.v + self.w * half, self.v - self.w * half
+        er, el = cfg.wheel_radius_error  # the wheels' true radii are off: odometry error
+        v_right = (self.v + self.w * half) / (1.0 + er)
+        v_left = (self.v - self.w * half) / (1.0 + el)
         # Right motor angle decreases when driving forward (reference.md section 4).
         self.phi_right -= v_right * dt / cfg.wheel_radius
         self.phi_left += v_left * dt / cfg.wheel_radius
@@ -412,7 +414,7 @@ class ChairSimulator:
         self.emit(self.status(now, op))
 
     def status(self, now: float, event: str = "status") -> dict:
-        return {"event": event, "t": now - self.t0, "pty": self.slave_path,
+        return {"event": event, "t": now - self.t0, "monotonic_s": now, "pty": self.slave_path,
                 "connected": self.master >= 0, **self.model.status(),
                 "parser": self.parser.stats.as_dict(), "frames_sent": self.frames_sent,
                 "frames_dropped": self.frames_dropped, "frames_corrupted": self.frames_corrupted,

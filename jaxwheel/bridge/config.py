@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Optional
 
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
@@ -96,6 +96,11 @@ class ChairSimConfig:
     start_pose: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     wheel_radius: float = 0.1325  # WHILL/ros_whill WHILL.h
     tread: float = 0.496
+    # Odometry error: the true effective radius of the [right, left] wheel is wheel_radius x
+    # (1 + this); the motor angles and speeds the chair reports follow the true wheels, so the
+    # bridge's odometry (which integrates with wheel_radius) is off in distance and drifts in
+    # heading when the two differ, as an uncalibrated chair's does. [0, 0] = exact odometry.
+    wheel_radius_error: list[float] = field(default_factory=lambda: [0.0, 0.0])
     limits: ChairLimits = field(default_factory=ChairLimits)
     physics_rate_hz: float = 200.0  # unicycle integration steps per second
     command_timeout_s: float = 0.3  # no SET_VELOCITY / SET_JOYSTICK for this long -> brake to 0
@@ -121,6 +126,10 @@ class ChairSimConfig:
         _non_negative("speed_filter_tau_s", self.speed_filter_tau_s)
         _non_negative("status_interval_s", self.status_interval_s)
         _pose("start_pose", self.start_pose)
+        require(len(self.wheel_radius_error) == 2
+                and all(-0.5 < float(e) < 0.5 for e in self.wheel_radius_error),
+                "wheel_radius_error", "must be [right, left] fractions in (-0.5, 0.5), got "
+                f"{list(self.wheel_radius_error)}")
         _loopback("scan_host", self.scan_host)
         require(0 <= self.scan_port <= 65535, "scan_port", f"must be 0..65535, got {self.scan_port}")
         require(0 <= self.battery_level <= 100, "battery_level",
@@ -196,6 +205,80 @@ class BridgeCloudConfig:
                 f"must be > range_min, got {self.range_max}")
 
 
+LOCALIZATION_MODES = ("auto", "lidar", "odometry")
+
+
+@dataclass
+class BridgeLocalizationConfig:
+    """LiDAR localisation in the planner process (issue 20 item 5): the simulator's
+    :class:`jaxwheel.sim.localization.Localizer` (KISS-ICP on each frame, the chair's odometry as
+    the initial guess, REP-105 ``map -> odom``); the control loop composes the latest correction
+    with the latest odometry. ``mode``: ``auto`` localises on point-cloud frames (a 3-D LiDAR:
+    the paper's pipeline, measured in the simulator at ATE RMSE 0.013 m) and maps at the raw
+    odometry pose on planar scans (as before: a 2-D scan at the mount height is what KISS-ICP
+    did worst on, 0.017-0.030 m, and planar set-ups keep their measured timing); ``lidar``
+    localises on either (a planar scan lifted to 3-D points); ``odometry`` never (odom is the
+    map frame). The other fields are :class:`~jaxwheel.sim.localization.LocalizerConfig`'s
+    (same names and defaults, kept here so that loading a bridge config imports no JAX; its
+    wheel-odometry error model is the simulator's and has no place here)."""
+
+    mode: str = "auto"
+    voxel_size_m: float = 0.2
+    max_points_per_voxel: int = 20
+    max_range_m: float = 20.0
+    fixed_threshold_m: Optional[float] = 0.05  # noqa: UP045 (OmegaConf)
+    initial_threshold_m: float = 2.0
+    min_motion_m: float = 0.1
+    max_iterations: int = 500
+    convergence: float = 1e-4
+    threads: int = 1
+    self_filter_margin_m: float = 0.05
+    height_band_m: list[float] = field(default_factory=lambda: [0.1, 2.0])
+    flatten: bool = True
+    downsample: str = "shuffle"
+    max_jump_m: float = 0.25  # a correction farther than this from odometry's guess: rejected
+    max_jump_rad: float = 0.2
+    min_points: int = 30
+    # a registration with less of the frame on the map than this fraction failed: rejected
+    min_overlap: float = 0.3
+    max_fallback_s: float = 2.0  # rejected frames this long in a row: lost, the chair stops
+
+    def __post_init__(self) -> None:
+        # LocalizerConfig's own checks run in the planner process (jaxwheel.sim imports JAX,
+        # which the bridge configures first); these are the same, at start-up.
+        require(self.mode in LOCALIZATION_MODES, "localization.mode",
+                f"must be one of {list(LOCALIZATION_MODES)}, got {self.mode!r}")
+        for name in ("voxel_size_m", "max_range_m", "initial_threshold_m", "convergence",
+                     "max_jump_m", "max_jump_rad", "max_fallback_s"):
+            _positive(f"localization.{name}", getattr(self, name))
+        _non_negative("localization.min_motion_m", self.min_motion_m)
+        _non_negative("localization.self_filter_margin_m", self.self_filter_margin_m)
+        for name in ("max_points_per_voxel", "max_iterations", "min_points"):
+            require(getattr(self, name) >= 1, f"localization.{name}",
+                    f"must be >= 1, got {getattr(self, name)}")
+        require(self.threads >= 0, "localization.threads", f"must be >= 0, got {self.threads}")
+        require(self.fixed_threshold_m is None or self.fixed_threshold_m > 0,
+                "localization.fixed_threshold_m", f"must be > 0 m or null, got "
+                f"{self.fixed_threshold_m}")
+        band = list(self.height_band_m)
+        require(len(band) == 2 and band[0] < band[1], "localization.height_band_m",
+                f"must be [z_min, z_max] with z_min < z_max (m), got {band}")
+        require(0 <= self.min_overlap <= 1, "localization.min_overlap",
+                f"must be in [0, 1], got {self.min_overlap}")
+        require(self.downsample in ("shuffle", "first"), "localization.downsample",
+                f"must be 'shuffle' or 'first', got {self.downsample!r}")
+
+    def localizer_fields(self) -> dict:
+        """LocalizerConfig's keyword arguments (the planner process builds it)."""
+        kw = {k: getattr(self, k) for k in self.__dataclass_fields__ if k != "mode"}
+        kw["height_band_m"] = tuple(float(v) for v in kw["height_band_m"])
+        return kw
+
+    def localizes(self, cloud: bool) -> bool:
+        """Whether frames of this kind (a point cloud, or a planar scan) are localised on."""
+        return self.mode == "lidar" or (self.mode == "auto" and cloud)
+
+
 @dataclass
 class BridgeMapConfig:
     """The bridge's own map, built from scans (an unknown world), or a prior map file."""
@@ -232,6 +315,7 @@ class BridgeConfig:
     scan_host: str = "127.0.0.1"
     scan_port: int = 0  # 0 = no scans; else watchdog.scan_stale_s must be > 0
     cloud: BridgeCloudConfig = field(default_factory=BridgeCloudConfig)  # point-cloud frames
+    localization: BridgeLocalizationConfig = field(default_factory=BridgeLocalizationConfig)
     initial_pose: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])  # odometry start
     goal: list[float] = field(default_factory=list)  # [x, y, theta] in the odom frame
     goal_host: str = "127.0.0.1"

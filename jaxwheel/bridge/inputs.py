@@ -28,6 +28,21 @@ class Odometry(NamedTuple):
     time: float  # monotonic time of the data set 1 it came from (-inf: none yet)
 
 
+class Correction(NamedTuple):
+    """REP-105 ``map -> odom`` from the planner process's localiser (zero: odom is the map)."""
+
+    map_to_odom: np.ndarray  # (3,) x, y, theta
+    lost: str  # why localisation is lost now ("" = it is not)
+    time: float  # monotonic time it arrived (-inf: none yet)
+
+    def map_pose(self, odom_pose: np.ndarray) -> np.ndarray:
+        """The estimated pose in the map frame: ``map -> odom`` ∘ ``odom -> base_link``."""
+        cx, cy, ct = self.map_to_odom
+        c, s = math.cos(ct), math.sin(ct)
+        x, y, th = odom_pose
+        return np.array([cx + c * x - s * y, cy + s * x + c * y, wrap(ct + th)])
+
+
 class Goal(NamedTuple):
     pose: np.ndarray | None  # (3,), or None: no goal
     seq: int  # counts goal changes; plans carry the seq of the goal they were made for
@@ -110,12 +125,15 @@ def parse_goal(value, bounds: MapBounds) -> np.ndarray:
 
 
 class SharedInputs:
-    """The latest odometry, scans, goal and plan."""
+    """The latest odometry, scans, localisation correction, goal and plan."""
 
     def __init__(self, initial_pose, goal=None, scan_queue: int = 8) -> None:
         self.odometry = Odometry(np.array(initial_pose, dtype=float), np.zeros(2), -math.inf)
         self.scan_time = -math.inf  # of the latest scan
-        self.scans: deque = deque(maxlen=scan_queue)  # (ScanMessage, pose at arrival)
+        # (ScanMessage, odometry pose at arrival, None or (cloud points or None, LiDAR in
+        # base_link) to localise on, arrival time)
+        self.scans: deque = deque(maxlen=scan_queue)
+        self.correction = Correction(np.zeros(3), "", -math.inf)
         self.goal = Goal(np.asarray(goal, float) if goal else None, 0)
         self.plan: Plan | None = None
         self.wake_planner = threading.Event()
@@ -127,12 +145,16 @@ class SharedInputs:
         self.odometry = Odometry(pose, velocity, now)
         return first
 
-    def add_scan(self, msg, now: float) -> bool:
-        """A scan, with the odometry pose at its arrival; True for the first one."""
+    def add_scan(self, msg, now: float, localize=None) -> bool:
+        """A scan, with the odometry pose at its arrival (and what to localise on, if
+        anything); True for the first one."""
         first = self.scan_time == -math.inf
         self.scan_time = now
-        self.scans.append((msg, self.odometry.pose.copy()))
+        self.scans.append((msg, self.odometry.pose.copy(), localize, now))
         return first
+
+    def publish_correction(self, map_to_odom: np.ndarray, lost: str, now: float) -> None:
+        self.correction = Correction(np.asarray(map_to_odom, float), lost, now)
 
     def take_scans(self) -> list:
         """The queued (scan, pose) pairs, oldest first (the planner feeder's)."""

@@ -160,6 +160,7 @@ class ChairGeometry(NamedTuple):
     footprint_x_min: float = -0.25
     footprint_x_max: float = 0.735
     footprint_half_width: float = 0.277
+    lidar_z: float = 0.8  # the mount's height (m): a planar scan's points for the localiser
 
     @classmethod
     def from_manifest(cls, manifest: dict, path: str = "") -> ChairGeometry:

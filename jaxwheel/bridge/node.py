@@ -51,7 +51,7 @@ from jaxwheel.bridge.odometry import (
     unambiguous_travel,
     wheel_speeds,
 )
-from jaxwheel.bridge.planner_worker import PlannerProcess, PlanReply, PlanRequest
+from jaxwheel.bridge.planner_worker import LocalizeFrame, PlannerProcess, PlanReply, PlanRequest
 from jaxwheel.bridge.priorities import StartupPriority, ThreadPriorities
 from jaxwheel.bridge.scan_link import CloudMessage, ScanMessage, ScanSubscriber
 from jaxwheel.bridge.timing import (
@@ -84,7 +84,8 @@ class _Io:
 MAX_EVENTS = 200
 BAG_NODE = "jaxwheel_bridge"  # the name on the bag's /rosout lines
 # Events logged at WARN level in the bag's /rosout (the others at INFO; watchdog stops: WARN).
-WARNING_EVENTS = ("goal_ignored", "goal_refused", "pose_uncertain", "pose_ignored")
+WARNING_EVENTS = ("goal_ignored", "goal_refused", "pose_uncertain", "pose_ignored",
+                  "localization_fallback", "localization_lost", "localization_stop")
 
 
 @dataclass
@@ -98,6 +99,22 @@ class _GoalTracking:
     arrived_seq: int = -1  # the goal whose arrival was reported
     reached: int = 0  # goals reached in this run
     notes: dict[int, str] = field(default_factory=dict)  # goal seq -> the planner's last note
+
+
+@dataclass
+class _LocalizationLog:
+    """The planner feeder's record of the localiser's reports (the stats' ``localization``)."""
+
+    frames: int = 0  # registered or rejected
+    rejected: int = 0
+    ms: list[float] = field(default_factory=list)  # planner-process CPU-side time per frame
+    lost: str = ""  # the latest report's
+    losses: int = 0  # times localisation was lost
+
+    def as_dict(self, mode: str, correction) -> dict:
+        return {"mode": mode, "frames": self.frames, "frames_rejected": self.rejected,
+                "register_ms": percentiles(self.ms), "losses": self.losses,
+                "map_to_odom": [round(float(v), 4) for v in correction.map_to_odom]}
 
 
 def sensor_pose(pose: np.ndarray, mount: tuple[float, float, float]) -> np.ndarray:
@@ -130,6 +147,10 @@ class Bridge:
         self.controller = None
         self.inputs = SharedInputs(cfg.initial_pose, cfg.goal)
         self._clouds = None  # point-cloud frames -> scans (jaxwheel.bridge.cloud_scans), lazily
+        # A planar scan's LiDAR in base_link (the robot's mount), to localise on its beams.
+        self._lidar_mount = CloudMessage(0, 0.0, 0, (chair.lidar_x, chair.lidar_y, chair.lidar_z,
+                                                     chair.lidar_yaw), None).lidar_to_base()
+        self.localization = _LocalizationLog()
         self.odo = WheelOdometry(chair.wheel_radius, chair.tread, cfg.initial_pose,
                                  max_wheel_speed=cfg.odometry_max_wheel_speed_mps,
                                  min_interval=1e-3 * cfg.stream_interval_ms)  # serial thread's
@@ -190,7 +211,11 @@ class Bridge:
             self.bag.put("write_odom", now, pose, velocity)
 
     def _on_scan(self, msg: ScanMessage | CloudMessage, now: float) -> None:
-        if isinstance(msg, CloudMessage):  # a 3-D LiDAR: its cloud flattened for the mapper
+        cloud = isinstance(msg, CloudMessage)
+        localize = None  # (cloud points or None: the scan's beams, LiDAR in base_link)
+        if self.cfg.localization.localizes(cloud):  # KISS-ICP in the planner process
+            localize = (msg.points, msg.lidar_to_base()) if cloud else (None, self._lidar_mount)
+        if cloud:  # a 3-D LiDAR: its cloud flattened for the mapper
             if self._clouds is None:
                 from jaxwheel.bridge.cloud_scans import CloudScans
 
@@ -198,8 +223,10 @@ class Bridge:
             msg = self._clouds.scan(msg)
             if msg is None:  # nothing usable: as no frame (the scan watchdog's staleness)
                 return
-        if self.inputs.add_scan(msg, now):
+        if self.inputs.add_scan(msg, now, localize):
             self.mark("first_scan")
+        if localize is not None:
+            self.inputs.wake_planner.set()  # mapping + localisation at the sensor rate
         if self.bag is not None:
             self.bag.put("write_scan", now, msg.angle_min, msg.angle_increment, msg.ranges,
                          msg.range_min, msg.range_max)
@@ -328,39 +355,51 @@ class Bridge:
 
         origin = np.asarray(self.cfg.map.origin, np.float32)
         resolution = np.float32(self.cfg.map.resolution)
-        wake = self.inputs.wake_planner
-        next_t = time.monotonic()
+        wake, inputs = self.inputs.wake_planner, self.inputs
+        next_t, again = time.monotonic(), False
         while self.running:
-            wake.wait(max(0.0, next_t - time.monotonic()))
+            if not again:
+                wake.wait(max(0.0, next_t - time.monotonic()))
             wake.clear()
             if not self.running:
                 return
-            next_t = time.monotonic() + 1.0 / self.cfg.plan_rate_hz
-            if self.inputs.odometry.time == -math.inf:
+            if inputs.odometry.time == -math.inf:
                 continue
+            if not (again or self._new_goal() or time.monotonic() >= next_t):
+                # a localised scan woke the feeder: map + localise it now, plan on the clock
+                if inputs.scans and self._ask_planner(plan=False)[0] is None:
+                    return
+                continue
+            next_t = time.monotonic() + 1.0 / self.cfg.plan_rate_hz
             reply, fresh = self._ask_planner()
             if reply is None:
                 return
             sdf = SignedDistanceField(values=reply.sdf_values, origin=origin, resolution=resolution)
             self._publish_reply(reply, sdf)
-            if fresh and reply.path is not None:
-                wake.set()  # the queued scans went in after planning: go again
+            again = fresh and reply.path is not None  # the queued scans went in after planning
             # (after a failed plan the next try waits for the plan clock: asking again at once
             # would plan back to back for as long as no path exists, on the chair PC's CPUs)
 
-    def _ask_planner(self) -> tuple[PlanReply | None, bool]:
-        """One request with the queued scans, the pose and the goal; (its reply, whether it
-        planned afresh). (None, _): stop feeding (the bridge stops, or the planner died)."""
+    def _new_goal(self) -> bool:
+        """A goal with no plan made for it yet (plan at once, not on the clock)."""
+        plan, goal = self.inputs.plan, self.inputs.goal
+        return goal.pose is not None and (plan is None or plan.seq != goal.seq)
+
+    def _ask_planner(self, plan: bool = True) -> tuple[PlanReply | None, bool]:
+        """One request with the queued scans, the pose and the goal (``plan`` False: map and
+        localise the scans only); (its reply, whether it planned afresh). (None, _): stop
+        feeding (the bridge stops, or the planner died)."""
         r, inputs = self.robot, self.inputs
         mount = (r.lidar_x, r.lidar_y, r.lidar_yaw)
-        scans = [(msg.ranges, msg.angles, msg.range_min, msg.range_max, sensor_pose(pose, mount))
-                 for msg, pose in inputs.take_scans()]
-        plan, goal = inputs.plan, inputs.goal
-        fresh = goal.pose is not None and (plan is None or plan.seq != goal.seq
-                                           or plan.path is None)
+        scans = [(msg.ranges, msg.angles, msg.range_min, msg.range_max, sensor_pose(pose, mount),
+                  None if frame is None else LocalizeFrame(frame[0], frame[1], t, pose))
+                 for msg, pose, frame, t in inputs.take_scans()]
+        current, goal = inputs.plan, inputs.goal
+        fresh = plan and goal.pose is not None and (current is None or current.seq != goal.seq
+                                                     or current.path is None)
         try:
-            self.planner.send(PlanRequest(goal.seq, goal.pose, inputs.odometry.pose.copy(), scans,
-                                          fresh))
+            self.planner.send(PlanRequest(goal.seq, goal.pose if plan else None,
+                                          inputs.odometry.pose.copy(), scans, fresh, plan))
             reply = None
             while reply is None and self.running:
                 reply = self.planner.poll_reply(0.2)
@@ -368,7 +407,24 @@ class Bridge:
             log("planner process died: holding still")
             inputs.publish_plan(Plan(goal.seq, None, None))
             return None, fresh
+        if reply is not None and reply.localization is not None:
+            self._publish_localization(reply.localization)
         return reply, fresh
+
+    def _publish_localization(self, report) -> None:
+        """The new ``map -> odom`` for the control loop; the localiser's events; a loss (the
+        control thread faults on it, :meth:`_check_localization`)."""
+        rec = self.localization
+        for text in report.events:
+            kind = ("localization_lost" if text.startswith("localization lost") else
+                    "localization_fallback" if "rejected" in text else "localization_recovered")
+            self.event(kind, text)
+        rec.frames, rec.rejected = report.frames, report.rejected
+        rec.ms.extend(report.ms)
+        if report.lost and not rec.lost:
+            rec.losses += 1
+        rec.lost = report.lost
+        self.inputs.publish_correction(report.map_to_odom, report.lost, time.monotonic())
 
     def _publish_reply(self, reply: PlanReply, sdf) -> None:
         rec = self.record
@@ -382,7 +438,7 @@ class Bridge:
             rec.plans += 1
             self.mark("first_plan")
             if self.bag is not None:
-                self.bag.put("write_path", "/plan", time.monotonic(), reply.path, "odom")
+                self.bag.put("write_path", "/plan", time.monotonic(), reply.path, self._frame())
         self.inputs.publish_plan(Plan(reply.seq, reply.path, sdf, reply.goal))
         rec.plan_ms.append(reply.plan_ms)
 
@@ -429,16 +485,35 @@ class Bridge:
         goal = self.inputs.goal
         if goal.seq != self.goals.driven_seq:
             self._start_goal(goal)
+        self._check_localization(goal)
         plan = self.inputs.path_for(goal)
         if plan is None or self.goals.fault:
             self.send_zero()  # no goal, no path for it yet, or a safe stop: hold still
             return
+        odometry = self._in_map(odometry)
         out = self._run_controller(now, odometry, goal, plan)
         self._track_status(out, goal)
         command = self._checked_command(out)
         if command is None or not self._send_velocity(command):
             return
         self._command_sent(now, odometry, out, command, goal)
+
+    def _in_map(self, odometry: Odometry) -> Odometry:
+        """Odometry at the estimated pose: the latest ``map -> odom`` correction (the planner
+        process's localiser; zero without one) composed with the latest odometry pose."""
+        correction = self.inputs.correction
+        if correction.time == -math.inf:
+            return odometry
+        return odometry._replace(pose=correction.map_pose(odometry.pose))
+
+    def _check_localization(self, goal: Goal) -> None:
+        """Localisation lost (KISS-ICP rejected every frame for ``max_fallback_s``): a fault,
+        the chair held still until a new goal after it registers again (as a safe stop)."""
+        lost = self.inputs.correction.lost
+        if lost and not self.goals.fault:
+            self.goals.fault = lost
+            self.event("localization_stop", f"goal {goal.seq}: holding still: {lost} (until "
+                       "a new goal once KISS-ICP registers again)", seq=goal.seq)
 
     def _start_goal(self, goal: Goal) -> None:
         """A new goal reaches the control thread: a fresh controller (safe-stop latch, stuck
@@ -573,7 +648,8 @@ class Bridge:
         if self.bag is not None:
             self.bag.put("write_cmd_vel", now, float(command[0]), float(command[1]))
             if out.prediction is not None:
-                self.bag.put("write_path", "/local_plan", now, np.asarray(out.prediction), "odom")
+                self.bag.put("write_path", "/local_plan", now, np.asarray(out.prediction),
+                             self._frame())
         tracking = self.goals
         if out.status == "arrived" and tracking.arrived_seq != goal.seq:
             rec.arrived = True
@@ -771,6 +847,10 @@ class Bridge:
         return done
 
     # ------------------------------------------------------------------ reports, the way out
+    def _frame(self) -> str:
+        """The frame of paths and estimated poses: map once a correction came, else odom."""
+        return "odom" if self.inputs.correction.time == -math.inf else "map"
+
     def fault(self) -> str:
         """Why the chair may not move now ("" = it may): a watchdog stop, a controller safe stop
         (until a new goal) or an uncertain pose (until re-localised)."""
@@ -782,9 +862,12 @@ class Bridge:
         return f"pose uncertain: {self.pose_uncertain}" if self.pose_uncertain else ""
 
     def status(self, now: float) -> dict:
-        fault = self.fault()
+        fault, odometry = self.fault(), self.inputs.odometry
         return {"event": "status", "t": now - self.t0,
-                "pose": self.inputs.odometry.pose.tolist(),
+                "pose": odometry.pose.tolist(),  # odom frame
+                "pose_map": self._in_map(odometry).pose.tolist(),  # estimated
+                # CLOCK_MONOTONIC of the data set 1 both poses are of (null: none yet)
+                "pose_monotonic_s": odometry.time if odometry.time > -math.inf else None,
                 "connected": self.link.connected, "faulted": bool(fault), "fault": fault,
                 "goal_seq": self.inputs.goal.seq, "controller_status": self.goals.status,
                 "pose_uncertain": bool(self.pose_uncertain),
@@ -860,6 +943,8 @@ class Bridge:
             "plan_ms": percentiles(rec.plan_ms),
             "arrived": rec.arrived,
             "goals_reached": self.goals.reached,
+            "localization": self.localization.as_dict(self.cfg.localization.mode,
+                                                      self.inputs.correction),
             "events": self.events,  # goals, controller status changes, odometry (first 200)
             "startup_failed": rec.startup_failed,
             "final_pose": self.inputs.odometry.pose.tolist(),

@@ -11,6 +11,13 @@ the current map *before* its scans are inserted (the first insertion compiles th
 update, ~0.4 s, which then stays off the path to the first command). After its first reply the
 child sets all its threads to ``nice`` (it starts with the bridge's start-up priority) so that
 the bridge's control loop wins the CPU.
+
+Localisation (``bridge.localization``, issue 20 item 5): scans that carry a
+:class:`LocalizeFrame` are registered by the simulator's KISS-ICP localiser
+(:mod:`jaxwheel.sim.localization`) with the chair's odometry as the guess, then mapped at the
+estimated pose; requests with ``plan=False`` do only that, at the sensor rate. Every reply
+carries the REP-105 ``map -> odom`` correction (:class:`LocalizationReport`); poses, paths and
+the map are in the map frame, which starts equal to odom.
 """
 
 from __future__ import annotations
@@ -28,9 +35,36 @@ import numpy as np
 class PlanRequest(NamedTuple):
     seq: int  # goal sequence number (echoed)
     goal: np.ndarray | None  # (3,) or None: map only
-    pose: np.ndarray  # (3,) current odometry pose
-    scans: list  # [(ranges (B,), angles (B,), range_min, range_max, sensor_pose (3,))]
+    pose: np.ndarray  # (3,) current odometry pose (odom frame)
+    # [(ranges (B,), angles (B,), range_min, range_max, sensor_pose (3,) in odom, frame)];
+    # frame: None (map at the odometry pose) or a LocalizeFrame (localise on it first)
+    scans: list
     plan_first: bool  # a new goal: plan on the current map before inserting the scans
+    plan: bool = True  # False: map + localise the scans only (the sensor rate; no SDF, no A*)
+
+
+class LocalizeFrame(NamedTuple):
+    """What KISS-ICP registers: a cloud (LiDAR frame, NaN rows allowed) or None (the scan's
+    own beams lifted to 3-D points), the LiDAR in base_link, the arrival time (monotonic) and
+    the chair's odometry pose (odom -> base_link) then."""
+
+    points: np.ndarray | None  # (N, 3) float32
+    lidar_to_base: np.ndarray  # (4, 4)
+    time: float
+    odom_pose: np.ndarray  # (3,)
+
+
+class LocalizationReport(NamedTuple):
+    """The localiser's state after a request: REP-105 ``map -> odom`` (x, y, theta), its event
+    texts since the last report, why localisation is lost now ("" = it is not), counts and the
+    time of each registration (ms)."""
+
+    map_to_odom: np.ndarray
+    events: tuple
+    lost: str
+    frames: int
+    rejected: int
+    ms: tuple
 
 
 class ManoeuvreKeeper:
@@ -97,13 +131,14 @@ class ManoeuvreKeeper:
 
 class PlanReply(NamedTuple):
     seq: int
-    path: np.ndarray | None  # (M, 3) or None
-    sdf_values: np.ndarray  # (H, W) float32 metres
+    path: np.ndarray | None  # (M, 3) or None (map frame)
+    sdf_values: np.ndarray | None  # (H, W) float32 metres; None: a map-only request
     error: str  # "" or why there is no path
     plan_ms: float
     goal: np.ndarray | None = None  # (3,) where the path ends, if not the requested goal
     goal_note: str = ""  # why the goal was moved or refused ("" = neither)
     goal_refused: bool = False  # the goal is in collision and was not moved
+    localization: LocalizationReport | None = None  # None: no frame localised yet
 
 
 class GoalRefused(Exception):
@@ -182,10 +217,75 @@ class _Maps:
             grid = OccupancyGrid(data, grid.resolution, grid.origin)
         return grid
 
-    def insert(self, scans) -> None:
-        for ranges, angles, rmin, rmax, sensor in scans:
+    def insert(self, scans, localization: _Localization | None = None) -> None:
+        """Each scan at its sensor pose in the map frame: localised first when it carries a
+        frame (``map -> odom`` ∘ its odom pose), else at the odometry pose."""
+        for ranges, angles, rmin, rmax, sensor, frame in scans:
+            if frame is not None and localization is not None:
+                localization.correct(frame, ranges, angles, rmin, rmax)
+            if localization is not None:
+                sensor = localization.to_map(sensor)
             self.mapper.range_min, self.mapper.range_max = float(rmin), float(rmax)
             self.mapper.update(ranges, sensor, angles)
+
+
+class _OdomPose:
+    """The chair's odometry as the Localizer reads it (``pose``: odom -> base_link), set from
+    each frame's request."""
+
+    pose = np.zeros(3)
+
+
+class _Localization:
+    """The simulator's :class:`jaxwheel.sim.localization.Localizer` (KISS-ICP, its fallback to
+    odometry and its loss verdict) on the bridge's odometry: one map for the whole run."""
+
+    def __init__(self, fields: dict, robot) -> None:
+        from jaxwheel.sim.localization import Localizer, LocalizerConfig, footprint_box
+
+        cfg = LocalizerConfig(**fields)
+        self.localizer = Localizer(cfg, footprint_box(robot, cfg.self_filter_margin_m))
+        self.odom = _OdomPose()
+        self.started = False
+        self.events: list[str] = []
+        self.ms: list[float] = []
+
+    def correct(self, frame: LocalizeFrame, ranges, angles, rmin, rmax) -> None:
+        from jaxwheel.sim.localization import planar_scan_points
+
+        loc, start = self.localizer, time.perf_counter()
+        self.odom.pose = np.asarray(frame.odom_pose, float)
+        if not self.started:  # KISS-ICP's map starts at the first frame
+            loc.follow(self.odom)
+            self.started = True
+        points = frame.points if frame.points is not None else planar_scan_points(
+            ranges, angles, float(rmin), float(rmax))
+        _, event = loc.correct(frame.time, points, np.asarray(frame.lidar_to_base, float))
+        if loc.fallback_since is None:
+            loc.lost = ""  # registering again: a later run of rejected frames is judged afresh
+        if event:
+            self.events.append(event)
+        self.ms.append(1e3 * (time.perf_counter() - start))
+
+    def to_map(self, pose_odom) -> np.ndarray:
+        """A pose in the odom frame -> the map frame (``map -> odom`` ∘ pose)."""
+        from jaxwheel.sim.localization import se2_compose
+
+        if not self.started:
+            return np.asarray(pose_odom, float)
+        return se2_compose(self.localizer.map_to_odom, np.asarray(pose_odom, float))
+
+    def report(self) -> LocalizationReport | None:
+        """The state for the parent (events and times since the last report), None before the
+        first frame."""
+        if not self.started:
+            return None
+        loc = self.localizer
+        out = LocalizationReport(loc.map_to_odom.copy(), tuple(self.events),
+                                 loc.lost if loc.fallback_since is not None else "",
+                                 loc.frames, loc.rejected, tuple(self.ms))
+        self.events, self.ms = [], []
+        return out
 
 
 def _load_prior(prior_yaml: str, geometry) -> tuple[np.ndarray | None, str]:
@@ -219,7 +319,8 @@ def _keeper(planner_node) -> ManoeuvreKeeper:
     return ManoeuvreKeeper(robot, planner_cfg, blocked_check_m, moved_goal_clearance_m)
 
 
-def _answer(req: PlanRequest, maps: _Maps, keeper: ManoeuvreKeeper) -> PlanReply:
+def _answer(req: PlanRequest, maps: _Maps, keeper: ManoeuvreKeeper,
+            localization: _Localization | None = None) -> PlanReply:
     """The reply to one request (a crash is reported in it, never raised)."""
     from jaxwheel.maps.sdf import signed_distance_field
     from jaxwheel.planning import NoPathError
@@ -227,13 +328,19 @@ def _answer(req: PlanRequest, maps: _Maps, keeper: ManoeuvreKeeper) -> PlanReply
     start = time.perf_counter()
     try:
         if not req.plan_first:
-            maps.insert(req.scans)
+            maps.insert(req.scans, localization)
+        report = localization.report() if localization is not None else None
+        if not req.plan:
+            return PlanReply(req.seq, None, None, "", 1e3 * (time.perf_counter() - start),
+                             localization=report)
         grid = maps.grid()
         path, error, goal, note, refused = None, "", None, "", False
         sdf_values = np.asarray(signed_distance_field(grid).values, np.float32)
         if req.goal is not None:
             try:
                 pose = np.asarray(req.pose, float)
+                if localization is not None:  # the estimated pose: the map frame's
+                    pose = localization.to_map(pose)
                 goal, note = keeper.goal_check.resolve(grid, np.asarray(req.goal, float))
                 path = np.asarray(keeper.plan(req.seq, grid, sdf_values, pose, goal).poses)
                 goal, note = _path_end(path, goal, note, float(grid.resolution))
@@ -242,13 +349,14 @@ def _answer(req: PlanRequest, maps: _Maps, keeper: ManoeuvreKeeper) -> PlanReply
             except NoPathError as exc:
                 goal, error = None, str(exc)
         return PlanReply(req.seq, path, sdf_values, error, 1e3 * (time.perf_counter() - start),
-                         goal, note, refused)
+                         goal, note, refused, report)
     except Exception:  # noqa: BLE001 - report, keep serving
         return PlanReply(req.seq, None, np.zeros(maps.geometry.shape, np.float32),
                          "planner crashed: " + traceback.format_exc(limit=3), math.nan)
 
 
-def _serve(conn, maps: _Maps, keeper: ManoeuvreKeeper, nice: int | None) -> None:
+def _serve(conn, maps: _Maps, keeper: ManoeuvreKeeper, nice: int | None,
+           localization: _Localization | None = None) -> None:
     """Exactly one reply per request, until the parent sends None or goes away."""
     from jaxwheel.bridge.priorities import renice_threads
 
@@ -260,10 +368,10 @@ def _serve(conn, maps: _Maps, keeper: ManoeuvreKeeper, nice: int | None) -> None
             return
         if req is None:
             return
-        conn.send(_answer(req, maps, keeper))
+        conn.send(_answer(req, maps, keeper, localization))
         if req.plan_first:  # after the reply: the bridge can move on this plan meanwhile
             try:
-                maps.insert(req.scans)
+                maps.insert(req.scans, localization)
             except Exception:  # noqa: BLE001 - the next request reports a broken mapper
                 print("planner: scan insertion failed:\n" + traceback.format_exc(limit=3),
                       file=sys.stderr, flush=True)
@@ -275,9 +383,10 @@ def _serve(conn, maps: _Maps, keeper: ManoeuvreKeeper, nice: int | None) -> None
                 pass
 
 
-def _worker(conn, geometry, prior_yaml, planner_node, xla_threads: int, nice: int | None = None
-            ) -> None:
-    """The child process: set up, say "ready" (or the error), serve."""
+def _worker(conn, geometry, prior_yaml, planner_node, xla_threads: int, nice: int | None = None,
+            localization_fields: dict | None = None) -> None:
+    """The child process: set up, say "ready" (or the error), serve. ``localization_fields``:
+    LocalizerConfig's keyword arguments (None: map at the odometry pose)."""
     from jaxwheel.config import set_thread_env
 
     set_thread_env(xla_threads)  # before anything imports JAX
@@ -289,6 +398,12 @@ def _worker(conn, geometry, prior_yaml, planner_node, xla_threads: int, nice: in
     if not isinstance(geometry, GridGeometry):  # (resolution, origin, shape): no JAX in the parent
         geometry = GridGeometry(*geometry)
     keeper = _keeper(planner_node)
+    try:  # (imports KISS-ICP, ~1 s, while the bridge loads its artifact)
+        localization = None if localization_fields is None else _Localization(
+            localization_fields, keeper.robot)
+    except Exception as exc:  # noqa: BLE001 - a bad value or a missing library: tell the parent
+        conn.send(f"error: localization: {exc}")
+        return
     maps = _Maps(geometry, None)
     prior_data, error = _load_prior(prior_yaml, geometry)
     if error:
@@ -298,7 +413,7 @@ def _worker(conn, geometry, prior_yaml, planner_node, xla_threads: int, nice: in
     if prior_data is not None:  # the first goal check has obstacles: import it while starting
         import jaxwheel.sim.endpoints  # noqa: F401
     conn.send("ready")
-    _serve(conn, maps, keeper, nice)
+    _serve(conn, maps, keeper, nice, localization)
 
 
 class PlannerProcess:
@@ -307,14 +422,15 @@ class PlannerProcess:
 
     def __init__(self, geometry, prior_yaml, robot_node, planner_node, xla_threads: int,
                  nice: int | None = None, blocked_check_m: float = 4.0,
-                 moved_goal_clearance_m: float = 0.10) -> None:
+                 moved_goal_clearance_m: float = 0.10, localization_fields: dict | None = None
+                 ) -> None:
         ctx = mp.get_context("spawn")  # no fork of a process with threads and JAX
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=_worker, name="jaxwheel-planner", daemon=True,
                                 args=(child, geometry, prior_yaml,
                                       (robot_node, planner_node, blocked_check_m,
                                        moved_goal_clearance_m),
-                                      xla_threads, nice))
+                                      xla_threads, nice, localization_fields))
         self.proc.start()
         child.close()
         self.ready = False

@@ -56,7 +56,9 @@ def start_planner(cfg, robot_node: dict | None):
     geometry = (cfg.map.resolution, tuple(cfg.map.origin), cfg.map_shape)
     return PlannerProcess(geometry, cfg.map.prior_map_yaml, robot_node, planner_node,
                           cfg.xla_threads, cfg.planner_nice, cfg.blocked_check_m,
-                          cfg.moved_goal_clearance_m)
+                          cfg.moved_goal_clearance_m,
+                          None if cfg.localization.mode == "odometry"
+                          else cfg.localization.localizer_fields())
 
 
 def install_stop_signals(bridge) -> None:

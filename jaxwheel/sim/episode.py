@@ -555,13 +555,9 @@ def _make_localizer(sim: SimConfig, robot: WheelchairParams):
     """KISS-ICP + wheel odometry with sim.localization=lidar (None: the chair's own estimate)."""
     if sim.localization != "lidar":
         return None
-    from jaxwheel.sim.localization import Localizer
+    from jaxwheel.sim.localization import Localizer, footprint_box
 
-    corners = np.asarray(footprint_corners(replace(robot, footprint_padding=0.0)), float)
-    pad = sim.localizer.self_filter_margin_m
-    box = (corners[:, 0].min() - pad, corners[:, 0].max() + pad,
-           corners[:, 1].min() - pad, corners[:, 1].max() + pad)
-    return Localizer(sim.localizer, np.asarray(box))
+    return Localizer(sim.localizer, footprint_box(robot, sim.localizer.self_filter_margin_m))
 
 
 def run_episode(

@@ -160,7 +160,8 @@ def test_scans_carry_the_pose_at_their_arrival():
     assert inputs.publish_odometry(np.array([1.0, 2.0, 0.5]), np.zeros(2), 1.5) is True
     assert inputs.add_scan("scan 2", 2.0) is False
     taken = inputs.take_scans()
-    assert [m for m, _ in taken] == ["scan 1", "scan 2"] and inputs.take_scans() == []
+    assert [m for m, *_ in taken] == ["scan 1", "scan 2"] and inputs.take_scans() == []
+    assert [t for *_, t in taken] == [1.0, 2.0]  # arrival times (the localiser's clock)
     assert taken[0][1].tolist() == [0.0, 0.0, 0.0] and taken[1][1].tolist() == [1.0, 2.0, 0.5]
     assert inputs.scan_time == 2.0 and inputs.odometry.time == 1.5
 

@@ -28,6 +28,26 @@ watchdog:
   overrun_periods: 1.0     # stop when one controller step takes longer than a period
   resume_after_s: 0.5
   reconnect_interval_s: 0.5
+localization:              # KISS-ICP in the planner process, REP-105 map->odom (jaxwheel.sim.localization)
+  mode: auto               # auto = on point-cloud frames (3-D LiDAR), off on planar scans; lidar = on both; odometry = off
+  voxel_size_m: 0.2
+  max_points_per_voxel: 20
+  max_range_m: 20.0
+  fixed_threshold_m: 0.05  # null = KISS-ICP's adaptive threshold
+  initial_threshold_m: 2.0
+  min_motion_m: 0.1
+  max_iterations: 500
+  convergence: 1.0e-4
+  threads: 1
+  self_filter_margin_m: 0.05
+  height_band_m: [0.1, 2.0] # base_link band registered (floor and ceiling carry no x/y/yaw)
+  flatten: true
+  downsample: shuffle
+  max_jump_m: 0.25         # a correction farther from the odometry guess is rejected (wheel odometry, an event)
+  max_jump_rad: 0.2
+  min_points: 30
+  min_overlap: 0.3         # a registration with less of the frame on the map failed: rejected
+  max_fallback_s: 2.0      # rejected this long in a row: localisation lost, the chair stops until a new goal
 map:
   prior_map_yaml: ""
   width_m: 12.0            # 240 x 240 cells: must equal the artifact's sdf_shape

@@ -9,6 +9,7 @@ empty_world_resolution: 0.05
 start_pose: [0.0, 0.0, 0.0]
 wheel_radius: 0.1325       # WHILL/ros_whill WHILL.h
 tread: 0.496
+wheel_radius_error: [0.0, 0.0] # true [right, left] wheel radius = wheel_radius x (1 + this): odometry error
 limits:
   v_max_forward: 1.6667    # 6 km/h
   v_max_reverse: 0.5556    # 2 km/h
