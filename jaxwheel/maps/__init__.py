@@ -25,8 +25,6 @@ _MODULE_OF = {
     "save_map": "io",
     "beam_angles": "lidar",
     "lidar_pose": "lidar",
-    "pointcloud_to_grid_hits": "lidar",
-    "pointcloud_to_scan": "lidar",
     "raycast": "lidar",
     "simulate_scan": "lidar",
     "MapperState": "mapper",
@@ -59,8 +57,6 @@ __all__ = [
     "mapper_init",
     "mapper_to_grid",
     "mapper_update",
-    "pointcloud_to_grid_hits",
-    "pointcloud_to_scan",
     "raycast",
     "save_map",
     "sdf_query",
@@ -90,8 +86,6 @@ if TYPE_CHECKING:  # static analysers and IDEs see the eager imports
     from jaxwheel.maps.lidar import (
         beam_angles,
         lidar_pose,
-        pointcloud_to_grid_hits,
-        pointcloud_to_scan,
         raycast,
         simulate_scan,
     )

@@ -151,7 +151,6 @@ class LidarConfig:
     range_min: float = 0.1  # m; closer returns are invalid (reported as range_min)
     range_max: float = 20.0  # m; beams that hit nothing report exactly range_max
     noise_std: float = 0.01  # m, Gaussian range noise on returns (0 = exact)
-    mount_height: float = 0.8  # m above the floor (robot lidar_z; for the 3-D cloud band)
     floor_margin: float = 0.05  # m; points below this height are floor, ignored
     max_obstacle_height: float = 1.0  # m; points above the chair (0.945 m high) are ignored
     # The simulator's ray caster: "numba" (jaxwheel.maps.raycast_host, float64, ~0.1-0.4 ms a

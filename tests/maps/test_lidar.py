@@ -1,4 +1,5 @@
-"""Ray casting against an independent per-beam DDA and a box room; noise; 3-D cloud -> scan."""
+"""Ray casting against an independent per-beam DDA and a box room; noise (3-D clouds:
+tests/sim/test_sensing3d.py)."""
 
 import math
 
@@ -11,8 +12,6 @@ from jaxwheel.maps.config import LidarConfig
 from jaxwheel.maps.lidar import (
     beam_angles,
     lidar_pose,
-    pointcloud_to_grid_hits,
-    pointcloud_to_scan,
     prepare_raycast,
     raycast,
     raycast_prepared,
@@ -170,36 +169,6 @@ def test_beam_angles_cover_the_field_of_view():
     assert math.isclose(full[-1], math.pi - math.radians(0.5), abs_tol=1e-5)
     part = np.asarray(beam_angles(LidarConfig(n_beams=181, fov_deg=90, angle_min_deg=-45)))
     assert math.isclose(part[-1], math.pi / 4, abs_tol=1e-6)
-
-
-def test_pointcloud_to_scan_keeps_only_the_height_band():
-    n_beams, mount_h = 90, 0.8
-    inc = 2 * math.pi / n_beams
-    rng = np.random.default_rng(3)
-    wall = rng.uniform(1.0, 5.0, n_beams)
-    pts = []
-    for i in range(n_beams):
-        a = -math.pi + i * inc + rng.uniform(-0.4, 0.4) * inc
-        # in band (sensor z = floor height - 0.8): wall at heights 0.1..0.9 m
-        for z_floor in (0.1, 0.5, 0.9):
-            pts.append((wall[i] * math.cos(a), wall[i] * math.sin(a), z_floor - mount_h))
-        # floor returns (below the margin) and overhangs above the chair, both nearer
-        near = 0.5 * wall[i]
-        pts.append((near * math.cos(a), near * math.sin(a), 0.01 - mount_h))
-        pts.append((near * math.cos(a), near * math.sin(a), 1.3 - mount_h))
-    pts = np.array(pts, np.float32)
-    got = np.asarray(pointcloud_to_scan(pts, n_beams, 10.0, mount_h, 0.05, 1.0))
-    np.testing.assert_allclose(got, wall, rtol=1e-5)
-    empty = np.asarray(pointcloud_to_scan(pts[3::5], n_beams, 10.0, mount_h, 0.05, 1.0))
-    assert np.all(empty == np.float32(10.0))  # only floor points: nothing in band
-
-
-def test_pointcloud_to_grid_hits_transforms_in_band_points():
-    pts = np.array([[1.0, 0.0, 0.0], [0.0, 2.0, -0.79], [1.0, 1.0, 0.5]], np.float32)
-    xy, keep = pointcloud_to_grid_hits(pts, (1.0, 2.0, math.pi / 2), 0.8, 0.05, 1.0)
-    np.testing.assert_array_equal(np.asarray(keep), [True, False, False])
-    np.testing.assert_allclose(np.asarray(xy)[0], [1.0, 3.0], atol=1e-6)
-    np.testing.assert_allclose(np.asarray(xy)[1], [-1.0, 2.0], atol=1e-6)
 
 
 @pytest.fixture(scope="module")
