@@ -61,7 +61,7 @@ import numpy as np
 from jaxwheel.control.cost import CostSettings, CostWeights, MPCProblem
 from jaxwheel.control.ipopt import IpoptSettings, casadi, shift  # (names the extra if missing)
 from jaxwheel.control.mpc import MPCSettings
-from jaxwheel.errors import ConfigError
+from jaxwheel.errors import ConfigError, JaxwheelError
 
 SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _SINC_POLY_BELOW = 0.1  # |w dt / 2| bound below which sinc is its Taylor polynomial (as JAX)
@@ -461,8 +461,15 @@ class NativeNLP:
                 opts.update(self._derivatives)
             if warm and self.options.solver == "ipopt":
                 opts["ipopt"].update(_warm_options(self.options))
-            self._solvers[warm] = casadi.nlpsol("mpc_native", self.options.solver, self._nlp,
-                                                opts)
+            try:
+                self._solvers[warm] = casadi.nlpsol("mpc_native", self.options.solver,
+                                                    self._nlp, opts)
+            except RuntimeError as exc:  # fatrop's structure detection (docs/ipopt.md)
+                if self.options.solver != "fatrop":
+                    raise
+                reason = str(exc).strip().splitlines()[-1][:300]
+                raise JaxwheelError(f"ipopt.solver=fatrop: CasADi's fatrop rejects this NLP's "
+                                    f"stage structure ({reason})") from None
         return self._solvers[warm]
 
     @classmethod

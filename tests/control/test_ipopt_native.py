@@ -11,9 +11,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxwheel.control.config import ControllerConfig
+from jaxwheel.control.config import ControllerConfig, CostTermsConfig
 from jaxwheel.control.controller import SlerpMPCController
-from jaxwheel.control.cost import CostWeights, MovingObstacles, total_cost
+from jaxwheel.control.cost import (
+    EXTRA_TERMS,
+    CostWeights,
+    MovingObstacles,
+    switched_weights,
+    total_cost,
+)
 from jaxwheel.control.ipopt import IpoptSettings, evaluate_cost, max_violation
 from jaxwheel.control.ipopt_native import SUCCESS, NativeNLP, check_grid
 from jaxwheel.control.problems import ProblemConfig, random_scenario, scenario_problem
@@ -22,6 +28,7 @@ from jaxwheel.errors import ConfigError
 SEED = 21
 N_PROBLEMS = 3
 N_CONTROLS = 4
+PAPER = CostTermsConfig(**dict.fromkeys(EXTRA_TERMS, False))
 
 
 def _settings(robot, **cost):
@@ -90,6 +97,10 @@ def test_native_objective_equals_total_cost_in_float64_people_included(variant):
             worst = max(worst, abs(nlp.cost(u, full) - expected) / abs(expected))
             plain, _ = _jax_cost(u, problem, settings)  # no people, the problem's own weights
             worst = max(worst, abs(nlp.cost(u, problem) - plain) / abs(plain))
+            # controller/cost=paper: every extra term switched off (zero weights)
+            paper = full._replace(weights=switched_weights(full.weights, PAPER))
+            expected, _ = _jax_cost(u, paper, settings)
+            worst = max(worst, abs(nlp.cost(u, paper) - expected) / abs(expected))
     assert worst <= 1e-9
 
 
