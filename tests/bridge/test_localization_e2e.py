@@ -1,5 +1,5 @@
 """End to end (issue 20 item 5): the chair simulator's RS-Helios clouds and its odometry error
-(a wheel 4 % larger than the bridge thinks: the odometry turns and runs short), the bridge
+(a wheel 6 % larger than the bridge thinks: the odometry turns and runs short), the bridge
 localising with KISS-ICP in its planner process. The estimated pose tracks the simulator's
 true pose while the raw odometry drifts away from it."""
 
@@ -11,7 +11,7 @@ import time
 
 from test_e2e import START, bridge_args, wait_event
 
-GOAL = (0.4, -1.8, 0.0)  # 2.4 m straight ahead: the odometry's heading drifts ~0.2 rad
+GOAL = (-0.2, -1.8, 0.0)  # 1.8 m straight ahead: the odometry's heading drifts ~0.2 rad
 
 
 def _latest_status(bridge) -> dict:
@@ -40,7 +40,7 @@ def test_estimated_pose_tracks_the_true_pose(start_sim, start_proc, room_map, ar
                                              tmp_path):
     link = tmp_path / "whill"
     sim = start_sim(f"map_yaml={room_map}", f"start_pose=[{START[0]},{START[1]},{START[2]}]",
-                    f"link_path={link}", "lidar.model=helios", "wheel_radius_error=[0.04,0.0]")
+                    f"link_path={link}", "lidar.model=helios", "wheel_radius_error=[0.06,0.0]")
     sim.link = link
     bridge = start_proc(bridge_args(
         sim, artifact_dir, tmp_path, f"scan_port={sim.scan_port}", "watchdog.overrun_periods=6",
