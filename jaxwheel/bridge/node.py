@@ -367,8 +367,12 @@ class Bridge:
                 continue
             if not (again or self._new_goal() or time.monotonic() >= next_t):
                 # a localised scan woke the feeder: map + localise it now, plan on the clock
-                if inputs.scans and self._ask_planner(plan=False)[0] is None:
-                    return
+                if inputs.scans:
+                    reply = self._ask_planner(plan=False)[0]
+                    if reply is None:
+                        return
+                    if reply.error:  # (a crashed localiser or mapper: the log says so once)
+                        self._log_planner_error(reply)
                 continue
             next_t = time.monotonic() + 1.0 / self.cfg.plan_rate_hz
             reply, fresh = self._ask_planner()
@@ -431,9 +435,7 @@ class Bridge:
         self._goal_note(reply)
         if reply.error:
             rec.plan_failures += 1
-            if self._planner_error != (reply.seq, reply.error):  # once, not at every replan
-                self._planner_error = (reply.seq, reply.error)
-                log(f"planner: {reply.error}")
+            self._log_planner_error(reply)
         elif reply.path is not None:
             rec.plans += 1
             self.mark("first_plan")
@@ -441,6 +443,11 @@ class Bridge:
                 self.bag.put("write_path", "/plan", time.monotonic(), reply.path, self._frame())
         self.inputs.publish_plan(Plan(reply.seq, reply.path, sdf, reply.goal))
         rec.plan_ms.append(reply.plan_ms)
+
+    def _log_planner_error(self, reply: PlanReply) -> None:
+        if self._planner_error != (reply.seq, reply.error):  # once, not at every replan
+            self._planner_error = (reply.seq, reply.error)
+            log(f"planner: {reply.error}")
 
     def _goal_note(self, reply: PlanReply) -> None:
         """A goal the planner moved (nearest_free) or refused as in collision: one event per
