@@ -46,7 +46,7 @@ class IpoptControlConfig:
     # follow = the controls that move along the reference (in the bounds), zeros = stand still
     cold_start: str = "follow"
     # native only: single (controls are the variables) | multiple (states too); see docs/ipopt.md
-    shooting: str = "single"
+    shooting: str = "multiple"
     # native only: the largest SDF grid (cells) the NLP takes; a larger map is a ConfigError
     # when the controller first sees it (its values are parameters copied at every solve)
     max_grid_cells: int = 1_000_000
