@@ -104,6 +104,9 @@ UNKNOWN_KEYS = {
                        "controller.lookahed_dist", (), "lookahead_dist"),
     "controller/mppi": (["controller=mppi", "+controller.foo=1"], "controller",
                         "controller.foo", (), None),
+    "controller/ipopt_mpc": (["controller=ipopt_mpc", "+controller.ipopt.time_limit=1"],
+                             "controller", "controller.ipopt.time_limit", ("ipopt",),
+                             "time_limit_s"),
 }
 
 
