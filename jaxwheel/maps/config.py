@@ -157,10 +157,11 @@ class LidarConfig:
     # scan) or "jax" (jaxwheel.maps.lidar.raycast_prepared, float32). Same ranges up to
     # rounding; the range noise is the same JAX draw either way.
     backend: str = "numba"
-    # "planar": the 2-D scan above; "helios": the simulated RS-Helios 5515 (``helios``), its
-    # cloud flattened to a scan of these n_beams bins for the mapper (jaxwheel.maps.cloud:
-    # ground removal, the floor_margin..max_obstacle_height band, the self-filter).
-    model: str = "planar"
+    # "helios" (the paper's chair): the simulated RS-Helios 5515 (``helios``), its cloud
+    # flattened to a scan of these n_beams bins for the mapper (jaxwheel.maps.cloud: ground
+    # removal, the floor_margin..max_obstacle_height band, the self-filter); "planar": the 2-D
+    # scan above (a Jackal's 2-D laser, fast sweeps: ~2-3 ms of CPU a step less).
+    model: str = "helios"
     helios: HeliosConfig = field(default_factory=HeliosConfig)
     # m the self-filter pads the chair's body by: cloud points inside are the chair's own.
     self_filter_margin: float = 0.05

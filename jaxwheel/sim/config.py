@@ -230,11 +230,12 @@ class SimConfig:
     comfort: ComfortConfig = field(default_factory=ComfortConfig)  # summary's comfort metrics
     disturbances: list[DisturbanceZone] = field(default_factory=list)
     people: list[PedestrianConfig] = field(default_factory=list)
-    # The pose the mapper, the planner and the controller use: "true" = the chair's own
-    # estimate (sim.chair.localization: the true pose + white noise, or dead reckoning), for
-    # ablations and fast sweeps; "lidar" = KISS-ICP LiDAR odometry on the cloud with wheel
-    # odometry as its initial guess (jaxwheel.sim.localization, tuned by sim.localizer).
-    localization: str = "true"
+    # The pose the mapper, the planner and the controller use: "lidar" (default, the paper's
+    # chair) = KISS-ICP LiDAR odometry on the cloud with wheel odometry as its initial guess
+    # (jaxwheel.sim.localization, tuned by sim.localizer); "true" = the chair's own estimate
+    # (sim.chair.localization: the true pose + white noise, or dead reckoning), for ablations
+    # and fast sweeps (~1.3 ms of CPU a step less with the planar scan, ~6 with the RS-Helios).
+    localization: str = "lidar"
     localizer: LocalizerConfig = field(default_factory=LocalizerConfig)
 
     def __post_init__(self) -> None:

@@ -11,10 +11,13 @@ from jaxwheel.maps.grid import OccupancyGrid
 from jaxwheel.maps.io import save_map
 
 REPO = Path(__file__).resolve().parents[2]
-# A smaller MPC than the default (shorter compilation), the same as tests/sim/test_episode.py.
+# A smaller MPC than the default (shorter compilation), the same as tests/sim/test_episode.py;
+# the planar scan and the true pose (the RS-Helios and KISS-ICP defaults cost ~10 ms of CPU a
+# step; tests/sim/test_sensing3d.py and test_localization.py test them, test_navigate one run).
 FAST = [
     "controller.horizon=20", "controller.dt=0.15", "controller.solver.n_iters=10",
     "controller.solver.n_samples=128", "sim.time_limit_s=40",
+    "sim.lidar.model=planar", "sim.localization=true",
 ]
 
 

@@ -10,6 +10,7 @@ import pytest
 from jaxwheel.control import ControllerConfig
 from jaxwheel.control.interface import STATUS_OK, STATUS_STOPPED, ControlOutput
 from jaxwheel.errors import ConfigError
+from jaxwheel.maps.config import LidarConfig
 from jaxwheel.maps.grid import OccupancyGrid
 from jaxwheel.planning import PlannerConfig
 from jaxwheel.robot import WheelchairParams
@@ -23,6 +24,13 @@ RES = 0.05
 ROBOT = WheelchairParams()
 # A smaller MPC than the default keeps compilation short; it still drives these rooms.
 FAST_MPC = ControllerConfig(horizon=20, dt=0.15, solver=dict(n_iters=10, n_samples=128))
+
+
+def sim_config(**fields) -> SimConfig:
+    """The planar scan and the true pose: these tests are about the episode loop, not sensing
+    (tests/sim/test_sensing3d.py and test_localization.py test the defaults' RS-Helios and
+    KISS-ICP)."""
+    return SimConfig(lidar=LidarConfig(model="planar"), localization="true", **fields)
 
 
 def room(width_m=7.0, height_m=3.0):
@@ -54,7 +62,7 @@ class Scripted:
 
 
 def scripted_nav(command, sim=None, **kw):
-    sim = sim or SimConfig(map_known=True, time_limit_s=20.0)
+    sim = sim or sim_config(map_known=True, time_limit_s=20.0)
     ctrl = Scripted(command, **kw)
     return Navigator(ROBOT, sim, PlannerConfig(), controller=ctrl), ctrl
 
@@ -76,12 +84,12 @@ def test_driving_into_a_wall_is_a_collision_at_first_contact():
 
 
 def test_standing_still_is_a_safe_stop_or_a_timeout():
-    nav, _ = scripted_nav([0.0, 0.0], sim=SimConfig(map_known=True, time_limit_s=30.0,
+    nav, _ = scripted_nav([0.0, 0.0], sim=sim_config(map_known=True, time_limit_s=30.0,
                                                      stall_timeout_s=5.0))
     s = nav.run(GRID, [1.0, 1.5, 0.0], [[5.0, 1.5, 0.0]]).summary
     assert s.outcome == "safe_stop" and "no progress" in s.message
     assert s.sim_time_s == pytest.approx(5.0, abs=0.11) and s.min_clearance_m > 0
-    nav, _ = scripted_nav([0.0, 0.0], sim=SimConfig(map_known=True, time_limit_s=3.0))
+    nav, _ = scripted_nav([0.0, 0.0], sim=sim_config(map_known=True, time_limit_s=3.0))
     s = nav.run(GRID, [1.0, 1.5, 0.0], [[5.0, 1.5, 0.0]]).summary
     assert s.outcome == "timeout" and s.sim_time_s == pytest.approx(3.0, abs=0.11)
 
@@ -139,7 +147,7 @@ def test_goal_in_collision_becomes_an_error_row_in_an_evaluation(tmp_path):
 
 
 def test_nearest_free_moves_a_goal_in_collision_and_says_so():
-    sim = SimConfig(map_known=True, time_limit_s=0.3)
+    sim = sim_config(map_known=True, time_limit_s=0.3)
     nav, _ = scripted_nav([0.0, 0.0], sim=sim)
     rec = nav.run(GRID, [1.0, 1.5, 0.0], [GOAL_IN_WALL])
     moved = rec.goals[0]
@@ -158,7 +166,7 @@ def test_nearest_free_moves_a_goal_in_collision_and_says_so():
 
 def test_person_walking_into_the_stopped_chair_is_no_collision():
     person = PedestrianConfig(route=[[5.0, 1.5], [0.5, 1.5]], speed=1.0, radius=0.25)
-    sim = SimConfig(map_known=True, time_limit_s=8.0, people=[person])
+    sim = sim_config(map_known=True, time_limit_s=8.0, people=[person])
     nav, _ = scripted_nav([0.0, 0.0], sim=sim)
     rec = nav.run(GRID, [1.5, 1.5, 0.0], [[5.0, 1.5, 0.0]])
     assert rec.summary.outcome == "timeout"
@@ -171,7 +179,7 @@ def test_person_walking_into_the_stopped_chair_is_no_collision():
 
 def test_driving_into_a_person_is_a_collision():
     person = PedestrianConfig(route=[[6.0, 1.5], [0.5, 1.5]], speed=0.8, radius=0.25)
-    sim = SimConfig(map_known=True, time_limit_s=10.0, people=[person])
+    sim = sim_config(map_known=True, time_limit_s=10.0, people=[person])
     nav, _ = scripted_nav([0.4, 0.0], sim=sim)
     s = nav.run(GRID, [1.0, 1.5, 0.0], [[5.0, 1.5, 0.0]]).summary
     assert s.outcome == "collision" and "person" in s.message
@@ -180,7 +188,7 @@ def test_driving_into_a_person_is_a_collision():
 # ----------------------------------------------------------------------------- with the MPC
 @pytest.fixture(scope="module")
 def mpc_nav():
-    sim = SimConfig(map_known=False, time_limit_s=60.0)
+    sim = sim_config(map_known=False, time_limit_s=60.0)
     return Navigator(ROBOT, sim, PlannerConfig(), FAST_MPC)
 
 
@@ -232,7 +240,7 @@ def test_goal_in_a_wall_moved_by_nearest_free_is_reached(mpc_nav):
 
 
 def test_start_noise_is_seeded_and_collision_free():
-    sim = SimConfig(map_known=True, time_limit_s=0.3, start_noise_xy=0.3, start_noise_theta=0.5)
+    sim = sim_config(map_known=True, time_limit_s=0.3, start_noise_xy=0.3, start_noise_theta=0.5)
     nav, _ = scripted_nav([0.0, 0.0], sim=sim)
     start = [0.6, 1.5, 0.0]  # 0.35 m from the west wall: many draws would collide
     starts = [nav.run(GRID, start, [[5.0, 1.5, 0.0]], seed=s).start for s in (0, 0, 1, 2, 3)]
@@ -352,14 +360,14 @@ def test_replan_policy_holds_a_passage_manoeuvre_being_driven():
 
 
 def test_replan_policy_from_sim():
-    sim = SimConfig(replan_period_s=3.0, min_replan_interval_s=0.25, replan_on_blocked=False)
+    sim = sim_config(replan_period_s=3.0, min_replan_interval_s=0.25, replan_on_blocked=False)
     assert ReplanPolicy.from_sim(sim) == ReplanPolicy(3.0, 0.25, on_blocked=False)
 
 
 def test_a_goal_reached_without_a_path_gives_the_next_goal_its_own_no_path_timeout():
     # The chair starts on goal 0 and holds it for 1 s while no plan is found; goal 1 cannot be
     # planned either. Its no_path_timeout_s (5 s) runs from its own first plan at t = 1 s.
-    sim = SimConfig(map_known=True, time_limit_s=6.5)
+    sim = sim_config(map_known=True, time_limit_s=6.5)
     nav, _ = scripted_nav([0.0, 0.0], sim=sim)
     nav._plan = lambda *args: (None, "no route")
     goals = [[1.0, 1.5, 0.0], [3.0, 1.5, 0.0], [5.0, 1.5, 0.0]]

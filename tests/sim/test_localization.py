@@ -205,7 +205,8 @@ def test_closed_loop_lidar_localization_in_summary_and_stage_times():
     assert rec.summary.stage_ms["localization"] > 0
     # The pose the controller saw is the estimate, not the truth.
     assert not np.allclose(rec.pose_est[1:], rec.pose_true[1:])
-    true_mode = scripted_run(SimConfig(map_known=True, time_limit_s=1.0)).summary
+    true_mode = scripted_run(SimConfig(map_known=True, time_limit_s=1.0,
+                                       localization="true")).summary
     assert true_mode.localization == {"mode": "true"} and "localization" not in true_mode.stage_ms
 
 
