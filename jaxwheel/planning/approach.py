@@ -327,6 +327,7 @@ class SearchSettings(NamedTuple):
     turn_clearance_weight: float  # extra for arcs and rotations below the preferred clearance
     obstacle_heuristic: bool  # the heuristic is the 2-D grid (``_holonomic_costs``) handed in
     direct_join: bool  # joins are one interpolated segment (else rotate-straight-rotate)
+    join_lateral_ratio: float  # a direct join's sideways offset / its length along (at most)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -521,6 +522,18 @@ def _holonomic_costs(values, res, xy_res, free_above, targets, target_cost):  # 
 
 
 @numba.njit(cache=True, nogil=True)
+def _join_drivable(tx, ty, tth, x, y, th, ratio):  # pragma: no cover - compiled
+    """Whether a direct join from (tx, ty, tth) to (x, y, th) is drivable: its sideways offset
+    across the mean of the two headings is at most ``ratio`` x its length along it (an arc's
+    chord lies along that mean; a sideways step, which a chair cannot make, does not)."""
+    mean = tth + 0.5 * _wrap(th - tth)
+    dx, dy = x - tx, y - ty
+    along = dx * math.cos(mean) + dy * math.sin(mean)
+    across = -dx * math.sin(mean) + dy * math.cos(mean)
+    return abs(across) <= ratio * abs(along)
+
+
+@numba.njit(cache=True, nogil=True)
 def _search(model, prims, cfg, goal, targets, target_cost, hgrid):  # pragma: no cover
     """Hybrid-A* from ``goal`` to any target. Returns (status, terminal node, target index,
     node arrays x, y, th, parent, primitive, expansions); status 1 found, 0 exhausted, 2 open
@@ -536,7 +549,7 @@ def _search(model, prims, cfg, goal, targets, target_cost, hgrid):  # pragma: no
     prim_s, prim_k, prim_rot, prim_class, prim_cost, prim_nsub = prims
     (xy_res, n_heading, join_tol, join_heading_tol, switch_penalty, max_expansions, step, reach,
      allow_reverse, reverse_penalty, rotation_cost, preferred, clearance_weight,
-     turn_clearance_weight, obstacle_heuristic, direct_join) = cfg
+     turn_clearance_weight, obstacle_heuristic, direct_join, join_lateral_ratio) = cfg
     h, w = values.shape
     nx = int(math.ceil(w * res / xy_res))
     ny = int(math.ceil(h * res / xy_res))
@@ -588,7 +601,8 @@ def _search(model, prims, cfg, goal, targets, target_cost, hgrid):  # pragma: no
                 # One interpolated segment (position and heading): no stop to turn in place
                 # for a centimetre of offset (the narrow-passage search's joins).
                 ahead = (x - tx) * math.cos(tth) + (y - ty) * math.sin(tth) >= 0.0
-                if not (ahead or allow_reverse) or not _segment_free(
+                if not (ahead or allow_reverse) or not _join_drivable(
+                        tx, ty, tth, x, y, th, join_lateral_ratio) or not _segment_free(
                         occ, values, res, rect, centres, radius, funnel, exact, tx, ty, tth, x, y,
                         th, step, reach):
                     continue
@@ -799,7 +813,8 @@ def _search_settings(cfg: ApproachConfig, step: float, reach: float) -> SearchSe
         int(cfg.max_expansions), float(step), float(reach), bool(cfg.reverse),
         float(cfg.reverse_penalty), float(cfg.rotation_cost_m_per_rad),
         float(cfg.preferred_clearance_m), float(cfg.clearance_weight),
-        float(cfg.turn_clearance_weight), bool(cfg.obstacle_heuristic), bool(cfg.direct_join))
+        float(cfg.turn_clearance_weight), bool(cfg.obstacle_heuristic), bool(cfg.direct_join),
+        float(cfg.direct_join_lateral_ratio))
 
 
 def _segment_poses(x, y, th, s, kappa, rot, spacing: float, rot_step: float) -> np.ndarray:

@@ -99,6 +99,10 @@ class ApproachConfig:
     # true = one segment interpolating position and heading (the narrow-passage search's: a
     # centimetre of offset is no reason to stop and turn in a door).
     direct_join: bool = False
+    # A direct join must be drivable: its sideways offset across the mean of its two headings at
+    # most this fraction of its length along it (a chair cannot step sideways). A sideways step
+    # stalled office_gap_03; 0.25 was measured slower (paper_corridor seed 3: 65 s, was 31 s).
+    direct_join_lateral_ratio: float = 0.5
     clearance_m: float = 0.05  # covering circles, as the MPC measures; = its safety margin
     # Near the goal the requirement relaxes linearly, min(clearance_m, floor + slope * distance),
     # with floor = min(goal_min_clearance_m, the goal pose's own clearance): a goal the user put
@@ -125,7 +129,7 @@ class ApproachConfig:
         for name in ("max_curvature", "switch_penalty_m", "rotation_cost_m_per_rad",
                      "arrival_heading_tolerance_rad",
                      "clearance_m", "goal_clearance_slope", "goal_min_clearance_m",
-                     "clearance_weight", "turn_clearance_weight"):
+                     "clearance_weight", "turn_clearance_weight", "direct_join_lateral_ratio"):
             value = getattr(self, name)
             require(math.isfinite(value) and value >= 0, name, f"must be >= 0, got {value}")
         require(self.footprint_circles >= 0, "footprint_circles",

@@ -315,6 +315,12 @@ def _window(poses, current, goal, run, od, robot, planner: PlannerConfig, cursor
         idx = idx[pose_free(field, poses[idx], pc.min_margin_m)]
     targets, costs, kinds = poses[idx], s[idx] - s[i_lo], list(idx)
     if i_lo == 0 and cursor == 0 and pose_free(field, current, pc.min_margin_m):
+        # A path pose is reached along the A* path, which starts at the chair's position with
+        # its own tangent: the chair first turns to that tangent, at the in-place turn's cost.
+        # Free, the search joined a path pose at the chair's feet and left the controller a
+        # turn it drove off the plan to make (office_gap_06: 55 degrees; it stalled there).
+        turn = abs(float(wrap_angle(poses[0, 2] - current[2])))
+        costs = costs + pc.rotation_cost_m_per_rad * turn
         targets = np.concatenate([targets, current[None]])
         costs = np.concatenate([costs, [0.0]])
         kinds.append(-1)

@@ -272,3 +272,25 @@ def test_crop_sdf_is_the_maps_field(fill):
     grid = OccupancyGrid(np.where(occupied, 100, 0).astype(np.int8), RES, (0.0, 0.0, 0.0))
     reference = np.asarray(signed_distance_field(grid).values, dtype=np.float64)
     np.testing.assert_array_equal(_crop_sdf(occupied, RES), reference)
+
+
+def test_a_direct_join_never_steps_sideways():
+    """A target 0.6 m behind the root and 7 cm beside it. Before, the search drove straight
+    back and joined it 1 cm across for 0.4 cm along, a sideways step the chair cannot drive
+    (office_gap_03 stalled on such a join); a join's chord must run along the mean of its
+    two headings (``direct_join_lateral_ratio``)."""
+    from jaxwheel.planning.approach import search_manoeuvre
+
+    costmap = costmap_of(bay_world())
+    cfg = replace(CFG.approach, direct_join=True, max_expansions=3000)
+    field = approach_field(costmap, (2.0, 2.0), 1.5, ROBOT, cfg)
+    root, target = np.array([2.0, 2.0, 0.0]), np.array([1.4, 2.07, 0.0])
+    manoeuvre, tgt, n, status = search_manoeuvre(field, cfg, root, target[None], [0.0],
+                                                 CFG.spacing_m)
+    assert status == 1 and tgt == 0, n
+    d = manoeuvre[0, :2] - target[:2]
+    mean = target[2] + 0.5 * math.remainder(manoeuvre[0, 2] - target[2], 2 * math.pi)
+    along = d[0] * math.cos(mean) + d[1] * math.sin(mean)
+    across = -d[0] * math.sin(mean) + d[1] * math.cos(mean)
+    assert abs(across) <= cfg.direct_join_lateral_ratio * abs(along) + 1e-9
+    np.testing.assert_allclose(manoeuvre[-1], root)

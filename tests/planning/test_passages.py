@@ -260,3 +260,18 @@ def test_infeasible_narrow48_verdicts_give_the_true_width(name):
     grid, data, start, goal, width = _suite_case(name)
     # To the message's 0.01 m (a cross-section a little off the axis reads up to ~2 mm more).
     assert _verdict_on(grid, data, start, goal).clear_width_m == pytest.approx(width, abs=0.005)
+
+
+def test_passage_manoeuvre_starts_at_the_chairs_own_heading():
+    """office_gap_06: the A* path leaves the chair at 0.32 rad, the chair faces -0.64 rad. The
+    join to a path pose costs the turn to its tangent, so the manoeuvre starts from the chair's
+    pose and heading (before, it joined the path pose at the chair's feet, cost 0, and the
+    controller drove off the plan making the 55 degree turn)."""
+    grid = load_map(data_path("narrow/office_gap_06.yaml"))
+    start = np.array([1.225, 1.975, -0.6408])
+    path = plan_on(grid, start, np.array([4.775, 2.975, 1.589]))
+    assert path.passages, path.passage_note
+    first = path.passages[0][0]
+    assert np.allclose(path.poses[first - 1], start, atol=1e-6) or np.allclose(
+        path.poses[0], start, atol=1e-6)
+    assert abs(float(np.angle(np.exp(1j * (path.poses[0, 2] - start[2]))))) < 0.1

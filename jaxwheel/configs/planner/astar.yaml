@@ -44,6 +44,7 @@ approach:                     # jaxwheel.planning.approach: Hybrid-A* for the la
   turn_clearance_weight: 0.0    # arcs/rotations below the preferred clearance cost more again
   obstacle_heuristic: false     # true: 2-D obstacle-aware distance (the passage search's)
   direct_join: false            # true: joins interpolate position + heading (passage search's)
+  direct_join_lateral_ratio: 0.5  # a direct join's sideways offset <= this x its length along
   clearance_m: 0.05             # covering circles (the MPC's measure) = its safety margin
   goal_min_clearance_m: 0.01    # near the goal: min(clearance_m, floor + slope * distance)
   goal_clearance_slope: 0.05
