@@ -169,6 +169,21 @@ def simulate_spec(
     )
 
 
+def _interrupt_within(exc: BaseException) -> KeyboardInterrupt | None:
+    """The Ctrl-C / SIGTERM (:class:`~jaxwheel.sim.episode_store.Interrupted`) an exception
+    wraps, if any: a signal handler that raises inside a numba function (the RS-Helios, the
+    cloud flattening, the ray caster) surfaces as "SystemError: CPUDispatcher(...) returned a
+    result with an exception set", the interrupt as its cause; it is an interrupt, not an
+    error episode."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
 def run_spec(
     nav: Navigator, spec: EpisodeSpec, seed: int, grid_cache: dict | None = None,
     keep_going: bool = False,
@@ -185,6 +200,9 @@ def run_spec(
     except JaxwheelError as exc:
         message, trace = str(exc), traceback.format_exc()
     except Exception as exc:  # noqa: BLE001 - a bug in one episode must not end a sweep
+        interrupt = _interrupt_within(exc)
+        if interrupt is not None:
+            raise interrupt from None
         if not keep_going:
             raise
         where = traceback.extract_tb(exc.__traceback__)[-1]
