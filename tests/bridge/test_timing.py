@@ -14,6 +14,7 @@ from _fakes import make_bridge, odometry_at
 from hypothesis import given
 from hypothesis import strategies as st
 
+from jaxwheel.bridge.manifest import ChairGeometry
 from jaxwheel.bridge.timing import GcMonitor, LoopTimer, percentiles
 
 PERIOD = 0.05
@@ -144,8 +145,13 @@ def test_manifest_is_verified_without_importing_jax(artifact_dir):
     geometry, jax_loaded = json.loads(out.stdout)
     assert not jax_loaded
     m = json.loads((artifact_dir / "manifest.json").read_text())
-    assert geometry == [m["robot"][k] for k in ("wheel_radius", "tread", "lidar_x", "lidar_y",
-                                                "lidar_yaw")]
+    # Every field from the manifest's robot parameters; fields an older manifest may lack
+    # (the footprint for the cloud self-filter, the mount height) fall back to their defaults.
+    defaults = ChairGeometry._field_defaults
+    assert geometry == [m["robot"][k] if k in m["robot"] else defaults[k]
+                        for k in ChairGeometry._fields]
+    assert set(ChairGeometry._fields) - set(defaults) == {"wheel_radius", "tread", "lidar_x",
+                                                         "lidar_y", "lidar_yaw"}
 
 
 def test_inputs_stale_from_start_up_hold_still_without_a_stop():

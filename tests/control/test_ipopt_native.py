@@ -61,11 +61,16 @@ def _with_people_and_weights(rng, problem, controls, settings):
     return problem._replace(moving=moving, weights=weights, field=field, margins=margins)
 
 
+# Compiled once per (shapes, CostSettings) in float64: op by op, the 36 evaluations of the
+# equality test took ~100 s of a loaded CI run.
+_value_and_grad = jax.jit(jax.value_and_grad(total_cost), static_argnums=3)
+
+
 def _jax_cost(controls, problem, settings):
     with jax.enable_x64(True):
         cast = lambda a: jnp.asarray(a, jnp.float64)  # noqa: E731
         p = jax.tree_util.tree_map(cast, problem)
-        value, grad = jax.value_and_grad(total_cost)(cast(controls), p, p.weights, settings.cost)
+        value, grad = _value_and_grad(cast(controls), p, p.weights, settings.cost)
         return float(value), np.asarray(grad)
 
 
