@@ -31,7 +31,7 @@ from typing import Any
 from omegaconf import DictConfig, ListConfig, OmegaConf
 from omegaconf.errors import MissingMandatoryValue, OmegaConfBaseException
 
-from jaxwheel.errors import ConfigError, JaxwheelError
+from jaxwheel.errors import ConfigError, JaxwheelError, interrupt_within
 from jaxwheel.run_dir import register_run_id_resolver
 
 # ${jaxwheel.run_id:} names every app's run directory; every app imports this module before
@@ -301,6 +301,11 @@ def run_app(main: Callable[[DictConfig], Any]) -> Callable[[DictConfig], Any]:
         except MissingMandatoryValue as exc:
             key = getattr(exc, "full_key", None)
             _exit_with(missing_message(str(key)) if key else str(exc).splitlines()[0])
+        except Exception as exc:
+            interrupt = interrupt_within(exc)  # a Ctrl-C that landed inside a numba function
+            if interrupt is None:
+                raise
+            raise interrupt from None
 
     return wrapper
 

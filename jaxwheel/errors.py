@@ -18,3 +18,18 @@ def require(condition: bool, field: str, message: str) -> None:
     """Raise :class:`ConfigError` naming ``field`` unless ``condition`` holds."""
     if not condition:
         raise ConfigError(f"{field}: {message}")
+
+
+def interrupt_within(exc: BaseException) -> KeyboardInterrupt | None:
+    """The Ctrl-C / SIGTERM (``jaxwheel.sim.episode_store.Interrupted``) an exception
+    wraps, if any: a signal handler that raises inside a numba function (the RS-Helios, the
+    cloud flattening, the ray caster) surfaces as "SystemError: CPUDispatcher(...) returned a
+    result with an exception set", the interrupt as its cause; it is an interrupt, not an
+    error episode."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None

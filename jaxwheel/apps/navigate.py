@@ -9,6 +9,7 @@ rosbag2 (MCAP) log into the Hydra run directory and prints a one-line result.
 """
 
 import os
+import sys
 from pathlib import Path
 
 from jaxwheel.config import set_thread_env
@@ -80,7 +81,7 @@ def _given(cfg: DictConfig, key: str) -> bool:
 
 @hydra.main(version_base="1.3", config_path="pkg://jaxwheel.configs", config_name="navigate")
 @run_app
-def main(cfg: DictConfig) -> dict:
+def hydra_main(cfg: DictConfig) -> dict:
     from jaxwheel.sim.app import enable_compilation_cache, quiet_jax_logging
 
     quiet_jax_logging()
@@ -95,6 +96,17 @@ def name_after_map(cfg: DictConfig, overrides) -> None:
     keys = {str(o).split("=", 1)[0].lstrip("+~") for o in overrides}
     if "map.path" in keys and not keys & {"name", "scenario"}:
         cfg.name = Path(str(cfg.map.path)).stem
+
+
+def main() -> None:
+    """The console script: a Ctrl-C ends the episode with one line and status 130, not a
+    traceback (the run directory keeps what was written before it: navigate.log)."""
+    try:
+        hydra_main()
+    except KeyboardInterrupt:
+        print("interrupted: the episode was not finished; no summary written", file=sys.stderr,
+              flush=True)
+        sys.exit(130)
 
 
 if __name__ == "__main__":

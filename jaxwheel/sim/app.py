@@ -20,7 +20,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from jaxwheel.config import CONFIG_DIR, to_object
-from jaxwheel.errors import ConfigError, JaxwheelError
+from jaxwheel.errors import ConfigError, JaxwheelError, interrupt_within
 from jaxwheel.io.records import write_json
 from jaxwheel.maps.grid import OccupancyGrid
 from jaxwheel.sim.comfort import comfort_aggregate, comfort_line
@@ -169,21 +169,6 @@ def simulate_spec(
     )
 
 
-def _interrupt_within(exc: BaseException) -> KeyboardInterrupt | None:
-    """The Ctrl-C / SIGTERM (:class:`~jaxwheel.sim.episode_store.Interrupted`) an exception
-    wraps, if any: a signal handler that raises inside a numba function (the RS-Helios, the
-    cloud flattening, the ray caster) surfaces as "SystemError: CPUDispatcher(...) returned a
-    result with an exception set", the interrupt as its cause; it is an interrupt, not an
-    error episode."""
-    seen = set()
-    while exc is not None and id(exc) not in seen:
-        if isinstance(exc, KeyboardInterrupt):
-            return exc
-        seen.add(id(exc))
-        exc = exc.__cause__ or exc.__context__
-    return None
-
-
 def run_spec(
     nav: Navigator, spec: EpisodeSpec, seed: int, grid_cache: dict | None = None,
     keep_going: bool = False,
@@ -200,7 +185,7 @@ def run_spec(
     except JaxwheelError as exc:
         message, trace = str(exc), traceback.format_exc()
     except Exception as exc:  # noqa: BLE001 - a bug in one episode must not end a sweep
-        interrupt = _interrupt_within(exc)
+        interrupt = interrupt_within(exc)
         if interrupt is not None:
             raise interrupt from None
         if not keep_going:

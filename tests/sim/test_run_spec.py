@@ -40,3 +40,21 @@ def test_another_system_error_is_still_an_error_episode(monkeypatch):
     nav, spec = SimpleNamespace(controller_name="x"), SimpleNamespace(name="e", map_path=None)
     result = app.run_spec(nav, spec, 0, keep_going=True)
     assert result.summary.outcome == "error" and "SystemError" in result.summary.message
+
+
+def test_apps_see_the_interrupt_inside_numba_as_an_interrupt(monkeypatch):
+    """run_app (every console script) re-raises it, so the app's Ctrl-C line and status apply."""
+    from omegaconf import OmegaConf
+
+    from jaxwheel import config
+
+    monkeypatch.setattr(config, "check_app_values", lambda cfg: None)
+    interrupt = Interrupted(signal.SIGINT)
+
+    @config.run_app
+    def app_main(cfg):
+        raise _numba_wrapped(interrupt)
+
+    with pytest.raises(Interrupted) as info:
+        app_main(OmegaConf.create({}))
+    assert info.value is interrupt
