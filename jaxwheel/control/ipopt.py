@@ -265,6 +265,28 @@ class _CostCallback(casadi.Callback):
 # --- the CasADi side: one solver per (settings, options, warm) ----------------------------
 
 
+def ipopt_options(options: IpoptSettings) -> dict:
+    """Ipopt's own options of ``options`` (the callback and the native NLP alike)."""
+    return {
+        "tol": options.tol,
+        "acceptable_tol": options.acceptable_tol,
+        "acceptable_obj_change_tol": options.acceptable_obj_change_tol,
+        "acceptable_iter": options.acceptable_iter,
+        "max_iter": options.max_iter,
+        "print_level": options.print_level,
+        "linear_solver": options.linear_solver,
+        "hessian_approximation": options.hessian,
+        "sb": "yes",
+    }
+
+
+def warm_start_options(options: IpoptSettings) -> dict:
+    """The Ipopt options added for a warm-started solve."""
+    return {"warm_start_init_point": "yes", "mu_init": options.warm_mu_init,
+            "warm_start_bound_push": options.warm_bound_push,
+            "warm_start_mult_bound_push": options.warm_bound_push}
+
+
 class _Solver:
     def __init__(self, settings: MPCSettings, options: IpoptSettings, warm: bool):
         n = 2 * settings.horizon
@@ -279,24 +301,9 @@ class _Solver:
             # g = D x, D the first difference over time per input; g_0 = u_0 (u_prev in bounds).
             diff = np.eye(n) - np.eye(n, k=-2)
             nlp["g"] = casadi.mtimes(casadi.DM(diff), x)
-        ipopt_opts = {
-            "tol": options.tol,
-            "acceptable_tol": options.acceptable_tol,
-            "acceptable_obj_change_tol": options.acceptable_obj_change_tol,
-            "acceptable_iter": options.acceptable_iter,
-            "max_iter": options.max_iter,
-            "print_level": options.print_level,
-            "linear_solver": options.linear_solver,
-            "hessian_approximation": options.hessian,
-            "sb": "yes",
-        }
+        ipopt_opts = ipopt_options(options)
         if warm:
-            ipopt_opts.update({
-                "warm_start_init_point": "yes",
-                "mu_init": options.warm_mu_init,
-                "warm_start_bound_push": options.warm_bound_push,
-                "warm_start_mult_bound_push": options.warm_bound_push,
-            })
+            ipopt_opts.update(warm_start_options(options))
         opts = {"ipopt": ipopt_opts, "print_time": False, "verbose": False}
         self.solver = casadi.nlpsol("mpc_ipopt", "ipopt", nlp, opts)
         horizon = settings.horizon

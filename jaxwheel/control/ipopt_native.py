@@ -59,7 +59,13 @@ from typing import NamedTuple
 import numpy as np
 
 from jaxwheel.control.cost import CostSettings, CostWeights, MPCProblem
-from jaxwheel.control.ipopt import IpoptSettings, casadi, shift  # (names the extra if missing)
+from jaxwheel.control.ipopt import (  # (names the extra if missing)
+    IpoptSettings,
+    casadi,
+    ipopt_options,
+    shift,
+    warm_start_options,
+)
 from jaxwheel.control.mpc import MPCSettings
 from jaxwheel.errors import ConfigError, JaxwheelError
 
@@ -347,26 +353,10 @@ def _solver_options(options: IpoptSettings, nlp) -> dict:
                 "equality": [True] * nlp.n_dyn + [False] * n_accel,
                 "fatrop": {"tol": options.tol, "max_iter": options.max_iter,
                            "print_level": options.print_level}}
-    ipopt = {
-        "tol": options.tol,
-        "acceptable_tol": options.acceptable_tol,
-        "acceptable_obj_change_tol": options.acceptable_obj_change_tol,
-        "acceptable_iter": options.acceptable_iter,
-        "max_iter": options.max_iter,
-        "print_level": options.print_level,
-        "linear_solver": options.linear_solver,
-        "hessian_approximation": options.hessian,
-        "sb": "yes",
-    }
+    ipopt = ipopt_options(options)
     if options.max_wall_time > 0:
         ipopt["max_wall_time"] = options.max_wall_time
     return {**common, "ipopt": ipopt}
-
-
-def _warm_options(options: IpoptSettings) -> dict:
-    return {"warm_start_init_point": "yes", "mu_init": options.warm_mu_init,
-            "warm_start_bound_push": options.warm_bound_push,
-            "warm_start_mult_bound_push": options.warm_bound_push}
 
 
 def _cost_with_corners(sym: _Symbols, layout: _Layout, settings: CostSettings, shape):
@@ -460,7 +450,7 @@ class NativeNLP:
             if self.options.solver == "ipopt":
                 opts.update(self._derivatives)
             if warm and self.options.solver == "ipopt":
-                opts["ipopt"].update(_warm_options(self.options))
+                opts["ipopt"].update(warm_start_options(self.options))
             try:
                 self._solvers[warm] = casadi.nlpsol("mpc_native", self.options.solver,
                                                     self._nlp, opts)

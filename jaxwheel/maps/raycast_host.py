@@ -26,6 +26,16 @@ _MIN_JUMP = 1.0
 _STRETCH = 16
 
 
+def mounted_pose(pose, mount) -> np.ndarray:
+    """World (x, y, yaw) of a sensor mounted at ``mount`` (x, y, yaw in the chair's frame) on a
+    chair at ``pose`` (host numpy; the composition of jaxwheel.maps.lidar.lidar_pose)."""
+    x, y, th = (float(v) for v in pose)
+    mx, my, myaw = mount
+    c, s = math.cos(th), math.sin(th)
+    yaw = math.atan2(math.sin(th + myaw), math.cos(th + myaw))
+    return np.array([x + c * mx - s * my, y + s * mx + c * my, yaw])
+
+
 @numba.njit(cache=True, nogil=True, inline="always")
 def _free_radius(vertex_dist, x, y):
     """Lower bound (cells) on the distance from (x, y) to any occupied cell (see lidar.py)."""

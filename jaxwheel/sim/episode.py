@@ -161,11 +161,9 @@ class _Scanner:
 
     def sensor_pose(self, pose) -> np.ndarray:
         """World pose of the sensor (numpy; same composition as jaxwheel.maps.lidar.lidar_pose)."""
-        x, y, th = (float(v) for v in pose)
-        mx, my, myaw = self.mount
-        c, s = math.cos(th), math.sin(th)
-        yaw = math.atan2(math.sin(th + myaw), math.cos(th + myaw))
-        return np.array([x + c * mx - s * my, y + s * mx + c * my, yaw])
+        from jaxwheel.maps.raycast_host import mounted_pose
+
+        return mounted_pose(pose, self.mount)
 
     def scan(self, base_key, step: int, sensor_pose) -> np.ndarray:
         if self.host is None:

@@ -199,11 +199,9 @@ class HeliosScanner:
 
     def sensor_pose(self, pose) -> np.ndarray:
         """World (x, y, yaw) of the sensor."""
-        x, y, th = (float(v) for v in pose)
-        mx, my, myaw = self.mount
-        c, s = math.cos(th), math.sin(th)
-        yaw = math.atan2(math.sin(th + myaw), math.cos(th + myaw))
-        return np.array([x + c * mx - s * my, y + s * mx + c * my, yaw])
+        from jaxwheel.maps.raycast_host import mounted_pose
+
+        return mounted_pose(pose, self.mount)
 
     def ranges(self, pose, people_xy=None, people_radii=None) -> np.ndarray:
         """Noise-free 3-D ranges (n_az * n_el,) from the chair at true ``pose`` (inf: no hit)."""
