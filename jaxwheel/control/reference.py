@@ -34,6 +34,7 @@ from typing import NamedTuple
 import numpy as np
 
 from jaxwheel.angles import wrap
+from jaxwheel.control.curve_speed import capped_progress
 
 
 class Reference(NamedTuple):
@@ -102,18 +103,33 @@ def is_manoeuvre(path: np.ndarray) -> bool:
     return bool(np.any(kind[moving] != FORWARD))
 
 
-def _project_pose(path: np.ndarray, pose: np.ndarray, metres_per_rad: float):
-    """Closest point of a pose polyline to a pose, weighing heading error: (segment, fraction,
-    distance in position)."""
+class _PoseSegments(NamedTuple):
+    """The segments of a pose polyline as :func:`_project_pose` needs them (pose-independent)."""
+
+    start: np.ndarray  # (M - 1, 3) segment start poses
+    delta_xy: np.ndarray  # (M - 1, 2)
+    length2: np.ndarray  # (M - 1,) squared lengths
+    dtheta: np.ndarray  # (M - 1,) wrapped heading changes
+    rotation: np.ndarray  # (M - 1,) bool: an in-place rotation
+
+
+def _pose_segments(path: np.ndarray) -> _PoseSegments:
     a, b = path[:-1], path[1:]
     ab = b[:, :2] - a[:, :2]
     len2 = np.einsum("ij,ij->i", ab, ab)
-    t_xy = np.einsum("ij,ij->i", pose[:2] - a[:, :2], ab) / np.maximum(len2, 1e-18)
-    dth = wrap(b[:, 2] - a[:, 2])
-    rot = len2 <= _SAME_POSITION_M**2
+    return _PoseSegments(start=a, delta_xy=ab, length2=len2, dtheta=wrap(b[:, 2] - a[:, 2]),
+                         rotation=len2 <= _SAME_POSITION_M**2)
+
+
+def _project_pose(path: np.ndarray | _PoseSegments, pose: np.ndarray, metres_per_rad: float):
+    """Closest point of a pose polyline (or its :func:`_pose_segments`) to a pose, weighing
+    heading error: (segment, fraction, distance in position)."""
+    seg = path if isinstance(path, _PoseSegments) else _pose_segments(path)
+    a, ab, dth = seg.start, seg.delta_xy, seg.dtheta
+    t_xy = np.einsum("ij,ij->i", pose[:2] - a[:, :2], ab) / np.maximum(seg.length2, 1e-18)
     # On an in-place rotation the fraction comes from the heading.
     t_rot = wrap(pose[2] - a[:, 2]) / np.where(np.abs(dth) > 0, dth, 1.0)
-    t = np.clip(np.where(rot, t_rot, t_xy), 0.0, 1.0)
+    t = np.clip(np.where(seg.rotation, t_rot, t_xy), 0.0, 1.0)
     closest = a[:, :2] + t[:, None] * ab
     dist = np.hypot(*(closest - pose[:2]).T)
     heading = a[:, 2] + t * dth
@@ -122,24 +138,23 @@ def _project_pose(path: np.ndarray, pose: np.ndarray, metres_per_rad: float):
     return i, float(t[i]), float(dist[i])
 
 
-def manoeuvre_reference(
-    path: np.ndarray,
-    pose: np.ndarray,
-    horizon: int,
-    dt: float,
-    nominal_speed: float,
-    goal_decel: float,
-    reverse_speed: float,
-    turn_rate: float,
-    min_stop_turn: float = 0.15,
-) -> Reference:
-    """Reference along a manoeuvre path (M, 3) of chair poses (see the module docstring).
+class ManoeuvrePath(NamedTuple):
+    """The pose-independent part of :func:`manoeuvre_reference` for one path and set of speeds
+    (:func:`prepare_manoeuvre`): its Python folding loop and segment timing cost ~25 % of the
+    controller stage when redone every cycle (paper_corridor, cProfile)."""
 
-    ``remaining`` is in progress metres (cruise-time x nominal speed), so in-place rotations
-    count as progress. ``min_stop_turn`` (rad): an in-place turn up to this size followed by a
-    translation is folded into it and does not stop the reference (the MPC turns that much on
-    the move; the planner's junctions produce such small turns).
-    """
+    poses: np.ndarray  # (M', 3) the path after folding short and successive in-place turns
+    segments: _PoseSegments | None  # None: nothing left to drive (hold the last pose)
+    progress: np.ndarray  # (M' - 1,) progress metres of each segment
+    s_vertex: np.ndarray  # (M',) progress at each pose
+    stops: np.ndarray  # progress of every stop (motion class changes, then the goal)
+    unwrapped_heading: np.ndarray  # (M',)
+    nominal_speed: float
+    metres_per_rad: float
+
+
+def _fold_turns(path: np.ndarray, min_stop_turn: float) -> np.ndarray:
+    """``path`` without the in-place turns :func:`manoeuvre_reference` folds (its docstring)."""
     length, dtheta, kind = segment_motions(path)
     keep = (length > _SAME_POSITION_M) | (np.abs(dtheta) > 1e-12)
     # A short in-place turn followed by a translation (<= min_stop_turn in total; the planner's
@@ -160,23 +175,73 @@ def manoeuvre_reference(
             # run sweeps every heading between its ends, so the direct turn is collision-free.
             keep[i:j - 1] = False  # vertices i+1..j-1 go: i links to j
         i = max(j, i + 1)
-    if not np.all(keep):
-        path = np.concatenate([path[:1], path[1:][keep]])
-        if len(path) < 2:  # nothing left to drive: hold the goal
-            return Reference(poses=np.broadcast_to(path[-1], (horizon + 1, 3)).copy(),
-                             remaining=0.0, lateral_error=float(np.hypot(*(pose[:2] - path[-1, :2]))),
-                             segment=0)
-        length, dtheta, kind = segment_motions(path)
+    return path if np.all(keep) else np.concatenate([path[:1], path[1:][keep]])
+
+
+def prepare_manoeuvre(path: np.ndarray, nominal_speed: float, reverse_speed: float,
+                      turn_rate: float, min_stop_turn: float = 0.15) -> ManoeuvrePath:
+    """:class:`ManoeuvrePath` of a manoeuvre path (M, 3) (arguments of
+    :func:`manoeuvre_reference`)."""
+    path = _fold_turns(np.asarray(path, dtype=float), min_stop_turn)
+    metres_per_rad = nominal_speed / turn_rate
+    if len(path) < 2:
+        empty = np.zeros(0)
+        return ManoeuvrePath(path, None, empty, np.zeros(1), empty, path[:, 2].copy(),
+                             nominal_speed, metres_per_rad)
+    length, dtheta, kind = segment_motions(path)
     speed = np.where(kind == REVERSE, reverse_speed, nominal_speed)
     progress = nominal_speed * np.maximum(length / speed, np.abs(dtheta) / turn_rate)
     s_vertex = np.concatenate([[0.0], np.cumsum(progress)])
-    total = float(s_vertex[-1])
-    metres_per_rad = nominal_speed / turn_rate
-    seg, frac, lateral = _project_pose(path, pose, metres_per_rad)
-    s0 = float(s_vertex[seg] + frac * progress[seg])
     # Stops: where the motion class changes, and the goal.
     change = np.flatnonzero(kind[1:] != kind[:-1]) + 1
-    stops = np.concatenate([s_vertex[change], [total]])
+    stops = np.concatenate([s_vertex[change], [float(s_vertex[-1])]])
+    return ManoeuvrePath(path, _pose_segments(path), progress, s_vertex, stops,
+                         np.unwrap(path[:, 2]), nominal_speed, metres_per_rad)
+
+
+def manoeuvre_reference(
+    path: np.ndarray | ManoeuvrePath,
+    pose: np.ndarray,
+    horizon: int,
+    dt: float,
+    nominal_speed: float,
+    goal_decel: float,
+    reverse_speed: float,
+    turn_rate: float,
+    min_stop_turn: float = 0.15,
+) -> Reference:
+    """Reference along a manoeuvre path (M, 3) of chair poses (see the module docstring), or
+    along its :func:`prepare_manoeuvre` (then the speeds and ``min_stop_turn`` are its own).
+
+    ``remaining`` is in progress metres (cruise-time x nominal speed), so in-place rotations
+    count as progress. ``min_stop_turn`` (rad): an in-place turn up to this size followed by a
+    translation is folded into it and does not stop the reference (the MPC turns that much on
+    the move; the planner's junctions produce such small turns).
+    """
+    m = path if isinstance(path, ManoeuvrePath) else prepare_manoeuvre(
+        path, nominal_speed, reverse_speed, turn_rate, min_stop_turn)
+    path, nominal_speed = m.poses, m.nominal_speed
+    if m.segments is None:  # nothing left to drive: hold the goal
+        return Reference(poses=np.broadcast_to(path[-1], (horizon + 1, 3)).copy(),
+                         remaining=0.0, lateral_error=float(np.hypot(*(pose[:2] - path[-1, :2]))),
+                         segment=0)
+    s_vertex, stops = m.s_vertex, m.stops
+    total = float(s_vertex[-1])
+    seg, frac, lateral = _project_pose(m.segments, pose, m.metres_per_rad)
+    s0 = float(s_vertex[seg] + frac * m.progress[seg])
+    out = _progress_profile(s0, stops, total, horizon, dt, nominal_speed, goal_decel)
+    x = np.interp(out, s_vertex, path[:, 0])
+    y = np.interp(out, s_vertex, path[:, 1])
+    heading = wrap(np.interp(out, s_vertex, m.unwrapped_heading))
+    poses = np.empty((horizon + 1, 3))
+    poses[:, 0], poses[:, 1], poses[:, 2] = x, y, heading
+    return Reference(poses=poses, remaining=max(total - s0, 0.0), lateral_error=lateral,
+                     segment=seg)
+
+
+def _progress_profile(s0: float, stops: np.ndarray, total: float, horizon: int, dt: float,
+                      nominal_speed: float, goal_decel: float) -> np.ndarray:
+    """Progress at the horizon's steps from ``s0``: cruise, braking to rest at every stop."""
     prev = stops[stops <= s0 + 1e-12]
     s_prev = float(prev[-1]) if len(prev) else -np.inf
     upcoming = list(stops[stops > s0 + 1e-12]) or [total]
@@ -199,13 +264,7 @@ def manoeuvre_reference(
                 s, v = target, 0.0
                 upcoming.pop(0)
         out[k] = s
-    x = np.interp(out, s_vertex, path[:, 0])
-    y = np.interp(out, s_vertex, path[:, 1])
-    heading = wrap(np.interp(out, s_vertex, np.unwrap(path[:, 2])))
-    poses = np.empty((horizon + 1, 3))
-    poses[:, 0], poses[:, 1], poses[:, 2] = x, y, heading
-    return Reference(poses=poses, remaining=max(total - s0, 0.0), lateral_error=lateral,
-                     segment=seg)
+    return out
 
 
 class PreparedPath(NamedTuple):
@@ -224,6 +283,9 @@ class PreparedPath(NamedTuple):
     inv_length2: np.ndarray  # 1 / squared segment length (1e12 for a zero-length segment)
     arclength: np.ndarray  # (M,) arclength at each pose
     unwrapped_heading: np.ndarray  # (M,) np.unwrap of the headings
+    # A manoeuvre's prepare_manoeuvre by (nominal, reverse speed, turn rate), filled by
+    # build_reference on first use (a new dict per prepare_path; do not _replace the poses).
+    manoeuvre_cache: dict
 
 
 def smooth_path(poses: np.ndarray, sigma_m: float, start_heading: float | None = None
@@ -257,9 +319,11 @@ def smooth_path(poses: np.ndarray, sigma_m: float, start_heading: float | None =
                          xy[-1] + tail[::-1] * [np.cos(last), np.sin(last)]])
     xy = gaussian_filter1d(xy, sigma_m / ds, axis=0, mode="nearest")[len(tail):-len(tail)]
     # the chair's and the goal's positions exactly: the offsets the smoothing left at the two
-    # ends, faded out over sigma
-    for end, dist in ((0, grid), (-1, grid[-1] - grid)):
-        xy += np.clip(1.0 - dist / sigma_m, 0.0, 1.0)[:, None] * (poses[end, :2] - xy[end])
+    # ends, faded out by a smoothstep (no kink where the fade ends, issue 24) over 2 sigma from
+    # the chair (a gentler turn from its heading onto the path) and sigma before the goal
+    for end, dist, fade in ((0, grid, 2.0 * sigma_m), (-1, grid[-1] - grid, sigma_m)):
+        x = np.clip(dist / fade, 0.0, 1.0)
+        xy += (1.0 - x * x * (3.0 - 2.0 * x))[:, None] * (poses[end, :2] - xy[end])
     d = np.gradient(xy, axis=0)
     out = np.column_stack([xy, np.arctan2(d[:, 1], d[:, 0])])
     out[-1, 2] = poses[-1, 2]
@@ -291,7 +355,7 @@ def prepare_path(path: np.ndarray, pose: np.ndarray, goal: np.ndarray,
         start_x=np.ascontiguousarray(start[:, 0]), start_y=np.ascontiguousarray(start[:, 1]),
         delta_x=np.ascontiguousarray(delta[:, 0]), delta_y=np.ascontiguousarray(delta[:, 1]),
         inv_length2=1.0 / np.maximum(length2, 1e-12), arclength=arclength,
-        unwrapped_heading=np.unwrap(poses[:, 2]),
+        unwrapped_heading=np.unwrap(poses[:, 2]), manoeuvre_cache={},
     )
 
 
@@ -329,6 +393,8 @@ def build_reference(
     goal_heading: bool = True,
     reverse_speed: float | None = None,
     turn_rate: float | None = None,
+    curve_turn_rate: float = 0.0,
+    curve_window_m: float = 0.4,
 ) -> Reference:
     """Reference poses (N + 1, 3) along ``path`` (M, 3) from the robot at ``pose`` to ``goal``.
 
@@ -339,7 +405,9 @@ def build_reference(
     ``nominal_speed / heading_blend_distance``, the heading blend's own rate) the fastest heading
     change it asks for. Pass the robot's ``-v_min`` and ``w_max``.
     ``path`` may be a :func:`prepare_path` of the same path, goal and ``goal_heading`` (the
-    same result, faster).
+    same result, faster). ``curve_turn_rate`` > 0 (rad/s): on a forward path the reference
+    slows where the path curves so it turns at most that fast
+    (:func:`jaxwheel.control.curve_speed.capped_progress`, curvature over ``curve_window_m``).
     """
     pose = np.asarray(pose, dtype=float)
     if not isinstance(path, PreparedPath):
@@ -349,7 +417,11 @@ def build_reference(
         if turn_rate is None:
             turn_rate = (nominal_speed / heading_blend_distance if heading_blend_distance > 0
                          else nominal_speed)
-        return manoeuvre_reference(path.poses, pose, horizon, dt, nominal_speed, goal_decel, rev,
+        speeds = (float(nominal_speed), float(rev), float(turn_rate))
+        prepared = path.manoeuvre_cache.get(speeds)
+        if prepared is None:
+            prepared = path.manoeuvre_cache[speeds] = prepare_manoeuvre(path.poses, *speeds)
+        return manoeuvre_reference(prepared, pose, horizon, dt, nominal_speed, goal_decel, rev,
                                    float(turn_rate))
     seg, frac, lateral = _project_prepared(path, pose[:2])
     arclength = path.arclength
@@ -357,8 +429,13 @@ def build_reference(
     s0 = arclength[seg] + frac * (arclength[seg + 1] - arclength[seg])
     d0 = max(total - s0, 0.0)
     times = _horizon_times(horizon, dt)
-    remaining = remaining_profile(d0, times, nominal_speed, goal_decel)
-    s = np.minimum(np.maximum(total - remaining, 0.0), total)
+    if curve_turn_rate > 0:
+        s = capped_progress(arclength, path.unwrapped_heading, s0, times, nominal_speed,
+                            goal_decel, curve_turn_rate, curve_window_m)
+        remaining = total - s
+    else:
+        remaining = remaining_profile(d0, times, nominal_speed, goal_decel)
+        s = np.minimum(np.maximum(total - remaining, 0.0), total)
     x = np.interp(s, arclength, path.poses[:, 0])
     y = np.interp(s, arclength, path.poses[:, 1])
     path_heading = wrap(np.interp(s, arclength, path.unwrapped_heading))

@@ -155,3 +155,21 @@ def test_in_place_turns_one_way_and_back_are_driven_as_their_net_turn():
                               DECEL, BLEND, turn_rate=0.2)
         assert np.all(np.diff(ref.poses[:, 2]) >= -1e-9), ref.poses[:, 2]
         assert ref.poses[-1, 2] > heading + 0.1  # under way towards 0.6 at 0.2 rad/s
+
+
+def test_prepared_manoeuvre_reference_is_the_same_every_cycle():
+    # build_reference keeps the manoeuvre's preparation in the PreparedPath (done once a path):
+    # the same references as preparing it anew each cycle, poses along a reverse + turn path.
+    from jaxwheel.control.reference import manoeuvre_reference, prepare_path
+
+    path = np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.5, 0.0, 0.1], [0.5, 0.0, 1.2],
+                     [0.2, 0.0, 1.2], [0.2, 0.0, 1.25], [0.2, 0.4, 1.25]])
+    prepared = prepare_path(path, path[0], path[-1])
+    for pose in ([0.1, 0.02, 0.0], [0.5, 0.0, 0.6], [0.3, 0.01, 1.2], [0.2, 0.3, 1.3]):
+        got = build_reference(prepared, np.array(pose), path[-1], N, DT, SPEED, DECEL, BLEND,
+                              reverse_speed=0.2, turn_rate=0.8)
+        want = manoeuvre_reference(prepared.poses, np.array(pose), N, DT, SPEED, DECEL, 0.2, 0.8)
+        np.testing.assert_array_equal(got.poses, want.poses)
+        assert (got.remaining, got.lateral_error, got.segment) == \
+            (want.remaining, want.lateral_error, want.segment)
+    assert len(prepared.manoeuvre_cache) == 1
