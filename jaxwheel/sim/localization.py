@@ -233,17 +233,39 @@ def base_points(points_lidar: np.ndarray, lidar_to_base: np.ndarray, body_box: n
 
     ``body_box``: (x_min, x_max, y_min, y_max) of the padded footprint in base_link."""
     p = np.asarray(points_lidar).reshape(-1, 3)
-    R, t = lidar_to_base[:3, :3], lidar_to_base[:3, 3]
-    # Column by column (no BLAS call: its threads fight the MPC's for the CPU); NaN fails every
-    # comparison, so NaN rows drop with the band test.
-    z = R[2, 0] * p[:, 0] + R[2, 1] * p[:, 1] + R[2, 2] * p[:, 2] + t[2]
-    p = p[(z > band[0]) & (z < band[1])].astype(np.float64)
-    x = R[0, 0] * p[:, 0] + R[0, 1] * p[:, 1] + R[0, 2] * p[:, 2] + t[0]
-    y = R[1, 0] * p[:, 0] + R[1, 1] * p[:, 1] + R[1, 2] * p[:, 2] + t[1]
-    z = R[2, 0] * p[:, 0] + R[2, 1] * p[:, 1] + R[2, 2] * p[:, 2] + t[2]
-    x0, x1, y0, y1 = body_box
-    keep = ~((x > x0) & (x < x1) & (y > y0) & (y < y1)) & np.isfinite(x) & np.isfinite(y)
-    return np.column_stack([x[keep], y[keep], z[keep]])
+    T = np.asarray(lidar_to_base, dtype=np.float64)
+    x0, x1, y0, y1 = (float(v) for v in body_box)
+    return _base_points(p, np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]),
+                        x0, x1, y0, y1, float(band[0]), float(band[1]))
+
+
+def _base_points_kernel(p, R, t, x0, x1, y0, y1, lo, hi):
+    """:func:`base_points` in one pass (numba): the numpy version's temporaries cost ~7 ms of
+    a 57,600-point RS-Helios frame (paper_corridor, cProfile); the same float64 arithmetic in
+    the same order, so the same points."""
+    out = np.empty((p.shape[0], 3))
+    m = 0
+    for i in range(p.shape[0]):
+        a, b, c = np.float64(p[i, 0]), np.float64(p[i, 1]), np.float64(p[i, 2])
+        z = R[2, 0] * a + R[2, 1] * b + R[2, 2] * c + t[2]
+        if not (z > lo and z < hi):  # NaN fails every comparison
+            continue
+        x = R[0, 0] * a + R[0, 1] * b + R[0, 2] * c + t[0]
+        y = R[1, 0] * a + R[1, 1] * b + R[1, 2] * c + t[1]
+        if (x > x0 and x < x1 and y > y0 and y < y1) or not (np.isfinite(x) and np.isfinite(y)):
+            continue
+        out[m, 0], out[m, 1], out[m, 2] = x, y, z
+        m += 1
+    return out[:m].copy()
+
+
+def _jit_base_points():
+    import numba
+
+    return numba.njit(cache=True, nogil=True)(_base_points_kernel)
+
+
+_base_points = _jit_base_points()
 
 
 def footprint_box(robot, margin: float) -> np.ndarray:
