@@ -205,6 +205,60 @@ def widest_route_cells(od: ObstacleDistance, start_cell, goal_cell, exempt: np.n
     return best
 
 
+def saddle_passage(od: ObstacleDistance, route: np.ndarray, exempt: np.ndarray,
+                   width_needed: float, probe_m: float) -> Bottleneck | None:
+    """The narrowest passage of a route's cells (K, 2) (row, col) closer than half
+    ``width_needed`` to a lethal cell and not ``exempt`` (H, W), measured between the
+    obstacles on its two sides: from a cell's nearest lethal square to the nearest lethal
+    square beyond the cell (the half-plane away from the first, within ``probe_m``). None: none
+    narrower than ``width_needed`` whose cross-section was seen free (as :func:`cross_widths`).
+
+    :func:`cross_widths`' single ray away from the nearest obstacle can pass beside the far
+    side's corner: office_gap_01 mapped by the RS-Helios showed of the far desk only the end
+    of the wall beside it, and the ray measured 2 m through the 0.45 m gap (no verdict)."""
+    res = float(od.costmap.resolution)
+    route = np.asarray(route, dtype=np.int64).reshape(-1, 2)
+    r, c = route[:, 0], route[:, 1]
+    judged = ~od.lethal[r, c] & ~exempt[r, c] & (od.distance[r, c] - 0.5 * res < 0.5 * width_needed)
+    cells = route[judged]
+    if len(cells) == 0 or not od.lethal.any():
+        return None
+    reach = int(math.ceil(probe_m / res))
+    lo, hi = cells.min(axis=0) - reach, cells.max(axis=0) + reach
+    walls = np.argwhere(od.lethal)
+    walls = walls[np.all((walls >= lo) & (walls <= hi), axis=1)]
+    near = od.nearest[:, cells[:, 0], cells[:, 1]].T  # (n, 2) each cell's nearest lethal cell
+    widths = np.full(len(cells), np.inf)
+    partner = np.zeros_like(cells)
+    for k in range(0, len(cells), 64):  # (64, walls) at a time
+        p, q1 = cells[k : k + 64, None, :], near[k : k + 64, None, :]
+        to_wall, to_near = walls[None] - p, q1 - p
+        beyond = (np.einsum("nki,nki->nk", to_wall, np.broadcast_to(to_near, to_wall.shape)) < 0) \
+            & (np.hypot(to_wall[..., 0], to_wall[..., 1]) * res <= probe_m)
+        gap = np.maximum(np.abs(walls[None] - q1) - 1, 0)  # cells between the two squares
+        gap = np.where(beyond, res * np.hypot(gap[..., 0], gap[..., 1]), np.inf)
+        j = np.argmin(gap, axis=1)
+        widths[k : k + 64] = gap[np.arange(len(j)), j]
+        partner[k : k + 64] = walls[j]
+    for i in np.argsort(widths):
+        if widths[i] >= width_needed:
+            return None
+        if _seen_free_between(od, near[i], partner[i]):
+            middle = 0.5 * (near[i] + partner[i]).astype(np.float64)  # between the two sides
+            return Bottleneck(od.costmap.geometry.cell_to_world(middle), float(widths[i]), -1)
+    return None
+
+
+def _seen_free_between(od: ObstacleDistance, a, b) -> bool:
+    """Whether the segment between two cells' centres crosses an observed free cell."""
+    t = np.linspace(0.0, 1.0, 4 * int(np.max(np.abs(np.asarray(b) - a))) + 2)
+    rc = np.rint(np.asarray(a)[None] + t[:, None] * (np.asarray(b) - a)[None]).astype(np.int64)
+    free = ~od.lethal[rc[:, 0], rc[:, 1]]
+    if od.unknown is not None:
+        free &= ~od.unknown[rc[:, 0], rc[:, 1]]
+    return bool(free.any())
+
+
 def close_passage(traversal: np.ndarray, od: ObstacleDistance, at: Bottleneck,
                   width_needed: float, radius_m: float) -> np.ndarray:
     """The traversal costs with the passage at ``at`` made impassable: the cells within
@@ -388,5 +442,5 @@ def refine_passages(costmap: Costmap, od: ObstacleDistance, poses: np.ndarray, c
 __all__ = [
     "Bottleneck", "ObstacleDistance", "PassageResult", "PassageTooNarrowError", "close_passage",
     "cross_widths", "narrowest_passage", "obstacle_distance",
-    "refine_passages", "required_width", "widest_route_cells",
+    "refine_passages", "required_width", "saddle_passage", "widest_route_cells",
 ]

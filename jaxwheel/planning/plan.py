@@ -23,6 +23,7 @@ from jaxwheel.planning.passages import (
     obstacle_distance,
     refine_passages,
     required_width,
+    saddle_passage,
     widest_route_cells,
 )
 from jaxwheel.planning.path import (
@@ -267,7 +268,9 @@ def _blocked_neck(costmap: Costmap, od, start_cell, goal_cell, start, goal,
     except NoPathError:
         return None
     xy = costmap.geometry.cell_to_world(cells.astype(np.float64))
-    return _neck(od, xy, start, goal, robot, cfg)
+    # A* failed: the way is shut somewhere; the saddle measure catches what the ray misses
+    return _neck(od, xy, start, goal, robot, cfg) or saddle_passage(
+        od, cells, exempt, required_width(robot, cfg), cfg.passages.width_probe_m)
 
 
 def _verdict(neck, robot: WheelchairParams, cfg: PlannerConfig) -> PassageTooNarrowError:

@@ -253,6 +253,18 @@ def test_verdict_at_a_desk_gap_with_an_unobserved_corner_cell():
     assert 2.9 <= err.location[0] <= 3.3 and 1.55 <= err.location[1] <= 2.0
 
 
+def test_verdict_at_a_desk_gap_whose_far_desk_is_unobserved_but_its_end():
+    # office_gap_01 as the RS-Helios maps it from the start: of the lower desk only its end
+    # column is seen. The ray across from the upper desk passes beside that column's top
+    # (2 m, no verdict: "no path from start pose ..."); measured between the two sides, the
+    # gap between the column's top and the upper desk's corner is the 0.45 m it is.
+    grid, data, start, goal, width = _suite_case("office_gap_01")
+    data[:31, 59:72] = -1
+    err = _verdict_on(grid, data, start, goal)
+    assert err.clear_width_m == pytest.approx(width, abs=0.005)
+    assert 2.8 <= err.location[0] <= 3.3 and 1.55 <= err.location[1] <= 2.0
+
+
 @pytest.mark.parametrize("name", ["door_00", "door_01", "side_door_00", "side_door_01",
                                   "corner_door_00", "corner_door_01", "office_gap_00",
                                   "office_gap_01"])
