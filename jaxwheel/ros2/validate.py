@@ -11,9 +11,10 @@ from jaxwheel.ros2.convert import FIELD_DTYPES
 
 # A quaternion shorter than this has no direction to normalise (RViz sends unit ones).
 MIN_QUATERNION_NORM = 1e-6
-# LaserScan: how far (in beams) the count may differ from the angles. ROS puts angle_max at the
-# last beam (n - 1 steps from angle_min); some 360-degree drivers put it one step on (n steps).
-BEAM_COUNT_TOLERANCE = 1.0 + 1e-3
+# LaserScan: ROS puts angle_max at the last beam, n - 1 steps from angle_min; some 360-degree
+# drivers put it one step on (n steps). Both are accepted, within this many beams (float32
+# angles of a few thousand beams round to ~1e-3 beam).
+BEAM_COUNT_TOLERANCE = 0.01
 
 
 def _finite(*values) -> bool:
@@ -64,8 +65,8 @@ def cloud_problem(msg: m.PointCloud2) -> str | None:
 
 
 def scan_problem(msg: m.LaserScan) -> str | None:
-    """A scan whose range count matches its angles (within :data:`BEAM_COUNT_TOLERANCE`),
-    with finite angles, a non-zero increment, 0 <= range_min < range_max, and intensities empty
+    """A scan whose range count matches its angles (n - 1 or n increments from angle_min to
+    angle_max, within :data:`BEAM_COUNT_TOLERANCE`), with finite angles, a non-zero increment, 0 <= range_min < range_max, and intensities empty
     or one per range."""
     n = len(msg.ranges)
     if n == 0:
@@ -74,7 +75,7 @@ def scan_problem(msg: m.LaserScan) -> str | None:
         return (f"LaserScan angles min {msg.angle_min}, max {msg.angle_max}, increment "
                 f"{msg.angle_increment}: expected finite values and a non-zero increment")
     beams = (msg.angle_max - msg.angle_min) / msg.angle_increment + 1.0
-    if not (n - BEAM_COUNT_TOLERANCE <= beams <= n + BEAM_COUNT_TOLERANCE):
+    if not (n - BEAM_COUNT_TOLERANCE <= beams <= n + 1.0 + BEAM_COUNT_TOLERANCE):
         return (f"LaserScan has {n} ranges but its angles ({msg.angle_min:.6g} .. "
                 f"{msg.angle_max:.6g} step {msg.angle_increment:.6g}) give {beams:.1f} beams")
     if not (_finite(msg.range_min) and 0.0 <= msg.range_min < msg.range_max):

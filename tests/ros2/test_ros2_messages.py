@@ -1,0 +1,137 @@
+"""Every ROS 2 message type of jaxwheel.ros2 serialises byte for byte as rosbags' CDR (the bytes
+a ROS 2 bag holds, 4-byte encapsulation header included), over random messages."""
+
+import dataclasses
+import typing
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from rosbags.typesys import Stores, get_typestore
+
+from jaxwheel.ros2 import messages as m
+
+TYPESTORE = get_typestore(Stores.ROS2_HUMBLE)
+INTS = {"int8": (-2**7, 2**7 - 1), "uint8": (0, 2**8 - 1), "int32": (-2**31, 2**31 - 1),
+        "uint32": (0, 2**32 - 1)}
+DTYPES = {"int8": np.int8, "uint8": np.uint8, "int32": np.int32, "uint32": np.uint32,
+          "float32": np.float32, "float64": np.float64}
+BYTES_FIELDS = {("PointCloud2", "data"), ("OccupancyGrid", "data")}  # bytes in Python
+# ROS strings: UTF-8 without NUL (both encoders NUL-terminate)
+TEXT = st.text(st.characters(blacklist_characters="\x00", blacklist_categories=("Cs",)),
+               max_size=6)
+
+
+def _hints(cls) -> dict:
+    return typing.get_type_hints(cls, include_extras=True)
+
+
+def _meta(annotation):
+    """'float32' / sequence(...) / array(...) / a struct class / bool / str."""
+    if typing.get_origin(annotation) is typing.Annotated:
+        return typing.get_args(annotation)[1]
+    return annotation
+
+
+def _primitive(name: str) -> st.SearchStrategy:
+    if name in INTS:
+        return st.integers(*INTS[name])
+    return st.floats(width=32 if name == "float32" else 64)  # NaN and +-inf included
+
+
+def _strategy(meta) -> st.SearchStrategy:
+    if isinstance(meta, str):
+        return _primitive(meta)
+    if meta is bool:
+        return st.booleans()
+    if meta is str:
+        return TEXT
+    if isinstance(meta, type) and dataclasses.is_dataclass(meta):
+        return messages(meta)
+    sub = _strategy(_meta(meta.subtype))
+    if hasattr(meta, "length"):  # array[T, n]
+        return st.lists(sub, min_size=meta.length, max_size=meta.length)
+    return st.lists(sub, max_size=3)
+
+
+@st.composite
+def messages(draw, cls):
+    values = {}
+    for name, annotation in _hints(cls).items():
+        if (cls.__name__, name) in BYTES_FIELDS:
+            values[name] = draw(st.binary(max_size=24))
+        else:
+            values[name] = draw(_strategy(_meta(annotation)))
+    return cls(**values)
+
+
+def _scalar_name(meta) -> str | None:
+    sub = _meta(getattr(meta, "subtype", None))
+    return sub if isinstance(sub, str) else None
+
+
+def _rosbags_base(cls, field: str) -> str | None:
+    """rosbags' base type name of a field ("byte", "uint8", ...), None for others."""
+    for name, (kind, spec) in TYPESTORE.fielddefs[m.ros_type_name(cls)][1]:
+        if name == field and kind.name == "BASE":
+            return spec[0]
+    return None
+
+
+def to_rosbags(msg):
+    """The same message as a rosbags dataclass (numpy arrays for primitive sequences)."""
+    cls = type(msg)
+    values = {}
+    for name, annotation in _hints(cls).items():
+        value, meta = getattr(msg, name), _meta(annotation)
+        if (cls.__name__, name) in BYTES_FIELDS:
+            value = np.frombuffer(value, DTYPES[_scalar_name(meta)])
+        elif _scalar_name(meta):
+            value = np.array(value, DTYPES[_scalar_name(meta)])
+        elif isinstance(value, list):
+            value = [to_rosbags(v) for v in value]
+        elif dataclasses.is_dataclass(value):
+            value = to_rosbags(value)
+        elif _rosbags_base(cls, name) == "byte" and value > 127:
+            value -= 256  # rosbags packs ROS "byte" signed; the octet on the wire is the same
+        values[name] = value
+    return TYPESTORE.types[m.ros_type_name(cls)](**values)
+
+
+@pytest.mark.parametrize("name", sorted(m.ROS_TYPES))
+def test_serialises_like_rosbags_and_decodes_back(name):
+    cls = m.ROS_TYPES[name]
+
+    @settings(max_examples=15)
+    @given(messages(cls))
+    def check(msg):
+        ours = msg.serialize()
+        theirs = bytes(TYPESTORE.serialize_cdr(to_rosbags(msg), name))
+        assert ours == theirs
+        # decode both ways: ours reads rosbags' bytes, rosbags reads ours (bytes again, so NaN
+        # compares equal)
+        assert cls.deserialize(theirs).serialize() == theirs
+        assert bytes(TYPESTORE.serialize_cdr(TYPESTORE.deserialize_cdr(ours, name), name)) == ours
+
+    check()
+
+
+def test_dds_type_names_are_ros2s():
+    assert m.LaserScan.__idl_typename__ == "sensor_msgs::msg::dds_::LaserScan_"
+    assert m.TFMessage.__idl_typename__ == "tf2_msgs::msg::dds_::TFMessage_"
+    assert set(m.ROS_TYPES) <= set(TYPESTORE.types)
+    for name in ("sensor_msgs/msg/PointCloud2", "nav_msgs/msg/OccupancyGrid",
+                 "diagnostic_msgs/msg/DiagnosticArray", "rosgraph_msgs/msg/Clock"):
+        assert name in m.ROS_TYPES
+
+
+def test_decoded_message_equals_the_original():
+    cloud = m.PointCloud2(header=m.Header(m.Time(3, 4), "lidar"), height=1, width=2,
+                          fields=[m.PointField("x", 0, m.PointField.FLOAT32, 1)], point_step=4,
+                          row_step=8, data=bytes(range(8)), is_dense=True)
+    back = m.PointCloud2.deserialize(cloud.serialize())
+    assert back == cloud and isinstance(back.data, bytes)
+    grid = m.OccupancyGrid(data=np.array([-1, 0, 100], np.int8).tobytes())
+    assert np.frombuffer(m.OccupancyGrid.deserialize(grid.serialize()).data, np.int8).tolist() \
+        == [-1, 0, 100]
