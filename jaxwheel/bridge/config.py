@@ -279,6 +279,82 @@ class BridgeLocalizationConfig:
         return self.mode == "lidar" or (self.mode == "auto" and cloud)
 
 
+ROS2_SENSORS = ("scan", "points", "none")
+
+
+@dataclass
+class BridgeRos2Config:
+    """ROS 2 over DDS (issue 22; jaxwheel.ros2, cyclonedds, no ROS installation): the bridge's
+    inputs and what it publishes, on its own thread (jaxwheel.bridge.ros2_node), never the
+    control thread's. Topic names are ROS names (``/scan``: DDS topic ``rt/scan``); "" turns a
+    topic off. Off by default: without it the bridge behaves as before."""
+
+    enabled: bool = False
+    domain_id: int = 0  # ROS_DOMAIN_ID
+    interface: str = ""  # the network interface (name or address) DDS uses; "" = cyclonedds' pick
+    # The sensor input: "scan" (sensor_msgs/LaserScan on scan_topic), "points" (PointCloud2 on
+    # points_topic, a 3-D LiDAR's frames: the scan socket's cloud path) or "none" (scan_port).
+    sensor: str = "scan"
+    scan_topic: str = "/scan"
+    points_topic: str = "/points"
+    # Published from the bridge's odometry; with cmd_vel_out it is the odometry input instead.
+    odom_topic: str = "/odom"
+    goal_topic: str = "/goal_pose"  # geometry_msgs/PoseStamped (RViz "2D Goal Pose", Foxglove)
+    # true: a ROS WHILL driver owns the serial port; the bridge publishes geometry_msgs/Twist on
+    # cmd_vel_topic instead of driving the serial link, and takes odometry from odom_topic.
+    cmd_vel_out: bool = False
+    cmd_vel_topic: str = "/cmd_vel"
+    map_topic: str = "/map"  # nav_msgs/OccupancyGrid, on change (latched)
+    plan_topic: str = "/plan"  # nav_msgs/Path
+    local_plan_topic: str = "/local_plan"  # nav_msgs/Path: the MPC's prediction
+    via_points_topic: str = "/via_points"  # geometry_msgs/PoseArray
+    diagnostics_topic: str = "/diagnostics"  # diagnostic_msgs/DiagnosticArray
+    map_frame: str = "map"
+    odom_frame: str = "odom"
+    base_frame: str = "base_link"
+    lidar_frame: str = "lidar"
+    poll_rate_hz: float = 100.0  # the ROS 2 thread takes new input samples this often
+    publish_rate_hz: float = 20.0  # /tf, /odom, /local_plan, /via_points
+    diagnostics_rate_hz: float = 1.0
+    # Goals are taken at most this often; within the interval the latest one wins (a 1 kHz
+    # flood of goals replans at most 1 / goal_min_interval_s times a second).
+    goal_min_interval_s: float = 0.2
+    # A goal in another frame than map_frame is refused unless it is odom_frame (map -> odom
+    # is the bridge's own transform); the goal's z must be within this of 0 (m).
+    goal_max_abs_z_m: float = 0.5
+
+    def __post_init__(self) -> None:
+        require(0 <= self.domain_id <= 232, "ros2.domain_id",
+                f"must be 0..232 (a DDS domain id), got {self.domain_id}")
+        require(self.sensor in ROS2_SENSORS, "ros2.sensor",
+                f"must be one of {list(ROS2_SENSORS)}, got {self.sensor!r}")
+        for name in ("poll_rate_hz", "publish_rate_hz", "diagnostics_rate_hz"):
+            _positive(f"ros2.{name}", getattr(self, name))
+        _non_negative("ros2.goal_min_interval_s", self.goal_min_interval_s)
+        _non_negative("ros2.goal_max_abs_z_m", self.goal_max_abs_z_m)
+        for name in self.__dataclass_fields__:
+            if name.endswith("_topic"):
+                topic = getattr(self, name)
+                require(topic == "" or (topic.startswith("/") and " " not in topic),
+                        f"ros2.{name}", f"must be a ROS topic name like /scan (or \"\" for "
+                        f"off), got {topic!r}")
+        for name in ("map_frame", "odom_frame", "base_frame", "lidar_frame"):
+            require(bool(getattr(self, name)), f"ros2.{name}", "must not be empty")
+        if self.sensor != "none":
+            topic = self.scan_topic if self.sensor == "scan" else self.points_topic
+            require(bool(topic), f"ros2.{self.sensor}_topic",
+                    f"must be set with ros2.sensor={self.sensor}")
+        if self.cmd_vel_out:
+            require(bool(self.cmd_vel_topic), "ros2.cmd_vel_topic", "must be set with cmd_vel_out")
+            require(bool(self.odom_topic), "ros2.odom_topic",
+                    "must be set with cmd_vel_out (the driver's odometry is the bridge's)")
+
+    @property
+    def sensor_input(self) -> bool:
+        """Whether scans come over ROS 2 (then the scans watchdog watches them)."""
+        return self.enabled and self.sensor != "none"
+
+
 @dataclass
 class BridgeMapConfig:
     """The bridge's own map, built from scans (an unknown world), or a prior map file."""
@@ -343,6 +419,7 @@ class BridgeConfig:
     stats_path: str = ""  # stats JSON ("" = none); an existing file -> <stem>_1.json, ...
     stats_flush_s: float = 5.0  # stats rewritten (atomically) this often while running, and at exit
     guardian: GuardianConfig = field(default_factory=GuardianConfig)
+    ros2: BridgeRos2Config = field(default_factory=BridgeRos2Config)  # ROS 2 topics over DDS
     max_run_s: float = 0.0  # stop and exit after this long (0 = run until SIGINT/SIGTERM)
     exit_on_arrival: bool = False
     debug_controller_delay_s: float = 0.0  # artificial extra latency per step (overrun test)
@@ -395,6 +472,13 @@ class BridgeConfig:
             except GoalError as exc:
                 raise ConfigError(f"goal: {exc}") from None
         require(0 <= self.scan_port <= 65535, "scan_port", f"must be 0..65535, got {self.scan_port}")
+        require(not (self.scan_port and self.ros2.sensor_input), "ros2.sensor",
+                f"must be none with scan_port={self.scan_port} (one sensor input: the scan "
+                f"socket or ROS 2), got {self.ros2.sensor!r}")
+        require(not self.ros2.sensor_input or self.watchdog.scan_stale_s > 0,
+                "watchdog.scan_stale_s", "must be > 0 with ros2.sensor="
+                f"{self.ros2.sensor} (a sensor link needs a staleness bound), got "
+                f"{self.watchdog.scan_stale_s}")
         require(self.scan_port == 0 or self.watchdog.scan_stale_s > 0, "watchdog.scan_stale_s",
                 f"must be > 0 with scan_port={self.scan_port} (a sensor link needs a staleness "
                 f"bound: the chair must not drive on a stale map), got {self.watchdog.scan_stale_s}")
@@ -405,6 +489,11 @@ class BridgeConfig:
     @property
     def period_s(self) -> float:
         return 1.0 / self.control_rate_hz
+
+    @property
+    def scans_watched(self) -> bool:
+        """A sensor link (the scan socket or ROS 2 scans) whose staleness stops the chair."""
+        return self.scan_port > 0 or self.ros2.sensor_input
 
     @property
     def map_bounds(self):

@@ -158,7 +158,7 @@ class Bridge:
         self.link = WhillLink(cfg.port, chair.tread, cfg.stream_interval_ms,
                               cfg.serial_timeout_s, cfg.frame_stale_s, self._on_data_set_1)
         # every sensor link is watched: a scan link always has a staleness bound (BridgeConfig)
-        self.watchdog = Watchdog(cfg.watchdog, self.period, cfg.scan_port > 0, self.t0)
+        self.watchdog = Watchdog(cfg.watchdog, self.period, cfg.scans_watched, self.t0)
         self.priorities = ThreadPriorities(cfg.realtime_priority, cfg.loop_nice, log)
         # (nothing is written before open_logs, after the start-up checks)
         self.bag = BagLogger(cfg.bag_path, lambda: self.priorities.set_realtime("bag", 2),
@@ -181,6 +181,7 @@ class Bridge:
         self.goals = _GoalTracking()  # the control thread's view of goals and controller status
         self.pose_uncertain = ""  # why odometry lost track (an outage too long to bridge)
         self.events: list[dict] = []  # goal / controller / odometry events, for the stats
+        self.ros2 = None  # jaxwheel.bridge.ros2_bridge.BridgeRos2 with ros2.enabled (start_io)
 
     def mark(self, event: str) -> None:
         self.record.mark(event)
@@ -403,7 +404,8 @@ class Bridge:
                                                      or current.path is None)
         try:
             self.planner.send(PlanRequest(goal.seq, goal.pose if plan else None,
-                                          inputs.odometry.pose.copy(), scans, fresh, plan))
+                                          inputs.odometry.pose.copy(), scans, fresh, plan,
+                                          self.ros2 is not None))
             reply = None
             while reply is None and self.running:
                 reply = self.planner.poll_reply(0.2)
@@ -443,6 +445,8 @@ class Bridge:
                 self.bag.put("write_path", "/plan", time.monotonic(), reply.path, self._frame())
         self.inputs.publish_plan(Plan(reply.seq, reply.path, sdf, reply.goal))
         rec.plan_ms.append(reply.plan_ms)
+        if self.ros2 is not None:
+            self.ros2.on_reply(reply)  # /plan, /map (on the ROS 2 thread)
 
     def _log_planner_error(self, reply: PlanReply) -> None:
         if self._planner_error != (reply.seq, reply.error):  # once, not at every replan
@@ -652,6 +656,8 @@ class Bridge:
             rec.first_command_s = self.cycle.sent - process_start()
             self.mark("first_command")
             self.emit({"event": "first_command", "startup_s": rec.first_command_s})
+        if self.ros2 is not None:
+            self.ros2.on_command(now, out, command)  # one store: /local_plan, /via_points
         if self.bag is not None:
             self.bag.put("write_cmd_vel", now, float(command[0]), float(command[1]))
             if out.prediction is not None:
@@ -689,11 +695,17 @@ class Bridge:
             io.scans = ScanSubscriber(cfg.scan_host, cfg.scan_port, self._on_scan,
                                       cfg.watchdog.reconnect_interval_s,
                                       thread_init=lambda: self.priorities.set_realtime("scans", 1))
+        if cfg.ros2.enabled:  # (DDS errors: one line at start-up, before anything runs)
+            from jaxwheel.bridge.ros2_bridge import BridgeRos2
+
+            self.ros2 = BridgeRos2(self)
         io.threads = threads
         for t in io.threads:
             t.start()
         if io.scans is not None:
             io.scans.start()
+        if self.ros2 is not None:
+            self.ros2.start()
         if self.inputs.goal.pose is not None:
             self.inputs.wake_planner.set()
         self.mark("io_started")
@@ -907,6 +919,8 @@ class Bridge:
         self.inputs.wake_planner.set()
         if io.scans is not None:
             io.scans.stop()
+        if self.ros2 is not None:
+            self.ros2.stop()
         if io.goal_socket is not None:
             io.goal_socket.close()
         for t in io.threads:
@@ -952,6 +966,7 @@ class Bridge:
             "goals_reached": self.goals.reached,
             "localization": self.localization.as_dict(self.cfg.localization.mode,
                                                       self.inputs.correction),
+            "ros2": self.ros2.stats() if self.ros2 is not None else None,
             "events": self.events,  # goals, controller status changes, odometry (first 200)
             "startup_failed": rec.startup_failed,
             "final_pose": self.inputs.odometry.pose.tolist(),

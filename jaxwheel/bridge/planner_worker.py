@@ -41,6 +41,7 @@ class PlanRequest(NamedTuple):
     scans: list
     plan_first: bool  # a new goal: plan on the current map before inserting the scans
     plan: bool = True  # False: map + localise the scans only (the sensor rate; no SDF, no A*)
+    with_map: bool = False  # the reply carries the occupancy grid (ROS 2's /map)
 
 
 class LocalizeFrame(NamedTuple):
@@ -139,6 +140,7 @@ class PlanReply(NamedTuple):
     goal_note: str = ""  # why the goal was moved or refused ("" = neither)
     goal_refused: bool = False  # the goal is in collision and was not moved
     localization: LocalizationReport | None = None  # None: no frame localised yet
+    occupancy: np.ndarray | None = None  # (H, W) int8 (-1 unknown, 0..100) if asked for
 
 
 class GoalRefused(Exception):
@@ -349,7 +351,8 @@ def _answer(req: PlanRequest, maps: _Maps, keeper: ManoeuvreKeeper,
             except NoPathError as exc:
                 goal, error = None, str(exc)
         return PlanReply(req.seq, path, sdf_values, error, 1e3 * (time.perf_counter() - start),
-                         goal, note, refused, report)
+                         goal, note, refused, report,
+                         np.asarray(grid.data, np.int8) if req.with_map else None)
     except Exception:  # noqa: BLE001 - report, keep serving
         return PlanReply(req.seq, None, np.zeros(maps.geometry.shape, np.float32),
                          "planner crashed: " + traceback.format_exc(limit=3), math.nan)

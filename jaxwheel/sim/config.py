@@ -163,6 +163,36 @@ class BodyConfig:
 
 
 @dataclass
+class SimRos2Config:
+    """ROS 2 topics of a simulated episode (issue 22; jaxwheel.sim.ros2_session, cyclonedds):
+    the bridge's topics plus /scan, /cmd_vel and /clock (simulated time: stamps are sim time),
+    paced to real time x ``rate_factor``; a /goal_pose (frame ``map``) becomes the episode's
+    next goal. Off by default."""
+
+    enabled: bool = False
+    domain_id: int = 0  # ROS_DOMAIN_ID
+    interface: str = ""  # network interface (name or address) for DDS; "" = cyclonedds' pick
+    # Simulated seconds per wall-clock second (1 = real time, 2 = twice as fast); 0 = as fast
+    # as the loop runs (no pacing).
+    rate_factor: float = 1.0
+    map_period_s: float = 1.0  # /map at most this often (sim time), when it changed
+    # After the last goal is reached, wait this long (wall clock) for a /goal_pose before the
+    # episode ends (0 = end at once, as without ROS 2).
+    wait_for_goal_s: float = 0.0
+    goal_max_abs_z_m: float = 0.5  # a goal's z must be within this of the floor
+
+    def __post_init__(self) -> None:
+        require(0 <= self.domain_id <= 232, "ros2.domain_id",
+                f"must be 0..232 (a DDS domain id), got {self.domain_id}")
+        for name in ("rate_factor", "wait_for_goal_s", "goal_max_abs_z_m"):
+            value = getattr(self, name)
+            require(math.isfinite(value) and value >= 0, f"ros2.{name}",
+                    f"must be >= 0, got {value}")
+        require(math.isfinite(self.map_period_s) and self.map_period_s > 0, "ros2.map_period_s",
+                f"must be > 0 s, got {self.map_period_s}")
+
+
+@dataclass
 class SimConfig:
     """The closed loop: control/scan/replan rates, mapping, stop rules and the simulated world."""
 
@@ -237,6 +267,7 @@ class SimConfig:
     # and fast sweeps (~1.3 ms of CPU a step less with the planar scan, ~6 with the RS-Helios).
     localization: str = "lidar"
     localizer: LocalizerConfig = field(default_factory=LocalizerConfig)
+    ros2: SimRos2Config = field(default_factory=SimRos2Config)  # live ROS 2 topics (off)
 
     def __post_init__(self) -> None:
         require(math.isfinite(self.dt) and self.dt > 0, "dt", f"must be > 0 s, got {self.dt}")

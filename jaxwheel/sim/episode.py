@@ -382,21 +382,39 @@ class Navigator:
         state = EpisodeState(chair=initial_state(start), goals=GoalSequence.start(goals, 0.0, start),
                              pose_est=start.copy(), collides=collides, clearance=clearance)
         loop.path_changed(state)  # the first goal: no path yet
-        while state.outcome is None:
-            loop.step(state)
+        self._drive(loop, state, grid, log)
 
         wall = time.perf_counter() - wall0
         steady = wall - state.first_step_wall_s
         steady_cpu = time.process_time() - cpu0 - state.first_step_cpu_s
         timing = LoopTiming(wall, state.first_step_wall_s, steady, steady_cpu,
                             loop.clock.per_step_ms(steady, state.step - 1))
-        record = self._make_record(name, seed, start, goals, log, grid, setup.crowd)
+        # (state.goals.goals: the sequence with any goal received over ROS 2 added)
+        record = self._make_record(name, seed, start, state.goals.goals, log, grid, setup.crowd)
         record.summary = EpisodeSummary.from_record(
             record, outcome=state.outcome, message=state.message, min_clearance_m=state.min_clear,
             goals_skipped=state.goals.skipped, replans=state.replans, timing=timing,
             map_path=map_path, comfort=record_comfort(record, self.robot, sim.comfort),
             localization=self._localization_summary(record))
         return record
+
+    def _drive(self, loop: EpisodeLoop, state: EpisodeState, grid: OccupancyGrid,
+               log: EpisodeLog) -> None:
+        """The periods until the episode ends; with ``sim.ros2.enabled`` each one published
+        and paced, and goals taken from /goal_pose (jaxwheel.sim.ros2_session)."""
+        session = None
+        if self.sim.ros2.enabled:
+            from jaxwheel.sim.ros2_session import SimRos2Session
+
+            session = SimRos2Session(self.sim.ros2, self, grid, log)
+        try:
+            while state.outcome is None:
+                loop.step(state)
+                if session is not None:
+                    session.after_step(state, loop)
+        finally:
+            if session is not None:
+                session.close()
 
     def _setup(self, world: OccupancyGrid, checker: CollisionChecker, seed: int, wall0: float,
                cpu0: float, goal_tolerance, time_limit_s, disturbances, people,

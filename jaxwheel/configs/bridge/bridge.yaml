@@ -64,6 +64,31 @@ guardian:                  # a separate process stops + releases the chair if th
   heartbeat_timeout_s: 0.5 # no control tick for this long = hung bridge
   dying_check_s: 0.1       # a heartbeat this late: stop at once if the bridge is exiting (killed)
   retry_s: 2.0             # keep trying to open the serial port this long
+ros2:                      # ROS 2 topics over DDS (cyclonedds; no ROS installation): docs/ros2.md
+  enabled: false
+  domain_id: 0             # ROS_DOMAIN_ID
+  interface: ""            # network interface (name or address) for DDS; "" = cyclonedds' choice
+  sensor: scan             # scan (LaserScan) | points (PointCloud2) | none (the scan socket: scan_port)
+  scan_topic: /scan
+  points_topic: /points
+  odom_topic: /odom        # published; with cmd_vel_out the odometry input instead
+  goal_topic: /goal_pose   # PoseStamped (RViz "2D Goal Pose", Foxglove)
+  cmd_vel_out: false       # true: publish Twist on cmd_vel_topic, no serial link (a ROS WHILL driver owns it)
+  cmd_vel_topic: /cmd_vel
+  map_topic: /map          # "" turns a topic off
+  plan_topic: /plan
+  local_plan_topic: /local_plan
+  via_points_topic: /via_points
+  diagnostics_topic: /diagnostics
+  map_frame: map
+  odom_frame: odom
+  base_frame: base_link
+  lidar_frame: lidar
+  poll_rate_hz: 100.0      # input samples taken this often (the ROS 2 thread)
+  publish_rate_hz: 20.0    # /tf, /odom, /local_plan, /via_points
+  diagnostics_rate_hz: 1.0
+  goal_min_interval_s: 0.2 # goals taken at most this often; the latest within wins
+  goal_max_abs_z_m: 0.5
 max_run_s: 0.0
 exit_on_arrival: false
 debug_controller_delay_s: 0.0

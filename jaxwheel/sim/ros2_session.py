@@ -1,0 +1,228 @@
+"""A simulated episode on ROS 2 (``sim.ros2.enabled=true``, issue 22): after every control
+period the episode's state goes out on the bridge's topics, stamped with simulated time and
+paced to real time x ``sim.ros2.rate_factor``, so RViz 2 or Foxglove (``use_sim_time``) show it
+live; a goal clicked there (``/goal_pose``) becomes the episode's next goal.
+
+Topics: ``/clock``; ``/tf`` map -> odom (identity: the simulator's estimate is in the map
+frame) -> base_link (the pose the controller uses); ``/tf_static`` base_link -> lidar;
+``/odom``; ``/scan`` (the LiDAR's planar scan, or the 3-D LiDAR's flattened one); ``/cmd_vel``
+(the command sent); ``/plan`` (per new path); ``/local_plan`` (the MPC's prediction);
+``/via_points``; ``/map`` (the known map, at most every ``map_period_s`` when it changed);
+``/diagnostics`` (sim time, achieved rate factor, goal, controller status).
+
+A received goal is checked like the bridge's (frame ``map`` or ``odom``, finite, a planar unit
+quaternion, on the map; one in collision is moved or refused by the planner's
+``start_goal_policy``, as the episode's own goals); a bad one is logged once and shown in
+``/diagnostics``. It is inserted after the goal being pursued; after the last goal the episode
+waits ``wait_for_goal_s`` (wall clock) for one before it ends.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from jaxwheel.bridge import ros2_outputs as out
+from jaxwheel.bridge.inputs import GoalError, MapBounds, parse_goal
+from jaxwheel.bridge.ros2_inputs import Ros2InputError, goal_pose
+from jaxwheel.errors import ConfigError, JaxwheelError
+from jaxwheel.sim.goals import GoalPursuit
+from jaxwheel.sim.record import OUTCOME_REACHED
+
+FRAMES = ("map", "odom", "base_link", "lidar")
+OUTPUTS = ("clock", "tf", "tf_static", "odom", "scan", "cmd_vel", "plan", "local_plan",
+           "via_points", "map", "diagnostics")
+WAIT_POLL_S = 0.05  # while waiting for a goal after the last one
+
+
+class SimRos2Session:
+    """One episode's ROS 2 side; :meth:`after_step` after each ``loop.step``, :meth:`close`."""
+
+    def __init__(self, cfg, nav, grid, log) -> None:
+        self.cfg = cfg  # SimRos2Config
+        self.nav = nav
+        self.grid = grid  # the true map (goal bounds, collision moves)
+        self.log = log  # the episode's EpisodeLog (events)
+        self.wall0 = time.monotonic()
+        self.last_map_t = -math.inf
+        self.map_sent: np.ndarray | None = None
+        self.path_sent = None
+        self.goals_received = 0
+        self.goals_ignored = 0
+        self.last_ignored = ""
+        self.node, self.writers, self.goal_reader = self._open()
+        self._publish_static()
+
+    def _open(self):
+        try:
+            from jaxwheel.ros2.node import Ros2Node
+            from jaxwheel.ros2.topics import topic_spec
+        except ImportError as exc:
+            raise JaxwheelError(f"sim.ros2.enabled: needs cyclonedds (pip install cyclonedds): "
+                                f"{exc}") from None
+        try:
+            node = Ros2Node(self.cfg.domain_id, self.cfg.interface or None)
+        except ConfigError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - DDS errors: one line
+            raise JaxwheelError(f"sim.ros2: cannot start DDS on domain {self.cfg.domain_id}: "
+                                f"{exc}") from None
+        writers = {}
+        for key in OUTPUTS:
+            spec = topic_spec(key)
+            writers[key] = node.publisher(spec.name, spec.type, spec.writer_qos)
+        spec = topic_spec("goal_pose")
+        return node, writers, node.subscriber(spec.name, spec.type, spec.reader_qos)
+
+    def close(self) -> None:
+        self.node.close()
+
+    # ------------------------------------------------------------------ each period
+    def after_step(self, s, loop) -> None:
+        """Publish this period, take goals, pace to the rate factor; after the last goal, wait
+        for one (the episode goes on with it)."""
+        self._publish(s, loop)
+        self._take_goals(s, loop)
+        self._pace(s.t)
+        if s.outcome == OUTCOME_REACHED and self.cfg.wait_for_goal_s > 0:
+            self._wait_for_goal(s, loop)
+
+    def _pace(self, t: float) -> None:
+        if self.cfg.rate_factor <= 0:
+            return
+        delay = self.wall0 + t / self.cfg.rate_factor - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+
+    def _publish(self, s, loop) -> None:
+        w, t = self.writers, s.t
+        w["clock"].publish(out.m.Clock(out.ros_time(t)))
+        pose = np.asarray(s.pose_est, float)
+        w["tf"].publish(out.m.TFMessage([out.transform(t, "map", "odom", 0.0, 0.0, 0.0),
+                                         out.transform(t, "odom", "base_link", *pose)]))
+        w["odom"].publish(out.odometry(t, "odom", "base_link", pose, s.vel_meas))
+        steps = loop.log.steps
+        if steps["command"]:
+            w["cmd_vel"].publish(out.twist(*np.asarray(steps["command"][-1], float)))
+        self._publish_scan(t, loop.log)
+        self._publish_control(t, s)
+        self._publish_map(t)
+        w["diagnostics"].publish(self._diagnostics(s))
+
+    def _publish_scan(self, t: float, log) -> None:
+        if not log.scans_t or abs(log.scans_t[-1] - t) > 1e-9:
+            return  # no scan this period (or scans not kept)
+        lidar = self.nav.sim.lidar
+        ranges = np.asarray(log.scans_r[-1], np.float32)
+        amin, inc = math.radians(lidar.angle_min_deg), lidar.angle_increment
+        self.writers["scan"].publish(out.m.LaserScan(
+            out.header(t, "lidar"), amin, amin + inc * (len(ranges) - 1), inc, 0.0,
+            self.nav.sim.dt, lidar.range_min, lidar.range_max, ranges.tolist(), []))
+
+    def _publish_control(self, t: float, s) -> None:
+        path = s.goals.pursuit.path_poses
+        if path is not None and path is not self.path_sent:
+            self.path_sent = path
+            self.writers["plan"].publish(out.path(t, "map", path))
+        o = s.out
+        if o is not None and o.prediction is not None:
+            self.writers["local_plan"].publish(out.path(t, "map", np.asarray(o.prediction)))
+        if o is not None and o.via_points is not None:
+            self.writers["via_points"].publish(out.pose_array(t, "map",
+                                                              np.asarray(o.via_points)))
+
+    def _publish_map(self, t: float) -> None:
+        if t - self.last_map_t < self.cfg.map_period_s:
+            return
+        self.last_map_t = t
+        h, w = self.grid.shape  # (the known map is padded to the shape bucket)
+        data = np.asarray(self.nav.known.grid.data)[:h, :w]
+        if self.map_sent is not None and np.array_equal(data, self.map_sent):
+            return
+        self.map_sent = data.copy()
+        g = self.grid
+        self.writers["map"].publish(out.occupancy_grid(t, "map", self.map_sent, g.resolution,
+                                                       g.origin))
+
+    def _publish_static(self) -> None:
+        r = self.nav.robot
+        self.writers["tf_static"].publish(out.m.TFMessage([out.transform(
+            0.0, "base_link", "lidar", r.lidar_x, r.lidar_y, r.lidar_yaw, r.lidar_z)]))
+
+    def _diagnostics(self, s):
+        wall = time.monotonic() - self.wall0
+        values = {"sim_time_s": s.t, "rate_factor": s.t / wall if wall > 0 else math.nan,
+                  "goal_index": s.goals.index, "goals": len(s.goals.goals),
+                  "controller_status": s.status, "outcome": s.outcome or "",
+                  "goals_received": self.goals_received, "goals_ignored": self.goals_ignored,
+                  "last_ignored": self.last_ignored}
+        return out.m.DiagnosticArray(out.header(s.t, ""), [out.diagnostic_status(
+            "jaxwheel_sim: episode", 1 if self.last_ignored else 0,
+            self.last_ignored or "ok", values)])
+
+    # ------------------------------------------------------------------ goals
+    def _take_goals(self, s, loop) -> bool:
+        """Each valid /goal_pose goes after the goal being pursued; True if one came."""
+        took = False
+        for msg in self.goal_reader.take():
+            if not hasattr(msg, "header"):
+                continue  # an invalid sample (a writer went away)
+            self.goals_received += 1
+            try:
+                goal = self._checked_goal(msg)
+            except (Ros2InputError, GoalError, ConfigError) as exc:
+                self._ignore(s.t, str(exc))
+                continue
+            self._insert_goal(s, loop, goal)
+            took = True
+        return took
+
+    def _checked_goal(self, msg) -> np.ndarray:
+        g = self.grid
+        q = goal_pose(msg, "map", "odom", (0.0, 0.0, 0.0), self.cfg.goal_max_abs_z_m)
+        h, w = g.shape
+        pose = parse_goal(q, MapBounds(tuple(float(v) for v in g.origin), w * g.resolution,
+                                       h * g.resolution))
+        from jaxwheel.sim.endpoints import free_goals
+
+        planner, nav = self.nav.planner_cfg, self.nav
+        goals, notes = free_goals(pose[None], nav.collision, g, nav.robot,
+                                  planner.start_goal_policy, planner.nearest_free_radius_m,
+                                  nav.sim.moved_goal_clearance_m)
+        for note in notes:
+            self.log.events.append((0.0, f"ROS 2 goal: {note}"))
+        return np.asarray(goals[0], float)
+
+    def _ignore(self, t: float, reason: str) -> None:
+        self.goals_ignored += 1
+        if reason != self.last_ignored:
+            print(f"ros2: ignored goal: {reason}", flush=True)
+        self.last_ignored = reason
+        self.log.events.append((t, f"ROS 2 goal ignored: {reason}"))
+
+    def _insert_goal(self, s, loop, goal: np.ndarray) -> None:
+        """The episode's next goal: after the one pursued, or pursued now if all were reached."""
+        seq = s.goals
+        at = min(seq.index + 1, len(seq.goals))
+        seq.goals = np.insert(seq.goals, at, goal, axis=0)
+        self.log.events.append((s.t, f"ROS 2 goal {at}: {np.round(goal, 3).tolist()}"))
+        if seq.index == at:  # every goal was reached: this one is pursued from now on
+            seq.pursuit = GoalPursuit(seq.goals[at], (s.t, np.asarray(s.pose_true).copy()))
+            s.outcome, s.message = None, ""
+            s.step += 1  # (the arrival's period was logged without physics: time moves on)
+            self.nav.controller.reset()
+            loop.path_changed(s)
+
+    def _wait_for_goal(self, s, loop) -> None:
+        deadline = time.monotonic() + self.cfg.wait_for_goal_s
+        print(f"ros2: episode done; waiting {self.cfg.wait_for_goal_s:g} s for a /goal_pose",
+              flush=True)
+        while s.outcome == OUTCOME_REACHED and time.monotonic() < deadline:
+            time.sleep(WAIT_POLL_S)
+            self.writers["clock"].publish(out.m.Clock(out.ros_time(s.t)))
+            self._take_goals(s, loop)
+        # (the sim clock stood still meanwhile; pacing resumes from here)
+        self.wall0 = time.monotonic() - (s.t / self.cfg.rate_factor if self.cfg.rate_factor
+                                         else 0.0)

@@ -1,0 +1,106 @@
+"""A simulated episode on ROS 2 (``sim.ros2.enabled``, issue 22): its topics reach a subscriber
+in another participant, and a goal sent on /goal_pose after the last goal was reached becomes
+the episode's next goal (a bad one is ignored and said so). A scripted goal-seeking controller
+keeps the MPC's compilation out of the test; no pacing (rate_factor 0)."""
+
+import math
+import os
+import threading
+import time
+
+import numpy as np
+from test_episode import GRID, sim_config
+
+from jaxwheel.control.interface import ControlOutput
+from jaxwheel.planning import PlannerConfig
+from jaxwheel.robot import WheelchairParams
+from jaxwheel.ros2 import messages as m
+from jaxwheel.ros2.node import Ros2Node
+from jaxwheel.ros2.topics import topic_spec
+from jaxwheel.sim.config import SimRos2Config
+from jaxwheel.sim.episode import Navigator
+
+DOMAIN = 120 + (os.getpid() * 7 + 50) % 100  # private: parallel runs on the host do not meet
+SECOND_GOAL = (4.0, 1.5, 0.0)
+
+
+class GoalSeeking:
+    """Turns towards the goal and drives at it (no MPC: nothing to compile)."""
+
+    name = "goal_seeking"
+
+    def reset(self):
+        pass
+
+    def set_plan(self, path):
+        pass
+
+    def compute(self, inp):
+        dx, dy = np.asarray(inp.goal[:2]) - inp.pose[:2]
+        err = math.atan2(dy, dx) - inp.pose[2]
+        err = math.atan2(math.sin(err), math.cos(err))
+        v = 0.0 if math.hypot(dx, dy) < 0.03 else min(0.4, math.hypot(dx, dy)) * max(
+            0.0, math.cos(err))
+        return ControlOutput(command=np.array([v, 1.5 * err if v > 0 else 0.0]),
+                             prediction=np.array([inp.pose, inp.goal]),
+                             via_points=np.array([inp.goal]))
+
+
+class Peer:
+    """RViz's side: counts what arrives; sends a bad goal, then a good one once the episode's
+    own goals are done (its /diagnostics say "reached")."""
+
+    def __init__(self) -> None:
+        self.node = Ros2Node(DOMAIN, "lo")
+        self.got: dict[str, int] = {}
+        self.subs = {k: self.node.subscriber(topic_spec(k).name, topic_spec(k).type,
+                                             topic_spec(k).reader_qos)
+                     for k in ("clock", "tf", "tf_static", "plan", "local_plan", "map", "scan",
+                               "cmd_vel", "odom", "diagnostics", "via_points")}
+        spec = topic_spec("goal_pose")
+        self.goals = self.node.publisher(spec.name, spec.type, spec.writer_qos)
+        self.sent = False
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self.run, daemon=True)
+
+    def goal(self, x, y, yaw):
+        q = m.Quaternion(0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
+        self.goals.publish(m.PoseStamped(m.Header(frame_id="map"),
+                                         m.Pose(m.Point(x, y, 0.0), q)))
+
+    def run(self):
+        while not self.stop.wait(0.01):
+            for key, sub in self.subs.items():
+                for msg in sub.take():
+                    self.got[key] = self.got.get(key, 0) + 1
+                    if key == "diagnostics" and not self.sent and any(
+                            kv.value == "reached" for kv in msg.status[0].values):
+                        self.goal(float("nan"), 1.5, 0.0)
+                        self.goal(*SECOND_GOAL)
+                        self.sent = True
+
+
+def test_episode_topics_and_a_goal_from_ros2_becomes_the_next_goal(capsys):
+    ros2 = SimRos2Config(enabled=True, domain_id=DOMAIN, interface="lo", rate_factor=0.0,
+                         wait_for_goal_s=3.0, map_period_s=0.5)
+    sim = sim_config(map_known=True, time_limit_s=40.0, ros2=ros2)
+    nav = Navigator(WheelchairParams(), sim, PlannerConfig(), controller=GoalSeeking())
+    peer = Peer()
+    peer.thread.start()
+    try:
+        time.sleep(0.5)  # (discovery before the first period)
+        rec = nav.run(GRID, [1.0, 1.5, 0.0], [[2.5, 1.5, 0.0]])
+    finally:
+        peer.stop.set()
+        peer.thread.join(timeout=5)
+        peer.node.close()
+    s = rec.summary
+    assert peer.sent and s.outcome == "reached" and s.goals_reached == 2, s.message
+    assert rec.goals.shape == (2, 3) and np.allclose(rec.goals[1], SECOND_GOAL)
+    assert math.dist(rec.pose_true[-1][:2], SECOND_GOAL[:2]) < 0.2
+    assert any("ROS 2 goal ignored: goal: non-finite" in e for _, e in rec.events)
+    assert "ros2: ignored goal: goal: non-finite" in capsys.readouterr().out
+    assert np.all(np.diff(rec.t) > 0)  # the wait for the goal repeats no period
+    for key in ("clock", "tf", "tf_static", "plan", "local_plan", "map", "scan", "cmd_vel",
+                "odom", "via_points"):
+        assert peer.got.get(key, 0) > 0, (key, peer.got)
