@@ -6,20 +6,24 @@
 
 Each setting (``via_comfort.yaml``: the via methods sclerp / decoupled / paper_appendix / none,
 the gamma grid, the tau sets) runs each suite (the paper corridor's 8 noisy trials, the public
-suite) as one ``jaxwheel-evaluate`` process into ``out/<setting>/<suite>`` with ``resume=true``
-(a rerun skips finished episodes; a Ctrl-C loses at most the running one). Then, over the
-episodes of both suites pooled:
+suite; ``suites_of.<setting>`` narrows a setting to some of them, ``common`` are overrides
+every run takes, e.g. the sensing) as one ``jaxwheel-evaluate`` process into
+``out/<setting>/<suite>`` with ``resume=true`` (a rerun skips finished episodes; a Ctrl-C loses
+at most the running one). Then one block per suite (every setting that ran it) and, with more
+than one suite, one over the suites pooled (the settings that ran all of them), each with:
 
-- ``via_comfort.md``: per setting success (Wilson 95 %), time to goal (reached episodes) and
-  each comfort metric (every episode that ran; :mod:`jaxwheel.sim.comfort`), means with seeded
-  BCa bootstrap 95 % intervals, n stated;
+- a table: per setting success (Wilson 95 %), time to goal (reached episodes) and each comfort
+  metric (every episode that ran; :mod:`jaxwheel.sim.comfort`), means with seeded BCa
+  bootstrap 95 % intervals, n stated;
 - paired tests of every setting against ``reference`` on the same episodes (name, seed):
   Wilcoxon signed-rank on each comfort metric and on time to goal (pairs where both reached),
   median difference (this - reference) and the two-sided p (not adjusted for multiplicity);
 - a plain sentence per via method: is the reference's ride more directional (less total
   heading change and less rotation beyond the plan) than that method's, and by how much;
-- ``via_comfort.png``: one panel per comfort metric against time to goal, one point per
-  setting, both intervals as error bars; ``via_comfort.json``: the same numbers.
+- a figure: one panel per comfort metric against time to goal, one point per setting, both
+  intervals as error bars (``via_comfort_<suite>.png``; the last block ``via_comfort.png``).
+
+``via_comfort.md`` holds the blocks, ``via_comfort.json`` the same numbers.
 """
 
 from __future__ import annotations
@@ -168,7 +172,7 @@ def format_report(rows, tests, metrics, ref) -> str:
     return "\n".join(lines)
 
 
-def plot(path: Path, rows: dict, metrics: list[str]) -> Path:
+def plot(path: Path, rows: dict, metrics: list[str], title: str = "") -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -190,17 +194,39 @@ def plot(path: Path, rows: dict, metrics: list[str]) -> Path:
     for ax in list(axes.flat)[len(metrics):]:
         ax.axis("off")
     axes.flat[0].legend(fontsize=7)
-    fig.suptitle("Via-point ablation: comfort against time to goal (one point per setting)")
+    fig.suptitle("Via-point ablation: comfort against time to goal (one point per setting)"
+                 + (f", {title}" if title else ""))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
 
+def setting_suites(cfg, settings: dict, suites: dict) -> dict[str, list[str]]:
+    """The suites each setting runs: ``suites_of.<setting>`` (a subset of suites) or all."""
+    chosen = OmegaConf.to_container(cfg.suites_of, resolve=True) if cfg.get("suites_of") else {}
+    out = {}
+    for name in settings:
+        picked = list(chosen.get(name) or suites)
+        unknown = [su for su in picked if su not in suites]
+        if unknown:
+            raise ConfigError(f"suites_of.{name}: unknown suites {unknown}; known: {list(suites)}")
+        out[name] = picked
+    return out
+
+
+def report_block(title: str, episodes: dict, metrics, ref: str, cfg) -> tuple[str, dict, dict]:
+    """One table + paired tests + verdicts over ``episodes`` (setting -> its episodes)."""
+    rows = {s: summarise(e, metrics, cfg) for s, e in episodes.items()}
+    tests = {s: paired(episodes[ref], e, metrics) for s, e in episodes.items() if s != ref}
+    return f"## {title}\n\n" + format_report(rows, tests, metrics, ref), rows, tests
+
+
 def run(cfg: DictConfig) -> dict[str, Any]:
     out = Path(str(cfg.out))
     settings = OmegaConf.to_container(cfg.settings, resolve=True)
     suites = OmegaConf.to_container(cfg.suites, resolve=True)
+    common = list(cfg.get("common") or [])
     metrics = list(cfg.metrics)
     ref = str(cfg.reference)
     if ref not in settings:
@@ -208,27 +234,42 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     unknown = [m for m in metrics if m not in LABELS]
     if unknown:
         raise ConfigError(f"metrics: unknown {unknown}; known: {list(LABELS)}")
+    where = setting_suites(cfg, settings, suites)
     if cfg.run:
         # suite by suite: an interrupted run has every setting on the first suites
-        jobs = [(s, list(o), su, list(so)) for su, so in suites.items() for s, o in settings.items()]
+        jobs = [(s, list(o), su, [*common, *so]) for su, so in suites.items()
+                for s, o in settings.items() if su in where[s]]
         with ThreadPoolExecutor(max_workers=max(1, int(cfg.jobs))) as pool:
             list(pool.map(lambda j: run_setting(out, *j), jobs))
-    episodes = {s: load_episodes(out, s, list(suites)) for s in settings}
-    missing = [s for s, e in episodes.items() if not e]
+    missing = [s for s in settings if not load_episodes(out, s, where[s])]
     if missing:
         raise ConfigError(f"out: no results for settings {missing} under {out} (run=true runs them)")
-    rows = {s: summarise(e, metrics, cfg) for s, e in episodes.items()}
-    tests = {s: paired(episodes[ref], e, metrics) for s, e in episodes.items() if s != ref}
-    report = format_report(rows, tests, metrics, ref)
+    # one block per suite (every setting that ran it), then the suites pooled (the settings that
+    # ran all of them), when there is more than one
+    blocks = {su: {s: load_episodes(out, s, [su]) for s in settings if su in where[s]}
+              for su in suites}
+    if len(suites) > 1:
+        blocks["all suites pooled"] = {s: load_episodes(out, s, list(suites))
+                                       for s in settings if len(where[s]) == len(suites)}
+    texts, results = [], {}
     out.mkdir(parents=True, exist_ok=True)
+    for title, episodes in blocks.items():
+        if ref not in episodes or not episodes[ref]:
+            continue
+        text, rows, tests = report_block(title, episodes, metrics, ref, cfg)
+        texts.append(text)
+        stem = "via_comfort" if title == list(blocks)[-1] else f"via_comfort_{title}"
+        results[title] = {"rows": rows, "paired": tests,
+                          "figure": str(plot(out / f"{stem}.png", rows, metrics, title))}
+    report = "\n\n".join(texts)
     (out / "via_comfort.md").write_text(report + "\n")
     (out / "via_comfort.json").write_text(json.dumps(
-        {"reference": ref, "suites": suites, "settings": settings, "rows": rows,
-         "paired": tests}, indent=2, default=float) + "\n")
-    figure = plot(out / "via_comfort.png", rows, metrics)
+        {"reference": ref, "suites": suites, "common": common, "settings": settings,
+         "suites_of": where, "blocks": results}, indent=2, default=float) + "\n")
     print(report)
-    print(f"table: {out / 'via_comfort.md'}\nfigure: {figure}", flush=True)
-    return {"rows": rows, "paired": tests}
+    print(f"table: {out / 'via_comfort.md'}\nfigures: "
+          f"{', '.join(r['figure'] for r in results.values())}", flush=True)
+    return results[list(results)[-1]] | {"blocks": results}
 
 
 @hydra.main(version_base="1.3", config_path="pkg://jaxwheel.configs", config_name="via_comfort")

@@ -23,6 +23,17 @@ settings:                # names: letters, digits, _ (a ~settings.<name> overrid
 suites:
   paper_corridor: [seeds=8, sim.start_noise_xy=0.05, sim.start_noise_theta=0.05]
   public: [seeds=1]
+# overrides of every run, e.g. the cheaper sensing [sim.lidar.model=planar, sim.localization=true]
+common: []
+# setting name -> the suites it runs (a subset of suites; not listed: every suite). The gamma
+# grid and the tau sets run the paper corridor only (keeps the run feasible on 2 cores).
+suites_of:
+  gamma_0: [paper_corridor]
+  gamma_1: [paper_corridor]
+  gamma_2: [paper_corridor]
+  gamma_5: [paper_corridor]
+  taus_mid: [paper_corridor]
+  taus_four: [paper_corridor]
 # comfort metrics in the table, the paired tests and the figure's panels
 metrics: [excess_rotation_rad, total_heading_change_rad, w_saturated_fraction, w_reversals,
           ang_jerk_p95, seat_wd_rms]

@@ -54,3 +54,29 @@ def test_missing_results_name_the_setting(cfg, tmp_path):
     bad = OmegaConf.merge(cfg, {"out": str(tmp_path)})
     with pytest.raises(ConfigError, match="no results for settings"):
         via_comfort.run(bad)
+
+
+def test_blocks_per_suite_and_pooled_with_suites_of(cfg, tmp_path):
+    from omegaconf import OmegaConf
+
+    rng = np.random.default_rng(1)
+    for suite in ("paper_corridor", "public"):
+        base = 3.0 + rng.random(6)
+        write(tmp_path, "sclerp", suite, base)
+        write(tmp_path, "none", suite, base + 0.3)
+    write(tmp_path, "gamma_5", "paper_corridor", 3.0 + rng.random(6))
+    two = OmegaConf.merge(cfg, {"out": str(tmp_path)})
+    two.settings = {"sclerp": [], "none": ["controller=mpc_no_via"],
+                    "gamma_5": ["controller.weights.gamma=5"]}
+    two.suites = {"paper_corridor": ["seeds=8"], "public": ["seeds=1"]}
+    two.suites_of = {"gamma_5": ["paper_corridor"]}
+    result = via_comfort.run(two)
+    blocks = result["blocks"]
+    assert list(blocks) == ["paper_corridor", "public", "all suites pooled"]
+    assert "gamma_5" in blocks["paper_corridor"]["rows"] and "gamma_5" not in blocks["public"]["rows"]
+    assert set(result["rows"]) == {"sclerp", "none"}  # pooled: the settings that ran both
+    assert result["paired"]["none"]["total_heading_change_rad"]["n"] == 12
+    assert (tmp_path / "via_comfort_public.png").is_file()
+    bad = OmegaConf.merge(two, {"suites_of": {"gamma_5": ["barn50"]}})
+    with pytest.raises(ConfigError, match="suites_of.gamma_5: unknown suites"):
+        via_comfort.run(bad)
