@@ -34,7 +34,6 @@ from typing import NamedTuple
 import numpy as np
 
 from jaxwheel.angles import wrap
-from jaxwheel.control.curve_speed import capped_progress
 
 
 class Reference(NamedTuple):
@@ -319,11 +318,9 @@ def smooth_path(poses: np.ndarray, sigma_m: float, start_heading: float | None =
                          xy[-1] + tail[::-1] * [np.cos(last), np.sin(last)]])
     xy = gaussian_filter1d(xy, sigma_m / ds, axis=0, mode="nearest")[len(tail):-len(tail)]
     # the chair's and the goal's positions exactly: the offsets the smoothing left at the two
-    # ends, faded out by a smoothstep (no kink where the fade ends, issue 24) over 2 sigma from
-    # the chair (a gentler turn from its heading onto the path) and sigma before the goal
-    for end, dist, fade in ((0, grid, 2.0 * sigma_m), (-1, grid[-1] - grid, sigma_m)):
-        x = np.clip(dist / fade, 0.0, 1.0)
-        xy += (1.0 - x * x * (3.0 - 2.0 * x))[:, None] * (poses[end, :2] - xy[end])
+    # ends, faded out over sigma
+    for end, dist in ((0, grid), (-1, grid[-1] - grid)):
+        xy += np.clip(1.0 - dist / sigma_m, 0.0, 1.0)[:, None] * (poses[end, :2] - xy[end])
     d = np.gradient(xy, axis=0)
     out = np.column_stack([xy, np.arctan2(d[:, 1], d[:, 0])])
     out[-1, 2] = poses[-1, 2]
@@ -393,8 +390,6 @@ def build_reference(
     goal_heading: bool = True,
     reverse_speed: float | None = None,
     turn_rate: float | None = None,
-    curve_turn_rate: float = 0.0,
-    curve_window_m: float = 0.4,
 ) -> Reference:
     """Reference poses (N + 1, 3) along ``path`` (M, 3) from the robot at ``pose`` to ``goal``.
 
@@ -405,9 +400,7 @@ def build_reference(
     ``nominal_speed / heading_blend_distance``, the heading blend's own rate) the fastest heading
     change it asks for. Pass the robot's ``-v_min`` and ``w_max``.
     ``path`` may be a :func:`prepare_path` of the same path, goal and ``goal_heading`` (the
-    same result, faster). ``curve_turn_rate`` > 0 (rad/s): on a forward path the reference
-    slows where the path curves so it turns at most that fast
-    (:func:`jaxwheel.control.curve_speed.capped_progress`, curvature over ``curve_window_m``).
+    same result, faster).
     """
     pose = np.asarray(pose, dtype=float)
     if not isinstance(path, PreparedPath):
@@ -429,13 +422,8 @@ def build_reference(
     s0 = arclength[seg] + frac * (arclength[seg + 1] - arclength[seg])
     d0 = max(total - s0, 0.0)
     times = _horizon_times(horizon, dt)
-    if curve_turn_rate > 0:
-        s = capped_progress(arclength, path.unwrapped_heading, s0, times, nominal_speed,
-                            goal_decel, curve_turn_rate, curve_window_m)
-        remaining = total - s
-    else:
-        remaining = remaining_profile(d0, times, nominal_speed, goal_decel)
-        s = np.minimum(np.maximum(total - remaining, 0.0), total)
+    remaining = remaining_profile(d0, times, nominal_speed, goal_decel)
+    s = np.minimum(np.maximum(total - remaining, 0.0), total)
     x = np.interp(s, arclength, path.poses[:, 0])
     y = np.interp(s, arclength, path.poses[:, 1])
     path_heading = wrap(np.interp(s, arclength, path.unwrapped_heading))
