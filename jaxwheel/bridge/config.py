@@ -475,6 +475,9 @@ class BridgeConfig:
         require(not (self.scan_port and self.ros2.sensor_input), "ros2.sensor",
                 f"must be none with scan_port={self.scan_port} (one sensor input: the scan "
                 f"socket or ROS 2), got {self.ros2.sensor!r}")
+        require(not (self.ros2.enabled and self.ros2.cmd_vel_out and self.port), "port",
+                f"must be empty with ros2.cmd_vel_out=true (the ROS WHILL driver owns the "
+                f"serial port; the bridge publishes /cmd_vel), got {self.port!r}")
         require(not self.ros2.sensor_input or self.watchdog.scan_stale_s > 0,
                 "watchdog.scan_stale_s", "must be > 0 with ros2.sensor="
                 f"{self.ros2.sensor} (a sensor link needs a staleness bound), got "

@@ -157,6 +157,10 @@ class Bridge:
         self.link_error = "not connected yet"
         self.link = WhillLink(cfg.port, chair.tread, cfg.stream_interval_ms,
                               cfg.serial_timeout_s, cfg.frame_stale_s, self._on_data_set_1)
+        if cfg.ros2.enabled and cfg.ros2.cmd_vel_out:  # a ROS WHILL driver owns the port
+            from jaxwheel.bridge.ros2_drive import Ros2DriveLink
+
+            self.link = Ros2DriveLink(cfg.initial_pose, self._on_odometry)
         # every sensor link is watched: a scan link always has a staleness bound (BridgeConfig)
         self.watchdog = Watchdog(cfg.watchdog, self.period, cfg.scans_watched, self.t0)
         self.priorities = ThreadPriorities(cfg.realtime_priority, cfg.loop_nice, log)
@@ -205,6 +209,14 @@ class Bridge:
         pose = self.odo.update(ds.right_angle, ds.left_angle, ds.right_speed_kmh, ds.left_speed_kmh,
                                now)
         velocity = self.odo.velocity.copy()
+        if self.inputs.publish_odometry(pose, velocity, now):
+            self.mark("first_odometry")
+            self.inputs.wake_planner.set()
+        if self.bag is not None:
+            self.bag.put("write_odom", now, pose, velocity)
+
+    def _on_odometry(self, pose: np.ndarray, velocity: np.ndarray, now: float) -> None:
+        """A ROS WHILL driver's odometry (ros2.cmd_vel_out), in the bridge's odom frame."""
         if self.inputs.publish_odometry(pose, velocity, now):
             self.mark("first_odometry")
             self.inputs.wake_planner.set()

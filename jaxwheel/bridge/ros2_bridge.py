@@ -90,6 +90,9 @@ class BridgeRos2:
         self._seq = 0
         self.last_ignored = ""  # "<input>: <reason>" of the latest ignored message
         self.drive = None  # Ros2DriveLink with cmd_vel_out
+        if self.cfg.cmd_vel_out:
+            self.drive = bridge.link
+            self.drive.ros2 = self
         self.wall_offset = time.time() - time.monotonic()  # ROS stamps are wall-clock time
         self.node = self._open()
 
@@ -247,7 +250,7 @@ class BridgeRos2:
 
     def _on_odom(self, msg, now: float) -> None:
         pose, velocity = odometry_pose(msg, self.cfg.odom_frame, self.cfg.base_frame)
-        self.drive.on_odometry(pose, velocity, now)
+        self.drive.driver_odometry(pose, velocity, now)
 
     def _on_goal(self, msg, now: float) -> None:
         """Checked now (a bad goal is reported even in a flood); taken by :meth:`_apply_goal`."""
@@ -273,6 +276,10 @@ class BridgeRos2:
         writer = self._writers.get(key)
         if writer is not None:
             writer.publish(msg)
+
+    def publish_twist(self, v: float, w: float) -> None:
+        """/cmd_vel (cmd_vel_out): the ROS 2 thread's, or the caller's at shutdown."""
+        self._publish("cmd_vel", out.twist(v, w))
 
     def _publish_static(self) -> None:
         cfg, r = self.cfg, self.bridge.robot

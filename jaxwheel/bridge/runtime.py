@@ -85,8 +85,10 @@ def _read_config(argv: list[str] | None):
     ap.add_argument("overrides", nargs="*", help="key=value config overrides, e.g. port=/dev/ttyUSB0")
     args = ap.parse_args(argv)
     cfg = load_config(BridgeConfig, args.config, args.overrides)
-    if not cfg.port:
-        raise JaxwheelError("port: give the serial device or the simulator's pty (port=...)")
+    if not cfg.port and not (cfg.ros2.enabled and cfg.ros2.cmd_vel_out):
+        raise JaxwheelError("port: give the serial device or the simulator's pty (port=...), "
+                            "or let a ROS WHILL driver own it (ros2.enabled=true "
+                            "ros2.cmd_vel_out=true)")
     return cfg
 
 
@@ -109,7 +111,7 @@ def _start(cfg, startup: StartupPriority, started: list):
     planner = start_planner(cfg, manifest.get("robot"))  # imports while the artifact loads
     bridge = Bridge(cfg, chair, planner, startup=startup)
     started.append(bridge)
-    if cfg.guardian.enabled:
+    if cfg.guardian.enabled and cfg.port:  # (cmd_vel_out: the driver's cmd_vel timeout)
         from jaxwheel.bridge.guardian import Guardian
 
         g = cfg.guardian
