@@ -8,18 +8,17 @@ tests/ros2/test_messages.py checks that byte for byte against rosbags.
 
 Two fields hold ``bytes`` instead of a list of ints: PointCloud2.data (``uint8[]``) and
 OccupancyGrid.data (``int8[]``). Their annotations stay the ROS sequences (the XTypes type
-information cyclonedds announces), but :func:`_octets` gives them cyclonedds' ``bytes`` codec: the
-same wire bytes (u32 length, then the octets) without a Python int per element, which took
-0.3 s to serialise a 480 kB cloud; measured after the swap: 8 ms to serialise (buffer growth and
-copies on a loaded 2-core host), 0.1 ms to decode.
+information cyclonedds announces); :mod:`jaxwheel.ros2._codec` gives them, and the structs of
+one primitive size (Time, Pose, Twist, ...), faster codecs for the same bytes.
 """
 
 # No `from __future__ import annotations`: cyclonedds resolves the field annotations at runtime.
 from dataclasses import dataclass, field
 
 from cyclonedds.idl import IdlStruct
-from cyclonedds.idl._machinery import BytesMachine
 from cyclonedds.idl.types import array, float32, float64, int8, int32, sequence, uint8, uint32
+
+from jaxwheel.ros2 import _codec
 
 __all__ = [
     "ROS_TYPES", "Clock", "DiagnosticArray", "DiagnosticStatus", "Duration", "Header",
@@ -188,7 +187,7 @@ class PointCloud2(IdlStruct, typename="sensor_msgs::msg::dds_::PointCloud2_"):
     is_bigendian: bool = False
     point_step: uint32 = 0
     row_step: uint32 = 0
-    data: sequence[uint8] = b""  # bytes, see _octets
+    data: sequence[uint8] = b""  # bytes (see the module docstring)
     is_dense: bool = False
 
 
@@ -215,7 +214,7 @@ class MapMetaData(IdlStruct, typename="nav_msgs::msg::dds_::MapMetaData_"):
 class OccupancyGrid(IdlStruct, typename="nav_msgs::msg::dds_::OccupancyGrid_"):
     header: Header = field(default_factory=Header)
     info: MapMetaData = field(default_factory=MapMetaData)
-    data: sequence[int8] = b""  # bytes (see _octets): int8 row-major from the origin cell
+    data: sequence[int8] = b""  # bytes: int8, row-major from the origin cell
 
 
 @dataclass
@@ -253,21 +252,16 @@ class DiagnosticArray(IdlStruct, typename="diagnostic_msgs::msg::dds_::Diagnosti
     status: sequence[DiagnosticStatus] = field(default_factory=list)
 
 
-def _octets(cls: type, field_name: str) -> None:
-    """Encode and decode ``cls.field_name`` (a sequence of 8-bit ints) as ``bytes``."""
-    idl = cls.__idl__
-    idl.populate()
-    for machine in (idl.v1_machine, idl.v2_machine):
-        machine.members_machines[field_name] = BytesMachine()
-
-
-_octets(PointCloud2, "data")
-_octets(OccupancyGrid, "data")
-
 _ALL = (Time, Duration, Header, Clock, Vector3, Point, Quaternion, Pose, PoseStamped, PoseArray,
         PoseWithCovariance, Twist, TwistStamped, TwistWithCovariance, Transform,
         TransformStamped, TFMessage, LaserScan, PointField, PointCloud2, Odometry, MapMetaData,
         OccupancyGrid, Path, KeyValue, DiagnosticStatus, DiagnosticArray)
+
+
+_codec.octets(PointCloud2, "data")
+_codec.octets(OccupancyGrid, "data")
+for _cls in _ALL:  # inner structs first: _ALL lists each after the ones it holds
+    _codec.flatten(_cls)
 
 
 def ros_type_name(cls: type) -> str:

@@ -135,3 +135,13 @@ def test_decoded_message_equals_the_original():
     grid = m.OccupancyGrid(data=np.array([-1, 0, 100], np.int8).tobytes())
     assert np.frombuffer(m.OccupancyGrid.deserialize(grid.serialize()).data, np.int8).tolist() \
         == [-1, 0, 100]
+
+
+def test_fast_codecs_are_in_place():
+    """The faster codecs of jaxwheel.ros2._codec (a cyclonedds upgrade may silently undo them;
+    the byte-equality test above checks what they write)."""
+    from jaxwheel.ros2._codec import FlatStructMachine
+
+    for cls in (m.Time, m.Header, m.Pose, m.Twist, m.Transform):
+        assert isinstance(cls.__idl__.v1_machine, FlatStructMachine), cls
+    assert isinstance(m.PointCloud2.deserialize(m.PointCloud2().serialize()).data, bytes)
