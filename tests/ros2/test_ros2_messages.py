@@ -145,3 +145,9 @@ def test_fast_codecs_are_in_place():
     for cls in (m.Time, m.Header, m.Pose, m.Twist, m.Transform):
         assert isinstance(cls.__idl__.v1_machine, FlatStructMachine), cls
     assert isinstance(m.PointCloud2.deserialize(m.PointCloud2().serialize()).data, bytes)
+
+
+@pytest.mark.parametrize("store", ["ROS2_FOXY", "ROS2_IRON", "ROS2_JAZZY", "ROS2_KILTED"])
+def test_other_ros2_distributions_define_the_same_messages(store):
+    other = get_typestore(getattr(Stores, store))
+    assert [n for n in m.ROS_TYPES if other.fielddefs[n] != TYPESTORE.fielddefs[n]] == []
