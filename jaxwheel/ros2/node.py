@@ -20,6 +20,7 @@ from xml.sax.saxutils import quoteattr
 
 from cyclonedds.core import DDSException, Listener
 from cyclonedds.domain import Domain, DomainParticipant
+from cyclonedds.internal import InvalidSample
 from cyclonedds.pub import DataWriter
 from cyclonedds.qos import Qos
 from cyclonedds.sub import DataReader
@@ -31,6 +32,9 @@ from jaxwheel.ros2.topics import dds_topic_name
 
 log = logging.getLogger(__name__)
 
+# Samples per reader take, and takes per Subscriber.take (bounds one call under a flood).
+TAKE_BATCH = 64
+MAX_TAKE_BATCHES = 64
 MAX_DOMAIN_ID = 232  # ROS 2's limit: DDS's port mapping keeps domain ids 0..232 on valid ports
 
 
@@ -135,19 +139,21 @@ class Subscriber:
         self._reader, self.name = reader, name
 
     def take(self) -> list:
-        """Every sample received since the last take, oldest first."""
+        """Every sample received since the last take, oldest first (at most the reader's
+        history depth: keep-last readers drop the oldest when full)."""
         samples = []
-        while True:
+        for _ in range(MAX_TAKE_BATCHES):
             try:
-                got = self._reader.take(1)
-            except Exception as exc:  # a sample cyclonedds could not deserialize into our type
-                self.undecodable += 1
-                log.warning("ROS 2 %s: dropped an undecodable sample: %s", self.name, exc)
+                got = self._reader.take(TAKE_BATCH)
+            except Exception as exc:  # a sample that does not decode into our type: the batch
+                self.undecodable += 1  # it came in is lost (taken from the reader)
+                log.warning("ROS 2 %s: dropped samples that do not decode: %s", self.name, exc)
                 continue
-            if not got:
-                return samples
-            if getattr(got[0], "sample_info", None) is not None:  # not a dispose notice
-                samples.append(got[0])
+            # InvalidSample: a state change (e.g. the last writer left), not a message
+            samples.extend(s for s in got if not isinstance(s, InvalidSample))
+            if len(got) < TAKE_BATCH:
+                break
+        return samples
 
     def latest(self):
         """The newest sample since the last take (older ones are dropped), or None."""

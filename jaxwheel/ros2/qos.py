@@ -7,6 +7,7 @@ profile            reliability  durability       depth  ROS 2 source
 =================  ===========  ===============  =====  ==========================================
 ``SENSOR_DATA``    best effort  volatile         5      rmw_qos_profile_sensor_data
 ``DEFAULT``        reliable     volatile         10     rmw_qos_profile_default
+``LATEST``         reliable     volatile         1      a reader that wants only the newest
 ``LATCHED``        reliable     transient local  1      map_server's /map, tf2_ros static TF
 ``TF``             reliable     volatile         100    tf2_ros::DynamicBroadcasterQoS
 ``CLOCK``          best effort  volatile         1      rclcpp::ClockQoS
@@ -36,9 +37,10 @@ def profile(reliable: bool, depth: int, transient_local: bool = False) -> Qos:
 
 SENSOR_DATA = profile(reliable=False, depth=5)
 DEFAULT = profile(reliable=True, depth=10)
+LATEST = profile(reliable=True, depth=1)
 LATCHED = profile(reliable=True, depth=1, transient_local=True)
 TF = profile(reliable=True, depth=100)
 CLOCK = profile(reliable=False, depth=1)
 
-PROFILES: dict[str, Qos] = {"sensor_data": SENSOR_DATA, "default": DEFAULT, "latched": LATCHED,
-                            "tf": TF, "clock": CLOCK}
+PROFILES: dict[str, Qos] = {"sensor_data": SENSOR_DATA, "default": DEFAULT, "latest": LATEST,
+                            "latched": LATCHED, "tf": TF, "clock": CLOCK}

@@ -51,7 +51,8 @@ TOPICS: dict[str, TopicSpec] = {
     "points": _spec("/points", m.PointCloud2, qos.SENSOR_DATA),
     "scan": _spec("/scan", m.LaserScan, qos.SENSOR_DATA),
     "odom": _spec("/odom", m.Odometry, qos.DEFAULT, qos.SENSOR_DATA),
-    "goal_pose": _spec("/goal_pose", m.PoseStamped, qos.DEFAULT),
+    # a goal reader keeps only the newest: under a flood of goals the latest wins in DDS itself
+    "goal_pose": _spec("/goal_pose", m.PoseStamped, qos.DEFAULT, qos.LATEST),
     # outputs
     "cmd_vel": _spec("/cmd_vel", m.Twist, qos.DEFAULT),
     "map": _spec("/map", m.OccupancyGrid, qos.LATCHED),

@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 import pytest
+from cyclonedds.internal import InvalidSample
 
 from jaxwheel.errors import ConfigError
 from jaxwheel.ros2 import convert as c
@@ -116,3 +117,38 @@ def test_one_type_per_topic(node):
     node.publisher("/test/plan", m.Path)
     with pytest.raises(ConfigError, match="already used with type Path"):
         node.subscriber("/test/plan", m.PoseArray)
+
+
+def test_a_leaving_writer_is_no_message(node):
+    """DDS tells a reader that the last writer left with an invalid sample; take() and the
+    handler never see it."""
+    heard = []
+    filtered = node.subscriber("/test/tf", m.TFMessage, qos.TF, on_message=heard.append)
+    polled = node.subscriber("/test/tf", m.TFMessage, qos.TF)
+    raw = node.subscriber("/test/tf", m.TFMessage, qos.TF)
+    with Ros2Node(DOMAIN, interface="lo") as other:
+        pub = other.publisher("/test/tf", m.TFMessage, qos.TF)
+        assert _wait(lambda: pub.matched() == 3)
+        pub.publish(m.TFMessage([c.transform_stamped("map", "odom", 1.0, 0.0, 0.0, 1.0)]))
+        assert _wait(lambda: len(heard) == 1)
+        got = []
+        assert _wait(lambda: got.extend(polled.take()) or got)
+        assert _wait(lambda: raw.take())  # no unread samples left: the notice comes alone
+    assert [len(s.transforms) for s in got] == [1]
+    assert _wait(lambda: raw.matched() == 0)
+    time.sleep(0.05)
+    assert any(isinstance(s, InvalidSample) for s in raw._reader.take(8))  # the notice exists
+    assert polled.take() == []
+    assert len(heard) == 1 and filtered.failed == 0
+
+
+def test_the_goal_reader_keeps_only_the_newest(node):
+    spec = TOPICS["goal_pose"]
+    sub = node.subscriber("/test/goals", spec.type, spec.reader_qos)
+    pub = node.publisher("/test/goals", spec.type, spec.writer_qos)
+    assert _wait(lambda: pub.matched() == 1)
+    for i in range(50):
+        pub.publish(c.pose_stamped_msg(float(i), 0.0, 0.0, 0.0))
+    got = []
+    assert _wait(lambda: got.extend(sub.take()) or (got and got[-1].pose.position.x == 49.0))
+    assert len(got) < 50
