@@ -12,6 +12,7 @@ API (import the submodules; this package imports nothing heavy)::
     sub = node.subscriber(spec.name, spec.type, spec.reader_qos, on_message=fn)  # fn on DDS's thread
     sub = node.subscriber("/goal_pose", m.PoseStamped, qos.DEFAULT)   # no fn: poll
     sub.take() -> [msg, ...] (oldest first) ; sub.latest() -> newest or None ; sub.matched()
+    sub.undecodable, sub.failed   # counts: samples that did not decode, handler exceptions
     pub = node.publisher("/map", m.OccupancyGrid, qos.LATCHED)
     pub.publish(msg) ; pub.matched()
     node.close()   # or `with Ros2Node(...) as node:`
@@ -22,8 +23,9 @@ messages (IDL structs, ROS field names and defaults; DDS type ``<pkg>::msg::dds_
     TFMessage | LaserScan PointField PointCloud2 | Odometry MapMetaData OccupancyGrid Path |
     KeyValue DiagnosticStatus DiagnosticArray; ``ROS_TYPES["sensor_msgs/msg/LaserScan"]``.
     PointCloud2.data and OccupancyGrid.data are ``bytes``.
-qos: SENSOR_DATA (best effort, keep last 5), DEFAULT (reliable, 10), LATCHED (reliable,
-    transient local, 1: /map, /tf_static), TF (reliable, 100), CLOCK (best effort, 1);
+qos: SENSOR_DATA (best effort, keep last 5), DEFAULT (reliable, 10), LATEST (reliable, 1: the
+    /goal_pose reader), LATCHED (reliable, transient local, 1: /map, /tf_static), TF (reliable,
+    100), CLOCK (best effort, 1);
     ``qos.profile(reliable, depth, transient_local)``.
 topics: TOPICS[key] -> TopicSpec(name, type, writer_qos, reader_qos) for keys points, scan,
     odom, goal_pose, cmd_vel, map, plan, local_plan, via_points, tf, tf_static, diagnostics,
