@@ -4,6 +4,9 @@ import math
 
 import numpy as np
 import pytest
+from _ros2_strategies import messages
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from jaxwheel.ros2 import convert as c
 from jaxwheel.ros2 import messages as m
@@ -72,3 +75,71 @@ def test_bad_scans():
     assert v.scan_problem(_scan(11, intensities=[1.0] * 11)) is None
     assert "expected finite" in v.scan_problem(_scan(11, amin=math.nan))
     assert "range_min" in v.scan_problem(_scan(11, range_min=math.nan))
+
+
+@st.composite
+def cloud_layouts(draw):
+    """A random valid PointCloud2 layout and its points: x, y, z of float32 or float64 in any
+    order among other fields, padding in points and rows, either byte order."""
+    height, width = draw(st.integers(0, 3)), draw(st.integers(0, 5))
+    kinds = draw(st.lists(st.sampled_from(["f4", "f8"]), min_size=3, max_size=3))
+    extra = draw(st.integers(0, 2))  # other float32 fields (intensity, ...)
+    names = draw(st.permutations(["x", "y", "z"] + [f"e{i}" for i in range(extra)]))
+    offsets, offset = {}, 0
+    for name in names:
+        size = 8 if name in "xyz" and kinds["xyz".index(name)] == "f8" else 4
+        offset += draw(st.integers(0, 3))  # unaligned fields are legal in PointCloud2
+        offsets[name] = (offset, size)
+        offset += size
+    step = offset + draw(st.integers(0, 5))
+    row_pad = draw(st.integers(0, 7))
+    big = draw(st.booleans())
+    points = np.asarray(draw(st.lists(
+        st.tuples(*[st.floats(-1e3, 1e3, width=32)] * 3), min_size=height * width,
+        max_size=height * width)), np.float32).reshape(-1, 3)
+    data = bytearray((width * step + row_pad) * height)
+    order = ">" if big else "<"
+    for k, p in enumerate(points):
+        base = (k // width) * (width * step + row_pad) + (k % width) * step
+        for axis, name in enumerate("xyz"):
+            at, size = offsets[name]
+            code = order + ("f8" if size == 8 else "f4")
+            data[base + at:base + at + size] = np.array(p[axis], code).tobytes()
+    fields = [m.PointField(n, offsets[n][0], m.PointField.FLOAT64 if offsets[n][1] == 8
+                           else m.PointField.FLOAT32, 1) for n in names]
+    msg = m.PointCloud2(height=height, width=width, fields=fields, is_bigendian=big,
+                        point_step=step, row_step=width * step + row_pad, data=bytes(data))
+    return msg, points
+
+
+@given(cloud_layouts(), st.sampled_from(["none", "field", "point_step", "row_step", "data"]))
+def test_cloud_layouts_read_or_are_refused(layout, damage):
+    msg, points = layout
+    if damage == "none":
+        assert v.cloud_problem(msg) is None
+        np.testing.assert_array_equal(c.cloud_points(msg), points)
+        return
+    if damage == "field":
+        msg.fields = [f for f in msg.fields if f.name != "y"]
+    elif damage == "point_step":  # the last coordinate no longer fits
+        msg.point_step = max(f.offset + (8 if f.datatype == m.PointField.FLOAT64 else 4)
+                             for f in msg.fields if f.name in "xyz") - 1
+        msg.row_step = msg.width * msg.point_step
+        msg.data = bytes(msg.row_step * msg.height)
+    elif damage == "row_step":
+        msg.width += 1
+    else:
+        msg.data += b"\0"
+    if damage == "row_step" and msg.row_step >= msg.width * msg.point_step:
+        return  # the row padding had room for one more point: still a valid cloud
+    assert v.cloud_problem(msg)
+
+
+@settings(max_examples=20)
+@given(messages(m.PoseStamped), messages(m.PointCloud2), messages(m.LaserScan))
+def test_any_field_values_give_none_or_a_reason(goal, cloud, scan):
+    """What a remote publisher can send never raises here; a cloud that passes is readable."""
+    for problem in (v.goal_problem(goal), v.cloud_problem(cloud), v.scan_problem(scan)):
+        assert problem is None or (isinstance(problem, str) and problem)
+    if v.cloud_problem(cloud) is None:
+        assert c.cloud_points(cloud).shape == (cloud.height * cloud.width, 3)
