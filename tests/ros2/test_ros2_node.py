@@ -152,3 +152,19 @@ def test_the_goal_reader_keeps_only_the_newest(node):
     got = []
     assert _wait(lambda: got.extend(sub.take()) or (got and got[-1].pose.position.x == 49.0))
     assert len(got) < 50
+
+
+def test_discovery_announces_ros2_names_and_qos(node):
+    """What a ROS 2 participant learns about our writer over RTPS discovery."""
+    from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication
+    from cyclonedds.qos import Policy
+
+    with Ros2Node(DOMAIN, interface="lo") as other:
+        other.publisher("/test/announced_map", m.OccupancyGrid, qos.LATCHED)
+        reader = BuiltinDataReader(node.participant, BuiltinTopicDcpsPublication)
+        found = []
+        assert _wait(lambda: found.extend(s for s in reader.take(64)
+                                          if s.topic_name == "rt/test/announced_map") or found)
+    assert found[0].type_name == "nav_msgs::msg::dds_::OccupancyGrid_"
+    assert Policy.Durability.TransientLocal in found[0].qos
+    assert found[0].qos[Policy.Reliability].__class__ is Policy.Reliability.Reliable
