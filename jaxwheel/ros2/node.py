@@ -14,6 +14,7 @@ instead; cyclonedds allows one configuration per domain id in a process.
 
 import ipaddress
 import logging
+import os
 import socket
 import threading
 from xml.sax.saxutils import quoteattr
@@ -181,7 +182,13 @@ class Ros2Node:
         self.domain_id = _check_domain_id(domain_id)
         check_interface(interface)
         _configure_domain(self.domain_id, cyclonedds_config(interface, tuple(peers)))
-        self.participant = DomainParticipant(self.domain_id)
+        try:
+            self.participant = DomainParticipant(self.domain_id)
+        except DDSException as exc:  # cyclonedds printed its own reason on stderr
+            uri = os.environ.get("CYCLONEDDS_URI", "")
+            where = f" (CYCLONEDDS_URI={uri!r})" if uri and not interface and not peers else ""
+            raise ConfigError(f"ROS 2 domain {self.domain_id}: cyclonedds could not start a "
+                              f"participant{where}: {exc}") from None
         self._topics: dict[str, Topic] = {}
         self._entities: list = []
 
