@@ -31,6 +31,7 @@ import functools
 import math
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from jaxwheel.angles import wrap
@@ -243,25 +244,37 @@ def _progress_profile(s0: float, stops: np.ndarray, total: float, horizon: int, 
     """Progress at the horizon's steps from ``s0``: cruise, braking to rest at every stop."""
     prev = stops[stops <= s0 + 1e-12]
     s_prev = float(prev[-1]) if len(prev) else -np.inf
-    upcoming = list(stops[stops > s0 + 1e-12]) or [total]
+    upcoming = stops[stops > s0 + 1e-12]
+    if len(upcoming) == 0:
+        upcoming = np.array([total])
     a = goal_decel
-    s = s0
-    v = min(nominal_speed, math.sqrt(2 * a * max(upcoming[0] - s, 0.0)),
-            math.sqrt(2 * a * max(s - s_prev, 0.0)) if np.isfinite(s_prev) else np.inf)
-    h = dt / _SUBSTEPS
+    v = min(nominal_speed, math.sqrt(2 * a * max(float(upcoming[0]) - s0, 0.0)),
+            math.sqrt(2 * a * max(s0 - s_prev, 0.0)) if np.isfinite(s_prev) else np.inf)
+    return _integrate_progress(float(s0), float(v), np.ascontiguousarray(upcoming, np.float64),
+                               int(horizon), dt / _SUBSTEPS, _SUBSTEPS, float(nominal_speed),
+                               float(a))
+
+
+@numba.njit(cache=True, nogil=True)
+def _integrate_progress(s, v, upcoming, horizon, h, substeps, nominal_speed, a):
+    """The reference's progress integrated at ``h`` (``substeps`` per horizon step) from
+    ``s`` at speed ``v``: accelerate at ``a`` up to ``nominal_speed`` or the speed that still
+    stops at the next of ``upcoming``, rest there, go on (compiled: this Python loop was ~5 ms
+    of a manoeuvre cycle on the loaded host; the same float operations in the same order)."""
     out = np.empty(horizon + 1)
     out[0] = s
+    j = 0
     for k in range(1, horizon + 1):
-        for _ in range(_SUBSTEPS):
-            if not upcoming:
+        for _ in range(substeps):
+            if j >= upcoming.shape[0]:
                 break
-            target = upcoming[0]
+            target = upcoming[j]
             cap = min(nominal_speed, math.sqrt(2 * a * max(target - s, 0.0)))
             v = min(v + a * h, cap)
             s = min(s + v * h, target)
             if s >= target - 1e-12:
                 s, v = target, 0.0
-                upcoming.pop(0)
+                j += 1
         out[k] = s
     return out
 

@@ -173,3 +173,16 @@ def test_prepared_manoeuvre_reference_is_the_same_every_cycle():
         assert (got.remaining, got.lateral_error, got.segment) == \
             (want.remaining, want.lateral_error, want.segment)
     assert len(prepared.manoeuvre_cache) == 1
+
+
+def test_compiled_progress_integration_is_the_python_loop():
+    # The numba kernel runs the same float operations in the same order as its Python source.
+    from jaxwheel.control.reference import _integrate_progress
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        stops = np.sort(rng.uniform(0.0, 2.0, rng.integers(1, 5)))
+        s, v = float(rng.uniform(0.0, stops[0])), float(rng.uniform(0.0, 0.3))
+        args = (s, v, stops, N, DT / 10, 10, SPEED, DECEL)
+        np.testing.assert_array_equal(_integrate_progress(*args),
+                                      _integrate_progress.py_func(*args))
