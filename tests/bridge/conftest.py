@@ -5,9 +5,11 @@ Every process started here is killed in teardown, whatever the test did.
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import queue
+import shutil
 import signal
 import subprocess
 import sys
@@ -155,9 +157,23 @@ def room_map(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def artifact_dir(tmp_path_factory) -> Path:
-    """Exported once per session through the console script (jaxwheel-export)."""
-    out = tmp_path_factory.mktemp("artifact") / "art"
+def artifact_dir(tmp_path_factory, worker_id) -> Path:
+    """Exported once per test run through the console script (jaxwheel-export), shared by the
+    pytest-xdist workers: the first to need it exports it (~30 s) while the others wait."""
+    base = tmp_path_factory.getbasetemp()
+    shared = base if worker_id == "master" else base.parent
+    out = shared / "artifact" / "art"
+    with open(shared / "artifact.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        done = shared / "artifact.exported"
+        if not done.exists():
+            shutil.rmtree(out, ignore_errors=True)  # a worker's failed export, if any
+            _export_test_artifact(out)
+            done.touch()
+    return out
+
+
+def _export_test_artifact(out: Path) -> None:
     exe = Path(sys.executable).with_name("jaxwheel-export")
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "jaxwheel.bridge.export"]
     overrides = "controller_overrides=[" + ",".join(TEST_CONTROLLER) + "]"
@@ -165,4 +181,3 @@ def artifact_dir(tmp_path_factory) -> Path:
                                 overrides], cwd=REPO, capture_output=True, text=True, timeout=600,
                          env={**os.environ, "JAX_PLATFORMS": "cpu"})
     assert res.returncode == 0, res.stderr[-3000:]
-    return out

@@ -16,7 +16,21 @@ from jaxwheel.maps.sdf import signed_distance_field
 
 
 @pytest.fixture(scope="module")
-def deployed(artifact_dir):
+def reference(artifact_dir):
+    """The in-process controller of the artifact's config, compiled (one cycle run) before the
+    artifact is loaded: loading points JAX's compilation cache at the artifact's own, and the
+    export's in-process compile of this very program sits in the shared one."""
+    from jaxwheel.bridge.manifest import read_manifest
+    from jaxwheel.control import make_controller
+
+    cfg, robot = E.manifest_configs(read_manifest(str(artifact_dir)), str(artifact_dir))
+    controller = make_controller(cfg, robot, dt=0.05)
+    _drive(controller, n=1)
+    return controller
+
+
+@pytest.fixture(scope="module")
+def deployed(artifact_dir, reference):
     return E.load_artifact(str(artifact_dir), control_rate_hz=20.0, sdf_shape=(120, 120))
 
 
@@ -44,10 +58,7 @@ def _drive(controller, n=6):
     return np.array(cmds), statuses
 
 
-def test_artifact_gives_the_in_process_controllers_commands(deployed):
-    from jaxwheel.control import make_controller
-
-    reference = make_controller(deployed.controller_cfg, deployed.robot, dt=0.05)
+def test_artifact_gives_the_in_process_controllers_commands(deployed, reference):
     got, st_got = _drive(deployed.controller)
     want, st_want = _drive(reference)
     assert st_got == st_want
@@ -70,16 +81,13 @@ def _drive_map_change(controller, sdfs, n_each=3):
     return np.array(cmds)
 
 
-def test_artifact_follows_a_new_map_like_the_in_process_controller(deployed):
+def test_artifact_follows_a_new_map_like_the_in_process_controller(deployed, reference):
     # The programs keep the device copies of inputs passed again unchanged (the same array
     # objects); a new map must reach the step, not the copy of the old one.
-    from jaxwheel.control import make_controller
-
     sdf_a, _ = _inputs()
     d = np.zeros((120, 120), np.int8)
     d[58:64, 34:46] = 100  # a wall just ahead of the chair
     sdf_b = signed_distance_field(OccupancyGrid(d, 0.05, (-3.0, -3.0, 0.0)))
-    reference = make_controller(deployed.controller_cfg, deployed.robot, dt=0.05)
     got = _drive_map_change(deployed.controller, [sdf_a, sdf_b])
     want = _drive_map_change(reference, [sdf_a, sdf_b])
     np.testing.assert_allclose(got, want, atol=1e-5)
