@@ -32,7 +32,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from jaxwheel.bridge import ros2_outputs as out
 from jaxwheel.bridge.diagnostics import log
 from jaxwheel.bridge.inputs import GoalError, parse_goal
 from jaxwheel.bridge.ros2_inputs import (
@@ -43,6 +42,9 @@ from jaxwheel.bridge.ros2_inputs import (
     scan_message,
 )
 from jaxwheel.errors import JaxwheelError
+from jaxwheel.maps.grid import OccupancyGrid
+from jaxwheel.ros2 import convert
+from jaxwheel.ros2 import messages as m
 
 DIAGNOSTIC_NAME = "jaxwheel_bridge"
 RECENT_PERIODS = 200  # control periods the diagnostics' rate and jitter are measured over
@@ -88,7 +90,8 @@ class BridgeRos2:
         self._goal_pending = None  # the latest valid goal not taken yet
         self._goal_taken_at = -math.inf
         self._seq = 0
-        self.last_ignored = ""  # "<input>: <reason>" of the latest ignored message
+        self.last_ignored = ""  # the reason the latest ignored message was ignored
+        self._logged: dict[str, tuple[str, float]] = {}  # the thread's own errors, logged
         self.drive = None  # Ros2DriveLink with cmd_vel_out
         if self.cfg.cmd_vel_out:
             self.drive = bridge.link
@@ -193,7 +196,8 @@ class BridgeRos2:
         plan = self.latest.plan
         if plan is not None:
             self.latest.plan = None
-            self._publish("plan", out.path(self.stamp(plan[0]), self.cfg.map_frame, plan[1]))
+            self._publish("plan", convert.path_msg(plan[1], self.stamp(plan[0]),
+                                                           self.cfg.map_frame))
         self._publish_map(now)
 
     def _take_inputs(self, now: float) -> None:
@@ -234,19 +238,24 @@ class BridgeRos2:
             log(f"ros2: ignored {kind} message: {reason}")
 
     def _log_once(self, key: str, text: str) -> None:
-        self._log_ignored(key, self.counts.setdefault(key, InputCounts()), text)
+        """An error of the thread itself: logged at most every LOG_EVERY_S per text."""
+        last = self._logged.get(key, ("", -math.inf))
+        now = time.monotonic()
+        if last[0] != text or now - last[1] >= LOG_EVERY_S:
+            self._logged[key] = (text, now)
+            log(text)
 
     # ------------------------------------------------------------------ inputs
     def _on_scan(self, msg, now: float) -> None:
         self._seq += 1
-        self.bridge._on_scan(scan_message(msg, self.cfg.lidar_frame, self._seq), now)
+        self.bridge._on_scan(scan_message(msg, self.cfg.lidar_frame, self._seq, now), now)
 
     def _on_points(self, msg, now: float) -> None:
         r = self.bridge.robot
         frames = {self.cfg.lidar_frame: (r.lidar_x, r.lidar_y, r.lidar_z, r.lidar_yaw),
                   self.cfg.base_frame: (0.0, 0.0, 0.0, 0.0)}
         self._seq += 1
-        self.bridge._on_scan(cloud_message(msg, frames, self._seq), now)
+        self.bridge._on_scan(cloud_message(msg, frames, self._seq, now), now)
 
     def _on_odom(self, msg, now: float) -> None:
         pose, velocity = odometry_pose(msg, self.cfg.odom_frame, self.cfg.base_frame)
@@ -279,13 +288,13 @@ class BridgeRos2:
 
     def publish_twist(self, v: float, w: float) -> None:
         """/cmd_vel (cmd_vel_out): the ROS 2 thread's, or the caller's at shutdown."""
-        self._publish("cmd_vel", out.twist(v, w))
+        self._publish("cmd_vel", convert.twist_msg(v, w))
 
     def _publish_static(self) -> None:
         cfg, r = self.cfg, self.bridge.robot
         t = self.stamp(time.monotonic())
-        self._publish("tf_static", out.m.TFMessage([out.transform(
-            t, cfg.base_frame, cfg.lidar_frame, r.lidar_x, r.lidar_y, r.lidar_yaw, r.lidar_z)]))
+        self._publish("tf_static", m.TFMessage([convert.transform_stamped(
+            cfg.base_frame, cfg.lidar_frame, r.lidar_x, r.lidar_y, r.lidar_yaw, t, r.lidar_z)]))
 
     def _publish_state(self, now: float) -> None:
         """/tf (map -> odom -> base_link), /odom, /local_plan, /via_points."""
@@ -294,19 +303,20 @@ class BridgeRos2:
         if odometry.time > -math.inf:
             t = self.stamp(odometry.time)
             mo = correction.map_to_odom
-            self._publish("tf", out.m.TFMessage([
-                out.transform(t, cfg.map_frame, cfg.odom_frame, *mo),
-                out.transform(t, cfg.odom_frame, cfg.base_frame, *odometry.pose)]))
-            self._publish("odom", out.odometry(t, cfg.odom_frame, cfg.base_frame,
-                                               odometry.pose, odometry.velocity))
+            self._publish("tf", m.TFMessage([
+                convert.transform_stamped(cfg.map_frame, cfg.odom_frame, *mo, t),
+                convert.transform_stamped(cfg.odom_frame, cfg.base_frame, *odometry.pose, t)]))
+            self._publish("odom", convert.odometry_msg(odometry.pose, odometry.velocity, t,
+                                                       cfg.odom_frame, cfg.base_frame))
         command = self.latest.command
         if command is not None and command[0] > now - 1.0:  # (a stale prediction: none)
             t, output = self.stamp(command[0]), command[1]
             if output.prediction is not None:
-                self._publish("local_plan", out.path(t, cfg.map_frame, output.prediction))
+                self._publish("local_plan", convert.path_msg(output.prediction, t,
+                                                             cfg.map_frame))
             if output.via_points is not None:
-                self._publish("via_points", out.pose_array(t, cfg.map_frame,
-                                                           output.via_points))
+                self._publish("via_points", convert.pose_array_msg(output.via_points, t,
+                                                                   cfg.map_frame))
 
     def _publish_map(self, now: float) -> None:
         grid, latest = self.latest.occupancy, self.latest
@@ -316,9 +326,10 @@ class BridgeRos2:
         if latest.published_map is not None and np.array_equal(grid, latest.published_map):
             return
         latest.published_map = grid
-        m = self.bridge.cfg.map
-        self._publish("map", out.occupancy_grid(self.stamp(now), self.cfg.map_frame, grid,
-                                                m.resolution, m.origin))
+        mc = self.bridge.cfg.map
+        self._publish("map", convert.occupancy_grid_msg(
+            OccupancyGrid(grid, mc.resolution, tuple(mc.origin)), self.stamp(now),
+            self.cfg.map_frame))
 
     # ------------------------------------------------------------------ diagnostics
     def diagnostics(self, now: float):
@@ -349,11 +360,11 @@ class BridgeRos2:
                 inputs[f"{kind}_{k}"] = v
         bad = self.last_ignored
         statuses = [
-            out.diagnostic_status(f"{DIAGNOSTIC_NAME}: control loop", level, fault or "ok",
+            convert.diagnostic_status(f"{DIAGNOSTIC_NAME}: control loop", level, fault or "ok",
                                   values, "whill"),
-            out.diagnostic_status(f"{DIAGNOSTIC_NAME}: ros2 inputs", 1 if bad else 0,
+            convert.diagnostic_status(f"{DIAGNOSTIC_NAME}: ros2 inputs", 1 if bad else 0,
                                   bad or "ok", inputs)]
-        return out.m.DiagnosticArray(out.header(self.stamp(now), ""), statuses)
+        return m.DiagnosticArray(convert.header(self.stamp(now), ""), statuses)
 
     def stats(self) -> dict:
         return {kind: c.as_dict() for kind, c in self.counts.items()}

@@ -24,10 +24,12 @@ import time
 
 import numpy as np
 
-from jaxwheel.bridge import ros2_outputs as out
 from jaxwheel.bridge.inputs import GoalError, MapBounds, parse_goal
 from jaxwheel.bridge.ros2_inputs import Ros2InputError, goal_pose
 from jaxwheel.errors import ConfigError, JaxwheelError
+from jaxwheel.maps.grid import OccupancyGrid
+from jaxwheel.ros2 import convert
+from jaxwheel.ros2 import messages as m
 from jaxwheel.sim.goals import GoalPursuit
 from jaxwheel.sim.record import OUTCOME_REACHED
 
@@ -98,14 +100,15 @@ class SimRos2Session:
 
     def _publish(self, s, loop) -> None:
         w, t = self.writers, s.t
-        w["clock"].publish(out.m.Clock(out.ros_time(t)))
+        w["clock"].publish(m.Clock(convert.time_msg(t)))
         pose = np.asarray(s.pose_est, float)
-        w["tf"].publish(out.m.TFMessage([out.transform(t, "map", "odom", 0.0, 0.0, 0.0),
-                                         out.transform(t, "odom", "base_link", *pose)]))
-        w["odom"].publish(out.odometry(t, "odom", "base_link", pose, s.vel_meas))
+        w["tf"].publish(m.TFMessage([
+            convert.transform_stamped("map", "odom", 0.0, 0.0, 0.0, t),
+            convert.transform_stamped("odom", "base_link", *pose, t)]))
+        w["odom"].publish(convert.odometry_msg(pose, s.vel_meas, t))
         steps = loop.log.steps
         if steps["command"]:
-            w["cmd_vel"].publish(out.twist(*np.asarray(steps["command"][-1], float)))
+            w["cmd_vel"].publish(convert.twist_msg(*np.asarray(steps["command"][-1], float)))
         self._publish_scan(t, loop.log)
         self._publish_control(t, s)
         self._publish_map(t)
@@ -117,21 +120,19 @@ class SimRos2Session:
         lidar = self.nav.sim.lidar
         ranges = np.asarray(log.scans_r[-1], np.float32)
         amin, inc = math.radians(lidar.angle_min_deg), lidar.angle_increment
-        self.writers["scan"].publish(out.m.LaserScan(
-            out.header(t, "lidar"), amin, amin + inc * (len(ranges) - 1), inc, 0.0,
-            self.nav.sim.dt, lidar.range_min, lidar.range_max, ranges.tolist(), []))
+        self.writers["scan"].publish(convert.laser_scan_msg(
+            ranges, amin, inc, lidar.range_min, lidar.range_max, t, "lidar", self.nav.sim.dt))
 
     def _publish_control(self, t: float, s) -> None:
         path = s.goals.pursuit.path_poses
         if path is not None and path is not self.path_sent:
             self.path_sent = path
-            self.writers["plan"].publish(out.path(t, "map", path))
+            self.writers["plan"].publish(convert.path_msg(path, t))
         o = s.out
         if o is not None and o.prediction is not None:
-            self.writers["local_plan"].publish(out.path(t, "map", np.asarray(o.prediction)))
+            self.writers["local_plan"].publish(convert.path_msg(o.prediction, t))
         if o is not None and o.via_points is not None:
-            self.writers["via_points"].publish(out.pose_array(t, "map",
-                                                              np.asarray(o.via_points)))
+            self.writers["via_points"].publish(convert.pose_array_msg(o.via_points, t))
 
     def _publish_map(self, t: float) -> None:
         if t - self.last_map_t < self.cfg.map_period_s:
@@ -143,13 +144,13 @@ class SimRos2Session:
             return
         self.map_sent = data.copy()
         g = self.grid
-        self.writers["map"].publish(out.occupancy_grid(t, "map", self.map_sent, g.resolution,
-                                                       g.origin))
+        self.writers["map"].publish(convert.occupancy_grid_msg(
+            OccupancyGrid(self.map_sent, g.resolution, g.origin), t))
 
     def _publish_static(self) -> None:
         r = self.nav.robot
-        self.writers["tf_static"].publish(out.m.TFMessage([out.transform(
-            0.0, "base_link", "lidar", r.lidar_x, r.lidar_y, r.lidar_yaw, r.lidar_z)]))
+        self.writers["tf_static"].publish(m.TFMessage([convert.transform_stamped(
+            "base_link", "lidar", r.lidar_x, r.lidar_y, r.lidar_yaw, 0.0, r.lidar_z)]))
 
     def _diagnostics(self, s):
         wall = time.monotonic() - self.wall0
@@ -158,7 +159,7 @@ class SimRos2Session:
                   "controller_status": s.status, "outcome": s.outcome or "",
                   "goals_received": self.goals_received, "goals_ignored": self.goals_ignored,
                   "last_ignored": self.last_ignored}
-        return out.m.DiagnosticArray(out.header(s.t, ""), [out.diagnostic_status(
+        return m.DiagnosticArray(convert.header(s.t, ""), [convert.diagnostic_status(
             "jaxwheel_sim: episode", 1 if self.last_ignored else 0,
             self.last_ignored or "ok", values)])
 
@@ -221,7 +222,7 @@ class SimRos2Session:
               flush=True)
         while s.outcome == OUTCOME_REACHED and time.monotonic() < deadline:
             time.sleep(WAIT_POLL_S)
-            self.writers["clock"].publish(out.m.Clock(out.ros_time(s.t)))
+            self.writers["clock"].publish(m.Clock(convert.time_msg(s.t)))
             self._take_goals(s, loop)
         # (the sim clock stood still meanwhile; pacing resumes from here)
         self.wall0 = time.monotonic() - (s.t / self.cfg.rate_factor if self.cfg.rate_factor

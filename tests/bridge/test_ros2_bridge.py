@@ -145,16 +145,16 @@ def laser(n: int, amin=-math.pi, inc=math.pi / 180, frame="lidar", ranges=None) 
 
 
 def test_laser_scans_are_checked_and_their_no_returns_kept():
-    ok = scan_message(laser(4, ranges=[math.inf, 20.0, 0.05, 2.0]), "lidar", 3)
-    assert ok.seq == 3 and ok.range_max == pytest.approx(10.0)
+    ok = scan_message(laser(4, ranges=[math.inf, 20.0, 0.05, 2.0]), "lidar", 3, 7.5)
+    assert (ok.seq, ok.stamp) == (3, 7.5) and ok.range_max == pytest.approx(10.0)
     np.testing.assert_array_equal(ok.ranges[[0, 1, 3]], np.float32([10.0, 10.0, 2.0]))
     assert np.isnan(ok.ranges[2])  # below range_min: no information
     short = laser(360)
     short.ranges = short.ranges[:300]
-    for msg, needle in ((short, "300 ranges, but"), (laser(3, frame="base"), "frame_id 'base'"),
-                        (laser(3, inc=0.0), "angle_increment 0")):
+    for msg, needle in ((short, "has 300 ranges but"), (laser(3, frame="base"), "frame_id 'base'"),
+                        (laser(3, inc=0.0), "non-zero increment")):
         with pytest.raises(Ros2InputError, match=needle):
-            scan_message(msg, "lidar", 0)
+            scan_message(msg, "lidar", 0, 0.0)
 
 
 def test_goal_poses_are_checked_and_odom_goals_moved_to_the_map():
@@ -168,7 +168,7 @@ def test_goal_poses_are_checked_and_odom_goals_moved_to_the_map():
                          0.5)
     assert (x, y) == pytest.approx((1.0, 1.0))
     assert 2 * math.atan2(q[2], q[3]) == pytest.approx(math.pi / 2)
-    for msg, needle in ((goal(math.nan, 0.0), "non-finite"),
+    for msg, needle in ((goal(math.nan, 0.0), "not finite"),
                         (goal(0.0, 0.0, q=(0.0, 0.0, 0.0, 0.0)), "zero quaternion"),
                         (goal(0.0, 0.0, frame="base_link"), "frame_id 'base_link'"),
                         (goal(0.0, 0.0, z=1.5), "not on the floor")):

@@ -22,7 +22,7 @@ from test_e2e import START, bridge_args, wait_event
 from test_goals_e2e import wait_for
 
 PEER = Path(__file__).with_name("ros2_peer.py")
-GOALS = [(-1.3, -1.8, 0.0), (-0.1, -1.8, 0.0)]  # along y = -1.8 (the room's box: x 0..0.6)
+GOALS = [(-1.4, -1.8, 0.0), (-0.4, -1.8, 0.0)]  # along y = -1.8 (the room's box: x 0..0.6)
 GOAL_MIN_INTERVAL_S = 0.2  # ros2.goal_min_interval_s (configs/bridge/bridge.yaml)
 
 
@@ -54,11 +54,12 @@ def test_goals_over_ros2_drive_the_chair_and_bad_inputs_are_ignored(
                                     "watchdog.overrun_periods=6"))  # (a loaded test machine)
     wait_event(bridge, "running", timeout=90)
 
-    for kind in ("nan", "zero_q", "frame"):
+    reasons = []
+    for kind in ("nan", "zero_q", "frame"):  # one at a time: /goal_pose keeps the latest only
         ask(peer, f"bad_goal {kind}")
+        reasons.append(wait_event(bridge, "goal_ignored", timeout=10)["message"])
     ask(peer, "bad_scan")
-    reasons = [wait_event(bridge, "goal_ignored", timeout=10)["message"] for _ in range(3)]
-    assert any("non-finite" in r for r in reasons) and any("zero quaternion" in r
+    assert any("not finite" in r for r in reasons) and any("zero quaternion" in r
                                                              for r in reasons)
     assert any("frame_id 'camera'" in r for r in reasons), reasons
 
@@ -98,7 +99,7 @@ def test_goals_over_ros2_drive_the_chair_and_bad_inputs_are_ignored(
             "last_stop_reason"} <= set(loop)
     assert loop["watchdog"] == "ok" and float(loop["rate_hz"]) > 0
     inputs = last["diagnostics"]["jaxwheel_bridge: ros2 inputs"]
-    assert "LaserScan: 10 ranges" in inputs["scan_last_ignored"], inputs
+    assert "LaserScan has 10 ranges" in inputs["scan_last_ignored"], inputs
     assert inputs["goal_ignored"] == "3" and inputs["scan_ignored"] == "1"
     ros2 = stats["ros2"]
     assert ros2["goal"]["ignored"] == 3 and ros2["scan"]["received"] > 50

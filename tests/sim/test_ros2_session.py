@@ -76,13 +76,14 @@ class Peer:
                     if key == "diagnostics" and not self.sent and any(
                             kv.value == "reached" for kv in msg.status[0].values):
                         self.goal(float("nan"), 1.5, 0.0)
+                        time.sleep(0.3)  # (/goal_pose keeps the latest goal only)
                         self.goal(*SECOND_GOAL)
                         self.sent = True
 
 
 def test_episode_topics_and_a_goal_from_ros2_becomes_the_next_goal(capsys):
     ros2 = SimRos2Config(enabled=True, domain_id=DOMAIN, interface="lo", rate_factor=0.0,
-                         wait_for_goal_s=3.0, map_period_s=0.5)
+                         wait_for_goal_s=2.0, map_period_s=0.5)
     sim = sim_config(map_known=True, time_limit_s=40.0, ros2=ros2)
     nav = Navigator(WheelchairParams(), sim, PlannerConfig(), controller=GoalSeeking())
     peer = Peer()
@@ -98,8 +99,8 @@ def test_episode_topics_and_a_goal_from_ros2_becomes_the_next_goal(capsys):
     assert peer.sent and s.outcome == "reached" and s.goals_reached == 2, s.message
     assert rec.goals.shape == (2, 3) and np.allclose(rec.goals[1], SECOND_GOAL)
     assert math.dist(rec.pose_true[-1][:2], SECOND_GOAL[:2]) < 0.2
-    assert any("ROS 2 goal ignored: goal: non-finite" in e for _, e in rec.events)
-    assert "ros2: ignored goal: goal: non-finite" in capsys.readouterr().out
+    assert any("ROS 2 goal ignored: goal position (nan" in e for _, e in rec.events)
+    assert "ros2: ignored goal: goal position (nan" in capsys.readouterr().out
     assert np.all(np.diff(rec.t) > 0)  # the wait for the goal repeats no period
     for key in ("clock", "tf", "tf_static", "plan", "local_plan", "map", "scan", "cmd_vel",
                 "odom", "via_points"):

@@ -139,6 +139,9 @@ def run_rate(rate: float, duration: float, artifact: Path, work: Path, cfg: Dict
         ready = sim.event(60)
         goal_port = _free_udp_port()
         stats_path = work / f"stats_{rate:g}hz.json"
+        # A reused work_dir: the bridge never writes over a stats file (it would write
+        # stats_<rate>hz_1.json), and this run would read the previous run's.
+        stats_path.unlink(missing_ok=True)
         spawn = time.monotonic()
         bridge = _Proc([sys.executable, "-m", "jaxwheel.bridge.runtime", f"port={pty}",
                         f"artifact={artifact}", f"control_rate_hz={rate}",
