@@ -275,7 +275,7 @@ def result_line(summary: EpisodeSummary, out_dir: str | None = None) -> str:
         return f"{s.name}: error: {s.message}"
     line = (
         f"{s.name} [{s.controller}, seed {s.seed}]: {s.outcome} after {s.sim_time_s:.1f} s "
-        f"({s.realtime_factor:.0f}x real time), path {s.path_length_m:.2f} m, "
+        f"({s.realtime_factor:.2g}x real time), path {s.path_length_m:.2f} m, "
         f"min clearance {s.min_clearance_m:.3f} m, goal error {s.goal_position_error_m:.3f} m / "
         f"{s.goal_heading_error_rad:.3f} rad"
     )

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl.types import array, float32, float64, int8, int32, sequence, uint8, uint32
+from cyclonedds.internal import InvalidSample
 from cyclonedds.pub import DataWriter
 from cyclonedds.qos import Policy, Qos
 from cyclonedds.sub import DataReader
@@ -295,7 +296,8 @@ class Peer:
         while True:
             for key, reader in self.readers.items():
                 for msg in reader.take(N=50):
-                    self.note(key, msg)
+                    if not isinstance(msg, InvalidSample):  # (a writer went away)
+                        self.note(key, msg)
             time.sleep(0.01)
 
     def note(self, key: str, msg) -> None:
