@@ -5,7 +5,8 @@ live; a goal clicked there (``/goal_pose``) becomes the episode's next goal.
 
 Topics: ``/clock``; ``/tf`` map -> odom (identity: the simulator's estimate is in the map
 frame) -> base_link (the pose the controller uses); ``/tf_static`` base_link -> lidar;
-``/odom``; ``/scan`` (the LiDAR's planar scan, or the 3-D LiDAR's flattened one); ``/cmd_vel``
+``/odom``; ``/scan`` (the LiDAR's planar scan, or the 3-D LiDAR's flattened one); ``/points``
+(the 3-D LiDAR's frames, ``sim.lidar.model=helios``); ``/cmd_vel``
 (the command sent); ``/plan`` (per new path); ``/local_plan`` (the MPC's prediction);
 ``/via_points``; ``/map`` (the known map, at most every ``map_period_s`` when it changed);
 ``/diagnostics`` (sim time, achieved rate factor, goal, controller status).
@@ -34,8 +35,8 @@ from jaxwheel.sim.goals import GoalPursuit
 from jaxwheel.sim.record import OUTCOME_REACHED
 
 FRAMES = ("map", "odom", "base_link", "lidar")
-OUTPUTS = ("clock", "tf", "tf_static", "odom", "scan", "cmd_vel", "plan", "local_plan",
-           "via_points", "map", "diagnostics")
+OUTPUTS = ("clock", "tf", "tf_static", "odom", "scan", "points", "cmd_vel", "plan",
+           "local_plan", "via_points", "map", "diagnostics")
 WAIT_POLL_S = 0.05  # while waiting for a goal after the last one
 
 
@@ -110,6 +111,7 @@ class SimRos2Session:
         if steps["command"]:
             w["cmd_vel"].publish(convert.twist_msg(*np.asarray(steps["command"][-1], float)))
         self._publish_scan(t, loop.log)
+        self._publish_cloud(t, s.cloud)
         self._publish_control(t, s)
         self._publish_map(t)
         w["diagnostics"].publish(self._diagnostics(s))
@@ -122,6 +124,12 @@ class SimRos2Session:
         amin, inc = math.radians(lidar.angle_min_deg), lidar.angle_increment
         self.writers["scan"].publish(convert.laser_scan_msg(
             ranges, amin, inc, lidar.range_min, lidar.range_max, t, "lidar", self.nav.sim.dt))
+
+    def _publish_cloud(self, t: float, cloud) -> None:
+        """The 3-D LiDAR's frame of this period (sim.lidar.model=helios), unorganised, in the
+        LiDAR's frame (NaN rows: no return)."""
+        if cloud is not None and abs(float(cloud.t) - t) < 1e-9:
+            self.writers["points"].publish(convert.cloud_msg(cloud.points, t, "lidar"))
 
     def _publish_control(self, t: float, s) -> None:
         path = s.goals.pursuit.path_poses
