@@ -109,10 +109,23 @@ class ReferenceConfig:
     # reference follows it, headings from the smoothed tangents (jaxwheel.control.reference.
     # smooth_path); 0: the path as planned. Manoeuvres (reverse, in-place turns) never.
     path_smoothing_m: float = 0.0
+    # rad/s: on a forward path the reference slows where the path curves so that it turns at
+    # most this fast (speed <= curve_turn_rate / curvature, braked at goal_decel;
+    # jaxwheel.control.curve_speed); 0: nominal_speed everywhere. Curvature: the heading
+    # change over a centred curve_window_m of arclength.
+    curve_turn_rate: float = 0.0
+    curve_window_m: float = 0.4
+    # With path_smoothing_m > 0: a path that is a manoeuvre only by reverse steps / in-place
+    # turns within start_wiggle_m (and start_wiggle_rad of turning) of the chair is smoothed
+    # and followed forward from after them (replans start with such few-cm back-and-forths;
+    # jaxwheel.control.reference.drop_start_wiggle); 0: never.
+    start_wiggle_m: float = 0.0
+    start_wiggle_rad: float = 0.3
 
     def __post_init__(self) -> None:
-        _above(self, 0, "nominal_speed", "goal_decel")
-        _at_least(self, 0, "heading_blend_distance", "turn_release_distance", "path_smoothing_m")
+        _above(self, 0, "nominal_speed", "goal_decel", "curve_window_m")
+        _at_least(self, 0, "heading_blend_distance", "turn_release_distance", "path_smoothing_m",
+                  "curve_turn_rate", "start_wiggle_m", "start_wiggle_rad")
 
 
 @dataclass

@@ -229,13 +229,19 @@ class SlerpMPCController(Supervisor):
         if not len(self.plan):  # pose -> goal: depends on the pose, not kept
             return prepare_path(self.plan, pose, goal,
                                 goal_heading=not self.cfg.reference.turn_at_goal,
-                                smoothing_m=self.cfg.reference.path_smoothing_m)
+                                smoothing_m=self.cfg.reference.path_smoothing_m,
+                                start_wiggle=self._start_wiggle())
         # (the goal is compared, 3 numbers: a caller may move it without a new plan)
         if self._prepared is None or not np.array_equal(self._prepared[0], goal):
             self._prepared = (goal.copy(), prepare_path(
                 self.plan, pose, goal, goal_heading=not self.cfg.reference.turn_at_goal,
-                smoothing_m=self.cfg.reference.path_smoothing_m))
+                smoothing_m=self.cfg.reference.path_smoothing_m,
+                start_wiggle=self._start_wiggle()))
         return self._prepared[1]
+
+    def _start_wiggle(self) -> tuple[float, float]:
+        r = self.cfg.reference
+        return (r.start_wiggle_m, r.start_wiggle_rad)
 
     def _moving(self, inp: ControlInput, pose: np.ndarray) -> MovingObstacles:
         if inp.obstacle_centres is None or len(inp.obstacle_centres) == 0:

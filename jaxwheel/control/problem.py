@@ -57,6 +57,7 @@ def cycle_reference(cfg: ControllerConfig, robot, path: np.ndarray | PreparedPat
         path, pose, goal, cfg.horizon, cfg.dt, r.nominal_speed, r.goal_decel,
         r.heading_blend_distance, goal_heading=not r.turn_at_goal,
         reverse_speed=-float(robot.v_min), turn_rate=float(robot.w_max),
+        curve_turn_rate=r.curve_turn_rate, curve_window_m=r.curve_window_m,
     )
     if turning:
         ref = ref._replace(poses=np.broadcast_to(goal, ref.poses.shape).copy())

@@ -35,6 +35,7 @@ import numba
 import numpy as np
 
 from jaxwheel.angles import wrap
+from jaxwheel.control.curve_speed import capped_progress
 
 
 class Reference(NamedTuple):
@@ -119,6 +120,24 @@ def _pose_segments(path: np.ndarray) -> _PoseSegments:
     len2 = np.einsum("ij,ij->i", ab, ab)
     return _PoseSegments(start=a, delta_xy=ab, length2=len2, dtheta=wrap(b[:, 2] - a[:, 2]),
                          rotation=len2 <= _SAME_POSITION_M**2)
+
+
+def drop_start_wiggle(path: np.ndarray, max_m: float, max_rad: float) -> np.ndarray | None:
+    """A manoeuvre path whose reverse segments and in-place turns all lie within ``max_m``
+    metres (and ``max_rad`` of turning) of its start, from just after them: a forward path.
+    None: the path is a real manoeuvre. Replans mid-route start with such a few-centimetre
+    back-and-forth at the chair (paper_corridor: 6 cm back, 0.04 rad; issue 24), and a
+    manoeuvre is followed unsmoothed, corner by corner, at the w limit."""
+    length, dtheta, kind = segment_motions(path)
+    moving = (length > _SAME_POSITION_M) | (np.abs(dtheta) > 0)
+    odd = np.flatnonzero(moving & (kind != FORWARD))
+    if not len(odd):
+        return None
+    last = int(odd[-1])
+    if (last + 2 >= len(path) or float(np.sum(length[:last + 1])) > max_m
+            or float(np.sum(np.abs(dtheta[:last + 1]))) > max_rad):
+        return None
+    return path[last + 1:]
 
 
 def _project_pose(path: np.ndarray | _PoseSegments, pose: np.ndarray, metres_per_rad: float):
@@ -331,9 +350,11 @@ def smooth_path(poses: np.ndarray, sigma_m: float, start_heading: float | None =
                          xy[-1] + tail[::-1] * [np.cos(last), np.sin(last)]])
     xy = gaussian_filter1d(xy, sigma_m / ds, axis=0, mode="nearest")[len(tail):-len(tail)]
     # the chair's and the goal's positions exactly: the offsets the smoothing left at the two
-    # ends, faded out over sigma
-    for end, dist in ((0, grid), (-1, grid[-1] - grid)):
-        xy += np.clip(1.0 - dist / sigma_m, 0.0, 1.0)[:, None] * (poses[end, :2] - xy[end])
+    # ends, faded out by a smoothstep (no kink where the fade ends, issue 24) over 2 sigma from
+    # the chair (a gentler turn from its heading onto the path) and sigma before the goal
+    for end, dist, fade in ((0, grid, 2.0 * sigma_m), (-1, grid[-1] - grid, sigma_m)):
+        x = np.clip(dist / fade, 0.0, 1.0)
+        xy += (1.0 - x * x * (3.0 - 2.0 * x))[:, None] * (poses[end, :2] - xy[end])
     d = np.gradient(xy, axis=0)
     out = np.column_stack([xy, np.arctan2(d[:, 1], d[:, 0])])
     out[-1, 2] = poses[-1, 2]
@@ -341,12 +362,19 @@ def smooth_path(poses: np.ndarray, sigma_m: float, start_heading: float | None =
 
 
 def prepare_path(path: np.ndarray, pose: np.ndarray, goal: np.ndarray,
-                 goal_heading: bool = True, smoothing_m: float = 0.0) -> PreparedPath:
+                 goal_heading: bool = True, smoothing_m: float = 0.0,
+                 start_wiggle: tuple[float, float] = (0.0, 0.0)) -> PreparedPath:
     """The pose-independent part of :func:`build_reference` for ``path`` and ``goal`` (same
     arguments; ``pose`` is only used when ``path`` is empty: the path is then pose -> goal).
-    ``smoothing_m`` > 0: a forward path is :func:`smooth_path`-ed first (manoeuvres never)."""
+    ``smoothing_m`` > 0: a forward path is :func:`smooth_path`-ed first (manoeuvres never;
+    ``start_wiggle`` = (max_m, max_rad) > 0: one that is a manoeuvre only by a
+    :func:`drop_start_wiggle` at its start is followed forward from after it)."""
     poses = _clean_path(path, np.asarray(pose, dtype=float), goal)
     manoeuvre = is_manoeuvre(poses)
+    if manoeuvre and smoothing_m > 0 and start_wiggle[0] > 0:
+        forward = drop_start_wiggle(poses, *start_wiggle)
+        if forward is not None:
+            poses, manoeuvre = forward, False
     if not manoeuvre and smoothing_m > 0 and len(poses) > 2:
         near = np.hypot(*(np.asarray(pose[:2], float) - poses[0, :2])) <= smoothing_m
         poses = smooth_path(poses, smoothing_m, float(pose[2]) if near else None)
@@ -403,6 +431,8 @@ def build_reference(
     goal_heading: bool = True,
     reverse_speed: float | None = None,
     turn_rate: float | None = None,
+    curve_turn_rate: float = 0.0,
+    curve_window_m: float = 0.4,
 ) -> Reference:
     """Reference poses (N + 1, 3) along ``path`` (M, 3) from the robot at ``pose`` to ``goal``.
 
@@ -413,7 +443,9 @@ def build_reference(
     ``nominal_speed / heading_blend_distance``, the heading blend's own rate) the fastest heading
     change it asks for. Pass the robot's ``-v_min`` and ``w_max``.
     ``path`` may be a :func:`prepare_path` of the same path, goal and ``goal_heading`` (the
-    same result, faster).
+    same result, faster). ``curve_turn_rate`` > 0 (rad/s): on a forward path the reference
+    slows where the path curves so it turns at most that fast
+    (:func:`jaxwheel.control.curve_speed.capped_progress`, curvature over ``curve_window_m``).
     """
     pose = np.asarray(pose, dtype=float)
     if not isinstance(path, PreparedPath):
@@ -435,8 +467,13 @@ def build_reference(
     s0 = arclength[seg] + frac * (arclength[seg + 1] - arclength[seg])
     d0 = max(total - s0, 0.0)
     times = _horizon_times(horizon, dt)
-    remaining = remaining_profile(d0, times, nominal_speed, goal_decel)
-    s = np.minimum(np.maximum(total - remaining, 0.0), total)
+    if curve_turn_rate > 0:
+        s = capped_progress(arclength, path.unwrapped_heading, s0, times, nominal_speed,
+                            goal_decel, curve_turn_rate, curve_window_m)
+        remaining = total - s
+    else:
+        remaining = remaining_profile(d0, times, nominal_speed, goal_decel)
+        s = np.minimum(np.maximum(total - remaining, 0.0), total)
     x = np.interp(s, arclength, path.poses[:, 0])
     y = np.interp(s, arclength, path.poses[:, 1])
     path_heading = wrap(np.interp(s, arclength, path.unwrapped_heading))
