@@ -97,6 +97,7 @@ class BridgeRos2:
             self.drive = bridge.link
             self.drive.ros2 = self
         self.wall_offset = time.time() - time.monotonic()  # ROS stamps are wall-clock time
+        self._sent_odometry = self._sent_command = -math.inf  # (their times, published)
         self.node = self._open()
 
     # ------------------------------------------------------------------ set-up
@@ -181,7 +182,7 @@ class BridgeRos2:
                 self._cycle(now)
                 if now >= next_publish:
                     next_publish = max(next_publish + publish, now)
-                    self._publish_state(now)
+                    self._publish_state()
                 if now >= next_diag:
                     next_diag = max(next_diag + diag, now)
                     self._publish("diagnostics", self.diagnostics(now))
@@ -296,11 +297,14 @@ class BridgeRos2:
         self._publish("tf_static", m.TFMessage([convert.transform_stamped(
             cfg.base_frame, cfg.lidar_frame, r.lidar_x, r.lidar_y, r.lidar_yaw, t, r.lidar_z)]))
 
-    def _publish_state(self, now: float) -> None:
+    def _publish_state(self) -> None:
         """/tf (map -> odom -> base_link), /odom, /local_plan, /via_points."""
         cfg, inputs = self.cfg, self.bridge.inputs
         odometry, correction = inputs.odometry, inputs.correction
-        if odometry.time > -math.inf:
+        # Each odometry sample and command once: tf2 drops (and warns about) a transform
+        # repeated with the same stamp, e.g. while the chair's data sets are frozen.
+        if odometry.time > self._sent_odometry:
+            self._sent_odometry = odometry.time
             t = self.stamp(odometry.time)
             mo = correction.map_to_odom
             self._publish("tf", m.TFMessage([
@@ -309,7 +313,8 @@ class BridgeRos2:
             self._publish("odom", convert.odometry_msg(odometry.pose, odometry.velocity, t,
                                                        cfg.odom_frame, cfg.base_frame))
         command = self.latest.command
-        if command is not None and command[0] > now - 1.0:  # (a stale prediction: none)
+        if command is not None and command[0] > self._sent_command:
+            self._sent_command = command[0]
             t, output = self.stamp(command[0]), command[1]
             if output.prediction is not None:
                 self._publish("local_plan", convert.path_msg(output.prediction, t,
