@@ -2,8 +2,9 @@
 
 :class:`Ros2Node` owns one cyclonedds DomainParticipant on a ROS domain id. Its publishers write
 ROS 2 messages (:mod:`jaxwheel.ros2.messages`) to ``rt/<name>``; its subscribers either call a
-function for every sample, on cyclonedds' listener thread (never the caller's control thread), or
-keep samples for :meth:`Subscriber.take` / :meth:`Subscriber.latest` polling.
+function for every sample, one at a time and in order, on cyclonedds' listener thread (those
+already there when the subscriber is made, on the thread making it), or keep samples for
+:meth:`Subscriber.take` / :meth:`Subscriber.latest` polling.
 
 The network: with neither ``interface`` nor ``peers`` the participant uses cyclonedds' own
 configuration (``CYCLONEDDS_URI``, else its defaults: the first multicast-capable interface). An
@@ -131,6 +132,7 @@ class Subscriber:
 
     def __init__(self, on_message=None) -> None:
         self._on_message = on_message
+        self.lock = threading.Lock()  # one handler call at a time, samples in order
         self._reader: DataReader | None = None
         self.name = ""
         self.undecodable = 0
@@ -165,13 +167,16 @@ class Subscriber:
         """How many writers this reader is matched with now."""
         return len(self._reader.get_matched_publications())
 
-    def _data_available(self, _reader) -> None:
-        for msg in self.take():
-            try:
-                self._on_message(msg)
-            except Exception:
-                self.failed += 1
-                log.exception("ROS 2 %s: the message handler failed", self.name)
+    def _data_available(self, _reader=None) -> None:
+        if self._reader is None:  # before _attach: Ros2Node.subscriber takes them right after
+            return
+        with self.lock:
+            for msg in self.take():
+                try:
+                    self._on_message(msg)
+                except Exception:
+                    self.failed += 1
+                    log.exception("ROS 2 %s: the message handler failed", self.name)
 
 
 class Ros2Node:
@@ -209,13 +214,18 @@ class Ros2Node:
 
     def subscriber(self, name: str, msg_type: type, qos: Qos = ros_qos.DEFAULT,
                    on_message=None) -> Subscriber:
-        """``on_message(msg)`` runs on cyclonedds' listener thread; without it, poll ``take()``."""
+        """``on_message(msg)`` runs on cyclonedds' listener thread; without it, poll ``take()``.
+
+        Samples already there when the reader is made (a transient-local writer's, which do not
+        trigger the listener) are handled here, on the caller's thread."""
         sub = Subscriber(on_message)
         listener = Listener(on_data_available=sub._data_available) if on_message else None
         reader = DataReader(self.participant, self._topic(name, msg_type), qos=qos,
                             listener=listener)
         sub._attach(reader, name)
         self._entities.append(reader)
+        if on_message is not None:
+            sub._data_available()
         return sub
 
     def close(self) -> None:

@@ -168,3 +168,13 @@ def test_discovery_announces_ros2_names_and_qos(node):
     assert found[0].type_name == "nav_msgs::msg::dds_::OccupancyGrid_"
     assert Policy.Durability.TransientLocal in found[0].qos
     assert found[0].qos[Policy.Reliability].__class__ is Policy.Reliability.Reliable
+
+
+def test_a_latched_sample_reaches_a_late_listener(node):
+    """The sample a transient-local writer holds arrives while the reader is being created."""
+    pub = node.publisher("/test/static", m.TFMessage, qos.LATCHED)
+    pub.publish(m.TFMessage([c.transform_stamped("base_link", "lidar", 0.3, 0.0, 0.0, 0.0)]))
+    heard = []
+    sub = node.subscriber("/test/static", m.TFMessage, qos.LATCHED, on_message=heard.append)
+    assert _wait(lambda: len(heard) == 1)
+    assert heard[0].transforms[0].child_frame_id == "lidar" and sub.failed == 0
