@@ -274,7 +274,10 @@ def _progress_profile(s0: float, stops: np.ndarray, total: float, horizon: int, 
                                float(a))
 
 
-@numba.njit(cache=True, nogil=True)
+# Compiled (or loaded from numba's cache) when this module is imported, not at the first
+# manoeuvre: on the bridge that first call ran on the control thread and took 765 ms.
+@numba.njit("float64[::1](float64, float64, float64[::1], int64, float64, int64, float64, float64)",
+            cache=True, nogil=True)
 def _integrate_progress(s, v, upcoming, horizon, h, substeps, nominal_speed, a):
     """The reference's progress integrated at ``h`` (``substeps`` per horizon step) from
     ``s`` at speed ``v``: accelerate at ``a`` up to ``nominal_speed`` or the speed that still
