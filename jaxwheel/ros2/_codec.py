@@ -22,6 +22,7 @@ import operator
 from cyclonedds.idl._machinery import (
     BytesMachine,
     InstanceMachine,
+    KeyEnabled,
     PrimitiveMachine,
     StringMachine,
     StructMachine,
@@ -80,7 +81,10 @@ class FlatStructMachine(StructMachine):
         self.flat_get = operator.attrgetter(*(name for name, _, _ in leaves))
         self.flat_build = _builder(original)
 
-    def serialize(self, buffer, value, serialize_kind=SerializeKind.DataSample, key_enabled=None):
+    # key_enabled's default is StructMachine's: a key (de)serialisation of a top-level sample
+    # (DDS's notice that a writer left or unregistered) passes none, and None failed its assert
+    def serialize(self, buffer, value, serialize_kind=SerializeKind.DataSample,
+                  key_enabled=KeyEnabled.InKeylist):
         if serialize_kind != SerializeKind.DataSample:
             return super().serialize(buffer, value, serialize_kind, key_enabled)
         buffer.align(self.flat_align)
@@ -92,7 +96,8 @@ class FlatStructMachine(StructMachine):
         buffer.write_multi(self.flat_code, self.flat_size, *values[:-1], len(text))
         buffer.write_bytes(text)
 
-    def deserialize(self, buffer, deserialize_kind=DeserializeKind.DataSample, key_enabled=None):
+    def deserialize(self, buffer, deserialize_kind=DeserializeKind.DataSample,
+                    key_enabled=KeyEnabled.InKeylist):
         if deserialize_kind != DeserializeKind.DataSample:
             return super().deserialize(buffer, deserialize_kind, key_enabled)
         buffer.align(self.flat_align)

@@ -119,27 +119,37 @@ def test_one_type_per_topic(node):
         node.subscriber("/test/plan", m.PoseArray)
 
 
-def test_a_leaving_writer_is_no_message(node):
+LEAVING = {"tf": (m.TFMessage, qos.TF,
+                   lambda: m.TFMessage([c.transform_stamped("map", "odom", 1.0, 0.0, 0.0, 1.0)])),
+           # a flat-codec type (jaxwheel.ros2._codec): the notice's key decodes too
+           "cmd_vel": (m.Twist, qos.DEFAULT, lambda: m.Twist(m.Vector3(0.3, 0.0, 0.0)))}
+
+
+@pytest.mark.parametrize("kind", LEAVING)
+def test_a_leaving_writer_is_no_message(node, kind):
     """DDS tells a reader that the last writer left with an invalid sample; take() and the
-    handler never see it."""
+    handler never see it, and it is no undecodable sample."""
+    msg_type, profile, make = LEAVING[kind]
+    topic = f"/test/leaving_{kind}"
     heard = []
-    filtered = node.subscriber("/test/tf", m.TFMessage, qos.TF, on_message=heard.append)
-    polled = node.subscriber("/test/tf", m.TFMessage, qos.TF)
-    raw = node.subscriber("/test/tf", m.TFMessage, qos.TF)
+    filtered = node.subscriber(topic, msg_type, profile, on_message=heard.append)
+    polled = node.subscriber(topic, msg_type, profile)
+    raw = node.subscriber(topic, msg_type, profile)
     with Ros2Node(DOMAIN, interface="lo") as other:
-        pub = other.publisher("/test/tf", m.TFMessage, qos.TF)
+        pub = other.publisher(topic, msg_type, profile)
         assert _wait(lambda: pub.matched() == 3)
-        pub.publish(m.TFMessage([c.transform_stamped("map", "odom", 1.0, 0.0, 0.0, 1.0)]))
+        pub.publish(make())
         assert _wait(lambda: len(heard) == 1)
         got = []
         assert _wait(lambda: got.extend(polled.take()) or got)
         assert _wait(lambda: raw.take())  # no unread samples left: the notice comes alone
-    assert [len(s.transforms) for s in got] == [1]
+    assert got == [make()]
     assert _wait(lambda: raw.matched() == 0)
     time.sleep(0.05)
     assert any(isinstance(s, InvalidSample) for s in raw._reader.take(8))  # the notice exists
     assert polled.take() == []
     assert len(heard) == 1 and filtered.failed == 0
+    assert filtered.undecodable == polled.undecodable == 0
 
 
 def test_the_goal_reader_keeps_only_the_newest(node):
