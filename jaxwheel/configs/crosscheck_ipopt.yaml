@@ -12,7 +12,7 @@ cycles: 4            # closed-loop cycles per scenario: cycle 0 cold, the rest w
 seed: 0              # scenario i is drawn from numpy default_rng([seed, i])
 repeats: 3           # timed calls per solver and problem (median; JAX after one untimed call)
 pass_ratio: 1.01     # a solved problem passes when jax_cost <= pass_ratio * ipopt_cost
-fatrop: false        # also run fatrop (native multiple shooting; its structure detection rejects this NLP so far: docs/ipopt.md)
+fatrop: false        # also run fatrop (CasADi's OCP solver) on the native NLP in its stage-wise layout (docs/ipopt.md)
 threads: 1           # XLA/BLAS threads (the machine is shared)
 
 problems:
@@ -40,7 +40,7 @@ problems:
 
 ipopt:
   backend: native              # native (CasADi expressions) | callback (the JAX cost via callbacks)
-  shooting: multiple           # native: multiple | single (docs/ipopt.md)
+  shooting: multiple           # native: multiple | single | stagewise (fatrop's layout; docs/ipopt.md)
   solver: ipopt
   max_grid_cells: 1000000      # native: largest SDF grid accepted
   max_wall_time: 0.0           # per solve (s), 0 = no limit

@@ -44,8 +44,9 @@ except ImportError:  # the ipopt extra: the chair PC does not need it
 
 HESSIANS = ("exact", "limited-memory")
 BACKENDS = ("native", "callback")  # jaxwheel.control.ipopt_native | this module's callbacks
-SHOOTINGS = ("single", "multiple")  # native NLP: controls only | states as variables too
-SOLVERS = ("ipopt", "fatrop")  # native NLP's solver (fatrop: multiple shooting only)
+SHOOTINGS = ("single", "multiple", "stagewise")  # native NLP: controls only | states too |
+# fatrop's OCP layout (states carry the previous command: ipopt_native._stagewise_symbols)
+SOLVERS = ("ipopt", "fatrop")  # native NLP's solver (fatrop: the stage-wise layout only)
 
 
 @dataclass(unsafe_hash=True)
@@ -68,8 +69,8 @@ class IpoptSettings:
     warm_mu_init: float = 1e-4  # barrier parameter at a warm start (Ipopt default 0.1 is cold)
     warm_bound_push: float = 1e-6  # warm_start_bound_push / warm_start_mult_bound_push
     backend: str = "native"  # native (CasADi expressions, ipopt_native) | callback (JAX)
-    shooting: str = "multiple"  # native: multiple | single (docs/ipopt.md: chosen by measurement)
-    solver: str = "ipopt"  # native: ipopt | fatrop (multiple shooting)
+    shooting: str = "multiple"  # native: multiple | single | stagewise (docs/ipopt.md)
+    solver: str = "ipopt"  # native: ipopt | fatrop (shooting=stagewise)
     max_grid_cells: int = 1_000_000  # native: largest SDF grid (cells) the NLP accepts
     max_wall_time: float = 0.0  # Ipopt's max_wall_time per solve (s); 0 = no limit
 
@@ -80,8 +81,8 @@ class IpoptSettings:
                               ("solver", SOLVERS)):
             require(getattr(self, name) in allowed, name,
                     f"must be one of {list(allowed)}, got {getattr(self, name)!r}")
-        require(self.solver != "fatrop" or self.shooting == "multiple", "solver",
-                "fatrop needs shooting=multiple (its stage structure)")
+        require(self.solver != "fatrop" or self.shooting == "stagewise", "solver",
+                "fatrop needs shooting=stagewise (its OCP stage structure)")
         require(self.max_grid_cells >= 1, "max_grid_cells",
                 f"must be >= 1, got {self.max_grid_cells}")
         require(self.max_wall_time >= 0, "max_wall_time",

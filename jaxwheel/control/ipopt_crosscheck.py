@@ -11,7 +11,7 @@ improves it). All costs are the float64 ``total_cost``.
 
 Peers: ``ipopt`` (the backend of ``IpoptSettings.backend``: ``native`` =
 :mod:`jaxwheel.control.ipopt_native`, ``callback`` = :mod:`jaxwheel.control.ipopt`) and, with
-``fatrop=True`` where CasADi provides it, ``fatrop`` (the native multiple-shooting NLP).
+``fatrop=True`` where CasADi provides it, ``fatrop`` (the native NLP in its stage-wise layout).
 Per peer and problem: status, iterations, ``solve_ms`` (the solver call), ``eval_ms`` (of it:
 the cost and derivative evaluations: CasADi functions or JAX callbacks), ``ipopt_ms`` =
 solve_ms - eval_ms (the solver's own work), ``wall_ms`` (the whole Python call).
@@ -86,7 +86,7 @@ def make_peers(settings, options: IpoptSettings, fatrop: bool) -> dict:
         settings, options)}
     if fatrop and casadi.has_nlpsol("fatrop"):
         peers["fatrop"] = NativePeer(settings, dataclasses.replace(
-            options, backend="native", solver="fatrop", shooting="multiple"))
+            options, backend="native", solver="fatrop", shooting="stagewise"))
     return peers
 
 

@@ -43,10 +43,13 @@ Ipopt (``grad_f``, ``hess_lag``): exact, sparse, the corner values held. A grid 
 copied into the parameter vector at every solve).
 
 Shooting (``IpoptSettings.shooting``): ``single`` (decision variables u only, the rollout
-inside the expressions) or ``multiple`` (states are decision variables too, the unicycle arc
-as equality constraints); chosen by measurement, see docs/ipopt.md. ``IpoptSettings.solver``
-``fatrop`` solves the multiple-shooting form with CasADi's structure-exploiting fatrop where
-the CasADi build provides it.
+inside the expressions), ``multiple`` (states are decision variables too, the unicycle arc
+as equality constraints; the default, chosen by measurement, see docs/ipopt.md) or
+``stagewise`` (the optimal-control layout [s_0, u_0, ..., s_N] with the state carrying the
+previous command and s_0 fixed by an equality, so that every term and constraint reads one
+stage). ``IpoptSettings.solver`` ``fatrop`` solves the stage-wise form with CasADi's
+structure-exploiting fatrop where the CasADi build provides it (manual structure; a layout
+whose Hessian couples stages is refused, since fatrop would drop those entries).
 
 Not thread-safe (a CasADi nlpsol object per instance).
 """
@@ -213,10 +216,14 @@ def _bilinear(v00, v01, v10, v11, tc, tr):
     return top + tr * (bottom - top)
 
 
-def cost_expression(v, w, xs, ys, ts, prm, distances, settings: CostSettings):
+def cost_expression(v, w, xs, ys, ts, prm, distances, settings: CostSettings, prev=None,
+                    step_controls=None):
     """The total cost (SX) from controls, poses k = 1..N and the SDF at the grid points
     (``distances``, list P N, order of :func:`grid_points`): the terms of
-    :data:`jaxwheel.control.cost.TERMS`, weighted."""
+    :data:`jaxwheel.control.cost.TERMS`, weighted. ``prev`` (v, w lists: the command before
+    each step; default u_prev, u_0, ...) and ``step_controls`` (the controls the speed-dependent
+    margin of step k reads; default v, w) let the stage-wise layout read both from its
+    augmented states (equal values on a feasible point, block-diagonal Hessian)."""
     n = len(v)
     wt = dict(zip(CostWeights._fields, casadi.vertsplit(prm["weights"]), strict=True))
     ref = casadi.reshape(prm["reference"], 3, n + 1).T  # (N+1, 3), row-major blocks
@@ -225,8 +232,8 @@ def cost_expression(v, w, xs, ys, ts, prm, distances, settings: CostSettings):
     pos = [(xs[k] - ref[k + 1, 0]) ** 2 + (ys[k] - ref[k + 1, 1]) ** 2 for k in range(n)]
     head = [_head_err(cs[k], sn[k], ref[k + 1, 2]) for k in range(n)]
     u_prev = prm["u_prev"]
-    v_prev = [u_prev[0]] + list(v[:-1])
-    w_prev = [u_prev[1]] + list(w[:-1])
+    v_prev, w_prev = prev or ([u_prev[0]] + list(v[:-1]), [u_prev[1]] + list(w[:-1]))
+    v_step, w_step = step_controls or (v, w)
     terms = {
         "lambda_": casadi.sum1(casadi.vertcat(*pos)),
         "beta": sum(vk * vk for vk in v),
@@ -244,7 +251,7 @@ def cost_expression(v, w, xs, ys, ts, prm, distances, settings: CostSettings):
         via_pos += m * ((xs[k] - via[j, 0]) ** 2 + (ys[k] - via[j, 1]) ** 2)
         via_head += m * _head_err(cs[k], sn[k], via[j, 2])
     terms["gamma"], terms["via_heading"] = via_pos, via_head
-    margins = [_step_margin(v[k], w[k], prm["margin"][0], settings) for k in range(n)]
+    margins = [_step_margin(v_step[k], w_step[k], prm["margin"][0], settings) for k in range(n)]
     obstacle = 0
     for i, d in enumerate(distances):
         obstacle += _hinge2(margins[i % n] - (d - settings.part_radius))
@@ -286,44 +293,93 @@ def _split_controls(z, horizon: int):
 
 
 class _Symbols(NamedTuple):
-    """The decision vector z, the parameters p and the poses the cost reads (SX)."""
+    """The decision vector z, the parameters p, the poses the cost reads and the constraints
+    (SX) of one layout (``IpoptSettings.shooting``)."""
 
     z: casadi.SX
     p: casadi.SX
     v: list
     w: list
     poses: tuple  # (xs, ys, ts), lists of SX over k = 1..N
-    dynamics: casadi.SX  # multiple shooting: the arc constraints (3N,) = 0; else empty
+    g: casadi.SX  # every constraint: arc gaps = 0, initial state = 0, rate limits in +-step
+    rows: dict  # "gap" (N, nx) / "accel" (N, 2) / "init" (1, 5): rows of g (int arrays)
+    stride: int  # decision entries per stage (z = N stages, then a tail of the last state)
+    u_col: int  # column of v_k in a stage
+    prev: tuple | None = None  # cost_expression's previous commands (None: u_prev, u_0, ...)
+    step_controls: tuple | None = None  # cost_expression's margin controls (None: v, w)
+
+    @property
+    def n_dyn(self) -> int:
+        return int(self.rows["gap"].size) if "gap" in self.rows else 0
+
+
+def _stacked(blocks: list[tuple[str, list]]) -> tuple[casadi.SX, dict]:
+    """Constraint rows from (name, list of SX) blocks in order -> (g, rows per name (k, width))."""
+    rows, parts, start = {}, [], 0
+    for name, block in blocks:
+        rows.setdefault(name, []).append(np.arange(start, start + len(block)))
+        parts += block
+        start += len(block)
+    g = casadi.vertcat(*parts) if parts else casadi.SX(0, 1)
+    return g, {name: np.stack(r) for name, r in rows.items()}
+
+
+def _rate_rows(v, w, prev_v, prev_w, k: int) -> list:
+    return [v[k] - prev_v[k], w[k] - prev_w[k]]
 
 
 def _symbols(settings: MPCSettings, layout: _Layout, shooting: str) -> _Symbols:
-    n = settings.horizon
+    n, accel = settings.horizon, settings.accel_limited
     p = casadi.SX.sym("p", layout.size)
     prm = layout.views(p)
+    if shooting == "stagewise":
+        return _stagewise_symbols(settings, p, prm)
+    # single / multiple: u_0's rate row is u_0 itself (its bounds carry u_prev)
     if shooting == "single":
         z = casadi.SX.sym("u", 2 * n)
         v, w = _split_controls(z, n)
-        return _Symbols(z, p, v, w, rollout(prm["x0"], v, w, settings.cost), casadi.SX(0, 1))
-    # multiple shooting, stage-wise (u_k, x_{k+1}): [v_0, w_0, x_1, y_1, t_1, v_1, ...]
-    z = casadi.SX.sym("z", 5 * n)
-    v = [z[5 * k] for k in range(n)]
-    w = [z[5 * k + 1] for k in range(n)]
-    xs, ys, ts = ([z[5 * k + i] for k in range(n)] for i in (2, 3, 4))
-    gaps, state = [], (prm["x0"][0], prm["x0"][1], prm["x0"][2])
+        poses, gaps, stride = rollout(prm["x0"], v, w, settings.cost), [], 2
+    else:  # multiple shooting, stage-wise (u_k, x_{k+1}): [v_0, w_0, x_1, y_1, t_1, v_1, ...]
+        z = casadi.SX.sym("z", 5 * n)
+        v = [z[5 * k] for k in range(n)]
+        w = [z[5 * k + 1] for k in range(n)]
+        poses, stride = tuple([z[5 * k + i] for k in range(n)] for i in (2, 3, 4)), 5
+        gaps, state = [], (prm["x0"][0], prm["x0"][1], prm["x0"][2])
+        for k in range(n):
+            nxt = arc_step(state, v[k], w[k], settings.cost.dt, settings.cost.w_abs_max)
+            gaps.append(("gap", [poses[i][k] - nxt[i] for i in range(3)]))
+            state = tuple(poses[i][k] for i in range(3))
+    prev_v, prev_w = [0] + v[:-1], [0] + w[:-1]
+    rates = [("accel", _rate_rows(v, w, prev_v, prev_w, k)) for k in range(n)] if accel else []
+    g, rows = _stacked(gaps + rates)
+    return _Symbols(z, p, v, w, poses, g, rows, stride, 0)
+
+
+def _stagewise_symbols(settings: MPCSettings, p, prm) -> _Symbols:
+    """fatrop's stage-wise OCP layout z = [s_0, u_0, s_1, u_1, ..., s_N]: the state
+    s_k = (x, y, theta, v_{k-1}, w_{k-1}) carries the previous command, so every cost term and
+    constraint reads one stage: s_0 = (x0, u_prev) is an equality, the rate limits are
+    u_k - s_k[3:5] (stage k), the step-k terms read s_{k+1} (pose and, for the speed margin,
+    u_k as its carried command), the gaps are s_{k+1} - F(s_k, u_k) (fatrop's sign)."""
+    n, accel = settings.horizon, settings.accel_limited
+    z = casadi.SX.sym("z", 7 * n + 5)
+    s = [[z[7 * k + i] for i in range(5)] for k in range(n + 1)]
+    v = [z[7 * k + 5] for k in range(n)]
+    w = [z[7 * k + 6] for k in range(n)]
+    poses = tuple([s[k + 1][i] for k in range(n)] for i in range(3))
+    prev = ([s[k][3] for k in range(n)], [s[k][4] for k in range(n)])
+    carried = ([s[k + 1][3] for k in range(n)], [s[k + 1][4] for k in range(n)])
+    start = casadi.vertcat(prm["x0"], prm["u_prev"])
+    blocks = []
     for k in range(n):
-        nxt = arc_step(state, v[k], w[k], settings.cost.dt, settings.cost.w_abs_max)
-        gaps += [xs[k] - nxt[0], ys[k] - nxt[1], ts[k] - nxt[2]]
-        state = (xs[k], ys[k], ts[k])
-    return _Symbols(z, p, v, w, (xs, ys, ts), casadi.vertcat(*gaps))
-
-
-def _accel_rows(sym: _Symbols, settings: MPCSettings):
-    """u_k - u_{k-1} (k >= 1) and u_0 (its bounds carry u_prev): (2N,) SX."""
-    rows = []
-    for k in range(settings.horizon):
-        pv, pw = (0, 0) if k == 0 else (sym.v[k - 1], sym.w[k - 1])
-        rows += [sym.v[k] - pv, sym.w[k] - pw]
-    return casadi.vertcat(*rows)
+        nxt = arc_step(s[k][:3], v[k], w[k], settings.cost.dt, settings.cost.w_abs_max)
+        blocks.append(("gap", [a - b for a, b in zip(s[k + 1], [*nxt, v[k], w[k]], strict=True)]))
+        if k == 0:
+            blocks.append(("init", [s[0][i] - start[i] for i in range(5)]))
+        if accel:
+            blocks.append(("accel", _rate_rows(v, w, *prev, k)))
+    g, rows = _stacked(blocks)
+    return _Symbols(z, p, v, w, poses, g, rows, 7, 5, prev, carried)
 
 
 def _rollout_function(settings: MPCSettings, layout: _Layout) -> casadi.Function:
@@ -345,18 +401,36 @@ def check_grid(grid_shape, options: IpoptSettings) -> None:
             f"parameters copied at every solve); use a smaller map or raise the limit")
 
 
-def _solver_options(options: IpoptSettings, nlp) -> dict:
+def _fatrop_structure(sym: _Symbols, horizon: int) -> dict:
+    """fatrop's manual structure of the stage-wise layout: N stages of 5 states and 2 controls,
+    a last stage of 5 states; stage 0's path constraints are the initial state (and its rate
+    limit), stage k's its rate limit."""
+    n_accel = sym.rows["accel"].shape[1] if "accel" in sym.rows else 0
+    return {"structure_detection": "manual", "N": horizon, "nx": [5] * (horizon + 1),
+            "nu": [2] * horizon + [0], "ng": [5 + n_accel] + [n_accel] * (horizon - 1) + [0]}
+
+
+def _solver_options(options: IpoptSettings, sym: _Symbols, horizon: int) -> dict:
     common = {"print_time": False, "verbose": False, "record_time": True}
     if options.solver == "fatrop":
-        n_accel = 2 * nlp.horizon if nlp.accel else 0
-        return {**common, "structure_detection": "auto", "expand": False,
-                "equality": [True] * nlp.n_dyn + [False] * n_accel,
+        return {**common, **_fatrop_structure(sym, horizon), "expand": False,
                 "fatrop": {"tol": options.tol, "max_iter": options.max_iter,
                            "print_level": options.print_level}}
     ipopt = ipopt_options(options)
     if options.max_wall_time > 0:
         ipopt["max_wall_time"] = options.max_wall_time
     return {**common, "ipopt": ipopt}
+
+
+def check_stage_hessian(hess: casadi.Sparsity, sym: _Symbols, horizon: int) -> None:
+    """fatrop reads the Lagrangian's Hessian in per-stage blocks and silently drops entries
+    outside them: refuse a layout whose Hessian couples two stages (a JaxwheelError)."""
+    stage = np.minimum(np.arange(sym.z.numel()) // sym.stride, horizon)
+    rows, cols = hess.get_triplet()
+    bad = [(r, c) for r, c in zip(rows, cols, strict=True) if stage[r] != stage[c]]
+    if bad:
+        raise JaxwheelError(f"ipopt.solver=fatrop: the Lagrangian's Hessian couples stages "
+                            f"({len(bad)} entries, first at z[{bad[0][0]}], z[{bad[0][1]}])")
 
 
 def _cost_with_corners(sym: _Symbols, layout: _Layout, settings: CostSettings, shape):
@@ -374,7 +448,8 @@ def _cost_with_corners(sym: _Symbols, layout: _Layout, settings: CostSettings, s
     vq = casadi.SX.sym("vq", 4 * m)
     distances = [_bilinear(vq[i], vq[m + i], vq[2 * m + i], vq[3 * m + i], tc[i], tr[i])
                  for i in range(m)]
-    return corner_fn, vq, cost_expression(sym.v, sym.w, *sym.poses, prm, distances, settings)
+    return corner_fn, vq, cost_expression(sym.v, sym.w, *sym.poses, prm, distances, settings,
+                                          sym.prev, sym.step_controls)
 
 
 def _control_cost_function(settings: MPCSettings, layout: _Layout, shape) -> casadi.Function:
@@ -392,15 +467,17 @@ def _control_cost_function(settings: MPCSettings, layout: _Layout, shape) -> cas
 def _sx_derivatives(sym: _Symbols, vq, cost, g) -> dict:
     """SX functions of (z, p, vq[, lam_f, lam_g]): the cost, (cost, gradient) and the upper
     triangle of the Lagrangian's Hessian, with the corner values vq held (their derivative is
-    zero: they change only where a point crosses into another cell)."""
+    zero: they change only where a point crosses into another cell); "full_hess": the whole
+    Hessian (its sparsity is fatrop's stage check)."""
     lam_f, lam_g = casadi.SX.sym("lam_f"), casadi.SX.sym("lam_g", g.numel())
     lagrangian = lam_f * cost + (casadi.dot(lam_g, g) if g.numel() else 0)
-    hess = casadi.triu(casadi.hessian(lagrangian, sym.z)[0])
+    hess = casadi.hessian(lagrangian, sym.z)[0]
     ins = [sym.z, sym.p, vq]
     return {
         "cost": casadi.Function("cost", ins, [cost]),
         "grad": casadi.Function("cost_grad", ins, [cost, casadi.gradient(cost, sym.z)]),
-        "hess": casadi.Function("hess_lagrangian", [*ins, lam_f, lam_g], [hess]),
+        "hess": casadi.Function("hess_lagrangian", [*ins, lam_f, lam_g], [casadi.triu(hess)]),
+        "full_hess": casadi.Function("full_hess", [*ins, lam_f, lam_g], [hess]),
     }
 
 
@@ -414,13 +491,13 @@ class NativeNLP:
         self.settings, self.options, self.grid_shape = settings, options, (h, w)
         self.horizon = n = settings.horizon
         self.layout = _Layout(n, n_via, n_moving)
-        sym = _symbols(settings, self.layout, options.shooting)
+        sym = self._sym = _symbols(settings, self.layout, options.shooting)
         self.accel = settings.accel_limited
-        self.n_dyn = int(sym.dynamics.numel())
-        g_sx = casadi.vertcat(sym.dynamics, _accel_rows(sym, settings) if self.accel
-                              else casadi.SX(0, 1))
+        self.n_dyn = sym.n_dyn
         corner_fn, vq, cost = _cost_with_corners(sym, self.layout, settings.cost, (h, w))
-        derivs = _sx_derivatives(sym, vq, cost, g_sx)
+        derivs = _sx_derivatives(sym, vq, cost, sym.g)
+        if options.solver == "fatrop":
+            check_stage_hessian(derivs["full_hess"].sparsity_out(0), sym, n)
         # MX: the decision vector, the parameters (the SDF's values last) and the corner values
         # gathered from the values with a symbolic index (floor: no derivative)
         z = casadi.MX.sym("z", sym.z.numel())
@@ -428,8 +505,11 @@ class NativeNLP:
         p, values = params[: self.layout.size], params[self.layout.size:]
         corner_values = casadi.stop_diff(values[corner_fn(z, p)], 1)
         f = derivs["cost"](z, p, corner_values)
-        g = casadi.Function("g", [sym.z, sym.p], [g_sx])(z, p) if g_sx.numel() else casadi.MX(0, 1)
+        g = (casadi.Function("g", [sym.z, sym.p], [sym.g])(z, p) if sym.g.numel()
+             else casadi.MX(0, 1))
         lam_f, lam_g = casadi.MX.sym("lam_f"), casadi.MX.sym("lam_g", g.numel())
+        # Ipopt's grad_f / hess_lag options (CasADi's fatrop interface has no such options:
+        # it differentiates the MX graph f itself, which costs it most of its time, docs/ipopt.md)
         self._derivatives = {
             "grad_f": casadi.Function("grad_f", [z, params],
                                       derivs["grad"].call([z, p, corner_values])),
@@ -446,7 +526,7 @@ class NativeNLP:
         """The nlpsol of a cold or a warm start (Ipopt's warm-start options are fixed when it
         is built), built at the first use."""
         if warm not in self._solvers:
-            opts = _solver_options(self.options, self)
+            opts = _solver_options(self.options, self._sym, self.horizon)
             if self.options.solver == "ipopt":
                 opts.update(self._derivatives)
             if warm and self.options.solver == "ipopt":
@@ -469,33 +549,53 @@ class NativeNLP:
                    int(np.shape(problem.via_poses)[0]), int(np.shape(problem.moving.radii)[0]))
 
     def _bounds(self) -> None:
-        s, n = self.settings, self.horizon
-        lo_u, hi_u = [s.v_min, s.w_min], [s.v_max, s.w_max]
-        if self.options.shooting == "single":
-            self.lbx, self.ubx = np.tile(lo_u, n), np.tile(hi_u, n)
-        else:
-            self.lbx = np.tile(lo_u + [-np.inf] * 3, n)
-            self.ubx = np.tile(hi_u + [np.inf] * 3, n)
-        self.lbg, self.ubg = np.zeros(self.n_dyn), np.zeros(self.n_dyn)
+        """Decision bounds (the input bounds on the controls) and the constant constraint
+        bounds (gaps and the initial state = 0, rate limits +-step; single / multiple shooting
+        add u_prev to u_0's rate row at every solve)."""
+        s, n, sym = self.settings, self.horizon, self._sym
+        lo, hi = np.full((n, sym.stride), -np.inf), np.full((n, sym.stride), np.inf)
+        lo[:, sym.u_col:sym.u_col + 2] = [s.v_min, s.w_min]
+        hi[:, sym.u_col:sym.u_col + 2] = [s.v_max, s.w_max]
+        tail = np.full(self._tail, np.inf)
+        self.lbx, self.ubx = np.concatenate([lo.reshape(-1), -tail]), np.concatenate(
+            [hi.reshape(-1), tail])
+        self.lbg, self.ubg = np.zeros(sym.g.numel()), np.zeros(sym.g.numel())
         if self.accel:
-            self.step = np.tile([s.dv_max, s.dw_max], n)
+            rows = sym.rows["accel"]
+            self.lbg[rows], self.ubg[rows] = -np.array([s.dv_max, s.dw_max]), [s.dv_max, s.dw_max]
+        # u_0's rate row carries u_prev in its bounds (single / multiple shooting)
+        self._u_prev_rows = sym.rows["accel"][0] if self.accel and sym.u_col == 0 else None
+
+    @property
+    def _tail(self) -> int:
+        """Decision entries after the N stages (the stage-wise layout's last state)."""
+        return int(self._sym.z.numel()) - self.horizon * self._sym.stride
+
+    def _stages(self, z) -> np.ndarray:
+        z = np.asarray(z, dtype=float).reshape(-1)
+        return z[: self.horizon * self._sym.stride].reshape(self.horizon, self._sym.stride)
 
     def controls(self, z) -> np.ndarray:
         """(N, 2) controls of a decision vector."""
-        z = np.asarray(z, dtype=float).reshape(-1)
-        stride = 2 if self.options.shooting == "single" else 5
-        return z.reshape(self.horizon, stride)[:, :2].copy()
+        col = self._sym.u_col
+        return self._stages(z)[:, col:col + 2].copy()
 
     def decision(self, controls, params: np.ndarray) -> np.ndarray:
-        """The decision vector of controls (N, 2) (multiple shooting: with their rollout)."""
+        """The decision vector of controls (N, 2) (with their rollout as the states)."""
         u = np.asarray(controls, dtype=float).reshape(self.horizon, 2)
-        if self.options.shooting == "single":
+        shooting = self.options.shooting
+        if shooting == "single":
             return u.reshape(-1)
-        z = np.zeros((self.horizon, 5))
-        z[:, :2] = u
-        poses = self._rollout(u.reshape(-1), params[: self.layout.size])
-        z[:, 2:] = np.asarray(poses).reshape(3, self.horizon).T
-        return z.reshape(-1)
+        poses = np.asarray(self._rollout(u.reshape(-1), params[: self.layout.size]))
+        poses = poses.reshape(3, self.horizon).T  # poses k = 1..N
+        if shooting == "multiple":
+            return np.concatenate([u, poses], axis=1).reshape(-1)
+        small = np.asarray(params[: self.layout.size], dtype=float).reshape(-1)
+        (i0, _), (j0, _) = self.layout.offsets["x0"], self.layout.offsets["u_prev"]
+        states = np.concatenate([np.vstack([small[i0:i0 + 3], poses]),
+                                 np.vstack([small[j0:j0 + 2], u])], axis=1)  # s_0 .. s_N
+        return np.concatenate([np.concatenate([states[:-1], u], axis=1).reshape(-1),
+                               states[-1]])
 
     def parameters(self, problem: MPCProblem, weights: CostWeights | None = None) -> np.ndarray:
         """The parameter vector of a problem (its SDF values last)."""
@@ -545,18 +645,29 @@ class NativeNLP:
         return np.asarray(grad, dtype=float).reshape(self.horizon, 2)
 
     def _shifted(self, warm: NativeResult) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """A previous result's primal and multipliers shifted one stage (last one repeated)."""
-        n = self.horizon
-        stride = 2 if self.options.shooting == "single" else 5
-        x = shift(np.reshape(warm.x, (n, stride))).reshape(-1)
-        lam_x = shift(np.reshape(warm.lam_x, (n, stride))).reshape(-1)
-        parts = []
-        lam_g = np.asarray(warm.lam_g, dtype=float)
-        if self.n_dyn:
-            parts.append(shift(lam_g[: self.n_dyn].reshape(n, 3)).reshape(-1))
-        if self.accel:
-            parts.append(shift(lam_g[self.n_dyn:].reshape(n, 2)).reshape(-1))
-        return x, lam_x, np.concatenate(parts) if parts else np.zeros(0)
+        """A previous result's primal and multipliers shifted one stage (last one repeated;
+        the stage-wise layout's last state and initial-state multipliers kept)."""
+        tail = self._tail
+
+        def shifted_z(z):
+            z = np.asarray(z, dtype=float).reshape(-1)
+            head = shift(self._stages(z)).reshape(-1)
+            return np.concatenate([head, z[z.size - tail:]]) if tail else head
+
+        lam_g = np.asarray(warm.lam_g, dtype=float).copy()
+        for name in ("gap", "accel"):
+            if name in self._sym.rows:
+                rows = self._sym.rows[name]
+                lam_g[rows] = shift(lam_g[rows])
+        return shifted_z(warm.x), shifted_z(warm.lam_x), lam_g
+
+    def _status(self, stats: dict) -> tuple[str, bool]:
+        """(status, solved): Ipopt's return status; fatrop's return flag as ``fatrop_<flag>``
+        (0: converged to its tol), solved when CasADi reports success."""
+        if self.options.solver == "fatrop":
+            return f"fatrop_{stats.get('return_status', 'unknown')}", bool(stats.get("success"))
+        status = str(stats.get("return_status", "unknown"))
+        return status, status in SUCCESS
 
     def solve(self, problem: MPCProblem, weights: CostWeights | None = None,
               warm: NativeResult | None = None, u0=None) -> NativeResult:
@@ -572,24 +683,22 @@ class NativeNLP:
             args["x0"] = self.decision(u0, params)
         elif warm is None:
             args["x0"] = self.decision(np.zeros((self.horizon, 2)), params)
-        lbg, ubg = [self.lbg], [self.ubg]
-        if self.accel:
-            offset = np.zeros(2 * self.horizon)
-            offset[:2] = np.asarray(problem.u_prev, dtype=float).reshape(2)
-            lbg.append(offset - self.step)
-            ubg.append(offset + self.step)
-        args["lbg"], args["ubg"] = np.concatenate(lbg), np.concatenate(ubg)
+        args["lbg"], args["ubg"] = self.lbg.copy(), self.ubg.copy()
+        if self._u_prev_rows is not None:
+            u_prev = np.asarray(problem.u_prev, dtype=float).reshape(2)
+            args["lbg"][self._u_prev_rows] += u_prev
+            args["ubg"][self._u_prev_rows] += u_prev
         solver = self.solver(warm is not None)
         sol = solver(**args)
         stats = solver.stats()
         wall = time.perf_counter() - start
-        status = str(stats.get("return_status", "unknown"))
+        status, success = self._status(stats)
         evals = sum(v for k, v in stats.items() if k.startswith("t_wall_nlp_")
                     or k.startswith("t_wall_nlp"))
         x = np.asarray(sol["x"], dtype=float).reshape(-1)
         return NativeResult(
             controls=self.controls(x), cost=float(sol["f"]), status=status,
-            success=status in SUCCESS, iterations=int(stats.get("iter_count", -1)),
+            success=success, iterations=int(stats.get("iter_count", -1)),
             ipopt_ms=1e3 * float(stats.get("t_wall_total", wall)), eval_ms=1e3 * float(evals),
             wall_ms=1e3 * wall, x=x, lam_x=np.asarray(sol["lam_x"], dtype=float).reshape(-1),
             lam_g=np.asarray(sol["lam_g"], dtype=float).reshape(-1))

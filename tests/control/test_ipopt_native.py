@@ -20,7 +20,7 @@ from jaxwheel.control.cost import (
     switched_weights,
     total_cost,
 )
-from jaxwheel.control.ipopt import IpoptSettings, evaluate_cost, max_violation
+from jaxwheel.control.ipopt import IpoptSettings, casadi, evaluate_cost, max_violation
 from jaxwheel.control.ipopt_native import SUCCESS, NativeNLP, check_grid
 from jaxwheel.control.problems import ProblemConfig, random_scenario, scenario_problem
 from jaxwheel.errors import ConfigError
@@ -134,15 +134,35 @@ def test_ipopt_solves_the_native_nlp_and_warm_starts(variant, robot):
     assert warm.cost <= cold.cost * (1 + 1e-6)
 
 
-def test_single_and_multiple_shooting_reach_the_same_optimum(robot):
-    settings, cfg = _settings(robot)
-    sc = random_scenario(np.random.default_rng([SEED, 1]), ProblemConfig(), robot)
-    problem = scenario_problem(SlerpMPCController(cfg, robot), sc)
-    single = NativeNLP.for_problem(settings, IpoptSettings(shooting="single"), problem)
-    multiple = NativeNLP.for_problem(settings, IpoptSettings(shooting="multiple"), problem)
-    a, b = single.solve(problem), multiple.solve(problem)
-    assert a.success and b.success
-    assert abs(a.cost - b.cost) <= 1e-4 * abs(a.cost)
+@pytest.mark.parametrize("variant", ["circles"], indirect=True)  # one footprint: CPU
+def test_single_multiple_and_stagewise_layouts_reach_the_same_optimum(variant):
+    settings, problems, multiple = variant
+    problem = problems[1]
+    b = multiple.solve(problem)
+    for shooting in ("single", "stagewise"):
+        nlp = NativeNLP.for_problem(settings, IpoptSettings(shooting=shooting), problem)
+        a = nlp.solve(problem)
+        assert a.success and b.success
+        assert abs(a.cost - b.cost) <= 1e-4 * abs(b.cost)
+        assert nlp.solve(problem, warm=a).success  # each layout's warm shift
+
+
+@pytest.mark.parametrize("variant", ["circles"], indirect=True)  # one footprint: CPU
+@pytest.mark.skipif(not casadi.has_nlpsol("fatrop"), reason="this CasADi build has no fatrop")
+def test_fatrop_on_the_stagewise_layout_reaches_ipopts_optimum(variant):
+    """The stage-wise layout (states carry the previous command, x0 an equality) passes
+    fatrop's structure and stage-Hessian checks, and fatrop lands on multiple-shooting Ipopt's
+    optimum (same NLP), cold and warm-started (the stage-wise warm shift)."""
+    settings, problems, nlp = variant
+    problem = problems[1]
+    fatrop = NativeNLP.for_problem(settings, IpoptSettings(shooting="stagewise", solver="fatrop"),
+                                   problem)
+    ipopt, cold = nlp.solve(problem), fatrop.solve(problem)
+    assert ipopt.success and cold.success and cold.status == "fatrop_0"
+    assert max_violation(cold.controls, problem.u_prev, settings) <= 1e-7
+    assert abs(cold.cost - ipopt.cost) <= 1e-6 * abs(ipopt.cost)
+    warm = fatrop.solve(problem, warm=cold)
+    assert warm.success and abs(warm.cost - ipopt.cost) <= 1e-6 * abs(ipopt.cost)
 
 
 def test_bad_input_is_a_config_error(robot):
@@ -150,7 +170,7 @@ def test_bad_input_is_a_config_error(robot):
         IpoptSettings(backend="xyz")
     with pytest.raises(ConfigError, match="shooting"):
         IpoptSettings(shooting="double")
-    with pytest.raises(ConfigError, match="fatrop needs shooting=multiple"):
-        IpoptSettings(solver="fatrop", shooting="single")
+    with pytest.raises(ConfigError, match="fatrop needs shooting=stagewise"):
+        IpoptSettings(solver="fatrop", shooting="multiple")
     with pytest.raises(ConfigError, match=r"ipopt.max_grid_cells: .* 2000 x 1000 = 2000000 cells"):
         check_grid((2000, 1000), IpoptSettings())

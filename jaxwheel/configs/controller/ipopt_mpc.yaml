@@ -18,5 +18,5 @@ ipopt:
   max_iter: 200
   warm_mu_init: 1.0e-4
   cold_start: follow          # follow (controls along the reference) | zeros
-  shooting: multiple          # native: multiple | single (docs/ipopt.md: multiple measured ~8x faster)
+  shooting: multiple          # native: multiple | single | stagewise (docs/ipopt.md: multiple measured ~8x faster than single)
   max_grid_cells: 1000000     # native: larger SDF grids are a ConfigError at start-up
