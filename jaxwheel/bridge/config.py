@@ -18,6 +18,7 @@ from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from jaxwheel.errors import ConfigError, require
+from jaxwheel.ros2.network import peer_problem
 
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
 # The shipped bridge configs, package data (jaxwheel/configs/bridge).
@@ -292,6 +293,9 @@ class BridgeRos2Config:
     enabled: bool = False
     domain_id: int = 0  # ROS_DOMAIN_ID
     interface: str = ""  # the network interface (name or address) DDS uses; "" = cyclonedds' pick
+    # Unicast discovery peers (addresses or host names, optionally :port) for networks without
+    # multicast (Wi-Fi, VPNs): the ROS side's cyclonedds config lists this host back.
+    peers: list[str] = field(default_factory=list)
     # The sensor input: "scan" (sensor_msgs/LaserScan on scan_topic), "points" (PointCloud2 on
     # points_topic, a 3-D LiDAR's frames: the scan socket's cloud path) or "none" (scan_port).
     sensor: str = "scan"
@@ -328,6 +332,9 @@ class BridgeRos2Config:
                 f"must be 0..232 (a DDS domain id), got {self.domain_id}")
         require(self.sensor in ROS2_SENSORS, "ros2.sensor",
                 f"must be one of {list(ROS2_SENSORS)}, got {self.sensor!r}")
+        for address in self.peers:
+            problem = peer_problem(address)
+            require(problem is None, "ros2.peers", f"{problem}")
         for name in ("poll_rate_hz", "publish_rate_hz", "diagnostics_rate_hz"):
             _positive(f"ros2.{name}", getattr(self, name))
         _non_negative("ros2.goal_min_interval_s", self.goal_min_interval_s)

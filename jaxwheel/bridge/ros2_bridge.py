@@ -112,7 +112,7 @@ class BridgeRos2:
                                 f"(pip install cyclonedds): {exc}") from None
         cfg = self.cfg
         try:
-            node = Ros2Node(cfg.domain_id, cfg.interface or None)
+            node = Ros2Node(cfg.domain_id, cfg.interface or None, tuple(cfg.peers))
         except Exception as exc:  # noqa: BLE001 - DDS errors: one line at start-up
             raise JaxwheelError(f"ros2: cannot start DDS on domain {cfg.domain_id} "
                                 f"(interface {cfg.interface!r}): {exc}") from None

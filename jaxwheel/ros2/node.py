@@ -30,6 +30,7 @@ from cyclonedds.topic import Topic
 
 from jaxwheel.errors import ConfigError
 from jaxwheel.ros2 import qos as ros_qos
+from jaxwheel.ros2.network import peer_problem
 from jaxwheel.ros2.topics import dds_topic_name
 
 log = logging.getLogger(__name__)
@@ -97,6 +98,15 @@ def _configure_domain(domain_id: int, config: str | None) -> None:
             raise ConfigError(f"ROS 2 domain {domain_id}: cyclonedds rejected the network "
                               f"configuration {config!r}: {exc}") from exc
         _domains[domain_id] = (config, domain)
+
+
+def check_peers(peers) -> tuple[str, ...]:
+    """The unicast discovery peers as a tuple; a ConfigError naming a bad one."""
+    peers = (peers,) if isinstance(peers, str) else tuple(peers)
+    for address in peers:
+        if (problem := peer_problem(address)) is not None:
+            raise ConfigError(f"ROS 2 peers: {problem}")
+    return peers
 
 
 def _check_domain_id(domain_id) -> int:
@@ -186,7 +196,8 @@ class Ros2Node:
                  peers: tuple[str, ...] = ()) -> None:
         self.domain_id = _check_domain_id(domain_id)
         check_interface(interface)
-        _configure_domain(self.domain_id, cyclonedds_config(interface, tuple(peers)))
+        peers = check_peers(peers)
+        _configure_domain(self.domain_id, cyclonedds_config(interface, peers))
         try:
             self.participant = DomainParticipant(self.domain_id)
         except DDSException as exc:  # cyclonedds printed its own reason on stderr

@@ -13,6 +13,7 @@ from typing import Any, Optional
 
 from jaxwheel.errors import require
 from jaxwheel.maps.config import LidarConfig, MapperConfig
+from jaxwheel.ros2.network import peer_problem
 from jaxwheel.sim.comfort import ComfortConfig
 from jaxwheel.sim.localization import LocalizerConfig, normalize_mode
 
@@ -172,6 +173,9 @@ class SimRos2Config:
     enabled: bool = False
     domain_id: int = 0  # ROS_DOMAIN_ID
     interface: str = ""  # network interface (name or address) for DDS; "" = cyclonedds' pick
+    # Unicast discovery peers (addresses or host names, optionally :port) for networks without
+    # multicast, as the bridge's ros2.peers.
+    peers: list[str] = field(default_factory=list)
     # Simulated seconds per wall-clock second (1 = real time, 2 = twice as fast); 0 = as fast
     # as the loop runs (no pacing).
     rate_factor: float = 1.0
@@ -180,16 +184,24 @@ class SimRos2Config:
     # episode ends (0 = end at once, as without ROS 2).
     wait_for_goal_s: float = 0.0
     goal_max_abs_z_m: float = 0.5  # a goal's z must be within this of the floor
+    # The true pose as a TF frame map -> truth_frame beside the estimate's map -> odom ->
+    # base_link (RViz shows the localisation error); "" = not published.
+    truth_frame: str = "base_link_true"
 
     def __post_init__(self) -> None:
         require(0 <= self.domain_id <= 232, "ros2.domain_id",
                 f"must be 0..232 (a DDS domain id), got {self.domain_id}")
+        for address in self.peers:
+            problem = peer_problem(address)
+            require(problem is None, "ros2.peers", f"{problem}")
         for name in ("rate_factor", "wait_for_goal_s", "goal_max_abs_z_m"):
             value = getattr(self, name)
             require(math.isfinite(value) and value >= 0, f"ros2.{name}",
                     f"must be >= 0, got {value}")
         require(math.isfinite(self.map_period_s) and self.map_period_s > 0, "ros2.map_period_s",
                 f"must be > 0 s, got {self.map_period_s}")
+        require(self.truth_frame not in ("map", "odom", "base_link", "lidar"), "ros2.truth_frame",
+                f"must not be one of the estimate's frames, got {self.truth_frame!r}")
 
 
 @dataclass

@@ -66,7 +66,8 @@ class SimRos2Session:
             raise JaxwheelError(f"sim.ros2.enabled: needs cyclonedds (pip install cyclonedds): "
                                 f"{exc}") from None
         try:
-            node = Ros2Node(self.cfg.domain_id, self.cfg.interface or None)
+            node = Ros2Node(self.cfg.domain_id, self.cfg.interface or None,
+                            tuple(self.cfg.peers))
         except ConfigError:
             raise
         except Exception as exc:  # noqa: BLE001 - DDS errors: one line
@@ -102,11 +103,14 @@ class SimRos2Session:
     def _publish(self, s, loop) -> None:
         w, t = self.writers, s.t
         w["clock"].publish(m.Clock(convert.time_msg(t)))
-        pose = np.asarray(s.pose_est, float)
-        w["tf"].publish(m.TFMessage([
-            convert.transform_stamped("map", "odom", 0.0, 0.0, 0.0, t),
-            convert.transform_stamped("odom", "base_link", *pose, t)]))
-        w["odom"].publish(convert.odometry_msg(pose, s.vel_meas, t))
+        map_to_odom, odom_pose = self._frames(s)
+        transforms = [convert.transform_stamped("map", "odom", *map_to_odom, t),
+                      convert.transform_stamped("odom", "base_link", *odom_pose, t)]
+        if self.cfg.truth_frame:  # the simulator's true pose, beside the estimate
+            transforms.append(convert.transform_stamped("map", self.cfg.truth_frame,
+                                                        *np.asarray(s.pose_true, float), t))
+        w["tf"].publish(m.TFMessage(transforms))
+        w["odom"].publish(convert.odometry_msg(odom_pose, s.vel_meas, t))
         steps = loop.log.steps
         if steps["command"]:
             w["cmd_vel"].publish(convert.twist_msg(*np.asarray(steps["command"][-1], float)))
@@ -115,6 +119,15 @@ class SimRos2Session:
         self._publish_control(t, s)
         self._publish_map(t)
         w["diagnostics"].publish(self._diagnostics(s))
+
+    def _frames(self, s) -> tuple[np.ndarray, np.ndarray]:
+        """REP-105's map -> odom and odom -> base_link. With sim.localization=lidar the
+        localiser's KISS-ICP correction and its drifting wheel odometry (their composition is
+        the estimate the controller uses); otherwise the estimate in the map frame (identity)."""
+        loc = self.nav.localizer
+        if loc is None:
+            return np.zeros(3), np.asarray(s.pose_est, float)
+        return np.asarray(loc.map_to_odom, float), np.asarray(loc.odometry.pose, float)
 
     def _publish_scan(self, t: float, log) -> None:
         if not log.scans_t or abs(log.scans_t[-1] - t) > 1e-9:

@@ -181,6 +181,8 @@ def test_goal_poses_are_checked_and_odom_goals_moved_to_the_map():
     (["ros2.enabled=true", "scan_port=5000"], "ros2.sensor"),
     (["ros2.enabled=true", "ros2.cmd_vel_out=true", "port=/dev/ttyUSB0"], "port"),
     (["ros2.domain_id=300"], "ros2.domain_id"),
+    (["ros2.peers=[192.168.1.20,bad_name]"], "ros2.peers"),
+    (["ros2.peers=[10.0.0.5:70000]"], "ros2.peers"),
     (["ros2.scan_topic=scan"], "ros2.scan_topic"),
     (["ros2.enabled=true", "watchdog.scan_stale_s=0"], "watchdog.scan_stale_s"),
 ])

@@ -12,7 +12,7 @@ from jaxwheel.errors import ConfigError
 from jaxwheel.ros2 import convert as c
 from jaxwheel.ros2 import messages as m
 from jaxwheel.ros2 import qos
-from jaxwheel.ros2.node import Ros2Node, cyclonedds_config
+from jaxwheel.ros2.node import Ros2Node, check_peers, cyclonedds_config
 from jaxwheel.ros2.topics import TOPICS, dds_topic_name, topic_spec
 
 DOMAIN = 100 + os.getpid() % 100  # not another test process's
@@ -93,7 +93,7 @@ def test_best_effort_reader_takes_from_a_reliable_writer_not_the_reverse(node):
     assert scan_pub.matched() == 0 and best_effort_sub.matched() == 1
 
 
-def test_names_and_bad_settings():
+def test_names_and_bad_settings(node):  # (node: the domain already configured with "lo")
     assert dds_topic_name("/scan") == "rt/scan" == dds_topic_name("scan")
     assert dds_topic_name("/chair/points") == "rt/chair/points"
     for bad in ("", "/", "/9scan", "/a b", "//scan", "/a__b", None):
@@ -110,6 +110,10 @@ def test_names_and_bad_settings():
         Ros2Node(DOMAIN, interface="127.0.0.1")  # the module's node has "lo"
     assert 'address="10.0.0.2"' in cyclonedds_config("10.0.0.2")
     assert '<Peer address="127.0.0.1"/>' in cyclonedds_config(None, ("127.0.0.1",))
+    for bad in ("bad_name", "", "10.0.0.5:0", "a b"):
+        with pytest.raises(ConfigError, match="peers"):
+            Ros2Node(DOMAIN, interface="lo", peers=(bad,))
+    assert check_peers(["192.168.1.20", "chair-pc.local", "10.0.0.5:7410", "[fe80::1]:7410"])
     assert cyclonedds_config() is None
 
 

@@ -7,11 +7,15 @@ import math
 import os
 import threading
 import time
+from types import SimpleNamespace
 
 import numpy as np
+import pytest
 from test_episode import GRID, sim_config
+from test_localization import cloud_at, drive, localize
 
 from jaxwheel.control.interface import ControlOutput
+from jaxwheel.errors import ConfigError
 from jaxwheel.planning import PlannerConfig
 from jaxwheel.robot import WheelchairParams
 from jaxwheel.ros2 import messages as m
@@ -19,6 +23,8 @@ from jaxwheel.ros2.node import Ros2Node
 from jaxwheel.ros2.topics import topic_spec
 from jaxwheel.sim.config import SimRos2Config
 from jaxwheel.sim.episode import Navigator
+from jaxwheel.sim.localization import se2_compose
+from jaxwheel.sim.ros2_session import SimRos2Session
 
 DOMAIN = 120 + (os.getpid() * 7 + 50) % 100  # private: parallel runs on the host do not meet
 SECOND_GOAL = (4.0, 1.5, 0.0)
@@ -60,6 +66,7 @@ class Peer:
         spec = topic_spec("goal_pose")
         self.goals = self.node.publisher(spec.name, spec.type, spec.writer_qos)
         self.sent = False
+        self.frames: set[str] = set()
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self.run, daemon=True)
 
@@ -73,6 +80,9 @@ class Peer:
             for key, sub in self.subs.items():
                 for msg in sub.take():
                     self.got[key] = self.got.get(key, 0) + 1
+                    if key == "tf":
+                        self.frames |= {f"{tr.header.frame_id}->{tr.child_frame_id}"
+                                        for tr in msg.transforms}
                     if key == "diagnostics" and not self.sent and any(
                             kv.value == "reached" for kv in msg.status[0].values):
                         self.goal(float("nan"), 1.5, 0.0)
@@ -105,3 +115,30 @@ def test_episode_topics_and_a_goal_from_ros2_becomes_the_next_goal(capsys):
     for key in ("clock", "tf", "tf_static", "plan", "local_plan", "map", "scan", "cmd_vel",
                 "odom", "via_points"):
         assert peer.got.get(key, 0) > 0, (key, peer.got)
+    assert peer.frames == {"map->odom", "odom->base_link", "map->base_link_true"}
+
+
+def test_tf_has_the_localisers_map_to_odom_correction():
+    """sim.localization=lidar: /tf's map -> odom is KISS-ICP's correction and odom -> base_link
+    the drifting wheel odometry, composed the estimate; without a localiser map -> odom is the
+    identity."""
+    poses = drive()[:8]
+    loc, est, _ = localize(poses, [cloud_at(p, seed=k) for k, p in enumerate(poses)])
+    session = object.__new__(SimRos2Session)
+    session.nav = SimpleNamespace(localizer=loc)
+    state = SimpleNamespace(pose_est=est[-1])
+    map_to_odom, odom_pose = session._frames(state)
+    assert np.abs(map_to_odom).max() > 1e-3  # the drift it corrected
+    assert np.allclose(odom_pose, loc.odometry.pose)
+    assert np.allclose(se2_compose(map_to_odom, odom_pose), est[-1], atol=1e-9)
+    session.nav = SimpleNamespace(localizer=None)
+    map_to_odom, odom_pose = session._frames(state)
+    assert np.array_equal(map_to_odom, np.zeros(3)) and np.array_equal(odom_pose, est[-1])
+
+
+def test_bad_sim_ros2_settings_name_the_field():
+    for fields, name in (({"peers": ["192.168.1.20", "bad_name"]}, "peers"),
+                         ({"truth_frame": "odom"}, "truth_frame"),
+                         ({"domain_id": 233}, "domain_id")):
+        with pytest.raises(ConfigError, match=f"ros2\\.{name}"):
+            SimRos2Config(**fields)

@@ -68,6 +68,7 @@ ros2:                      # ROS 2 topics over DDS (cyclonedds; no ROS installat
   enabled: false
   domain_id: 0             # ROS_DOMAIN_ID
   interface: ""            # network interface (name or address) for DDS; "" = cyclonedds' choice
+  peers: []                # unicast discovery peers (no multicast): ["192.168.1.20", "host:7410"]
   sensor: scan             # scan (LaserScan) | points (PointCloud2) | none (the scan socket: scan_port)
   scan_topic: /scan
   points_topic: /points
