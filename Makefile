@@ -17,7 +17,7 @@ install: $(STAMP)
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev,ipopt,sweeps,tracking]'
+	$(PY) -m pip install -q -e '.[dev,ipopt,sweeps,tracking,ray,slurm]'
 	touch $(STAMP)
 
 demo: $(STAMP)

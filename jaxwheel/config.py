@@ -310,6 +310,15 @@ def run_app(main: Callable[[DictConfig], Any]) -> Callable[[DictConfig], Any]:
     return wrapper
 
 
+class AppExit(SystemExit):
+    """Status 2 after a user mistake's one line; ``message`` is that line (a sweep job records
+    it for the sweep's summary, jaxwheel.sweeps)."""
+
+    def __init__(self, message: str):
+        super().__init__(2)
+        self.message = message
+
+
 def _exit_with(message: str) -> None:
     print(f"error: {message}", file=sys.stderr)
-    sys.exit(2)
+    raise AppExit(message)

@@ -20,16 +20,15 @@ episodes are not scored, and the run exits with status 1 if there are any unless
 ``jaxwheel-navigate suite=<suite> only=<name> seed=<k>`` and the same overrides.
 """
 
-import os
 import sys
 
 from jaxwheel.config import set_thread_env
+from jaxwheel.sweeps import job_threads
 
-# XLA/BLAS threads per process (JAXWHEEL_THREADS, default 1) before jax is imported, so Hydra
-# multirun jobs (joblib) do not fight over the cores.
-set_thread_env(int(os.environ.get("JAXWHEEL_THREADS", "1")))
+# XLA/BLAS threads per process before jax is imported: the CPUs the launcher gave this job
+# (JAXWHEEL_THREADS, SLURM_CPUS_PER_TASK; default 1), so sweep jobs do not fight over the cores.
+set_thread_env(job_threads())
 
-import json  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import hydra  # noqa: E402
@@ -40,6 +39,7 @@ from omegaconf import DictConfig, OmegaConf  # noqa: E402
 from jaxwheel.config import register_configs, run_app  # noqa: E402
 from jaxwheel.provenance import config_hash  # noqa: E402
 from jaxwheel.sim.episode_store import Interrupted, signals_raise_interrupted  # noqa: E402
+from jaxwheel.sweeps import failure_summary, sweep_job_guard  # noqa: E402
 
 register_configs()
 
@@ -141,6 +141,7 @@ def sweep_job() -> int | None:
 
 
 @hydra.main(version_base="1.3", config_path="pkg://jaxwheel.configs", config_name="evaluate")
+@sweep_job_guard  # a failed sweep job is recorded and reported at the sweep's end
 @run_app
 def hydra_main(cfg: DictConfig) -> dict:
     from jaxwheel.sim.app import enable_compilation_cache, quiet_jax_logging
@@ -159,19 +160,16 @@ def hydra_main(cfg: DictConfig) -> dict:
 
 
 class SweepErrors(Callback):
-    """Hydra callback: after a sweep, status 1 and one line when any job has ``error``
-    episodes (unless keep_going=true); each job said which already."""
+    """Hydra callback: after a sweep, status 1 and a summary when any job failed (its
+    job_error.txt, jaxwheel.sweeps) or has ``error`` episodes (unless keep_going=true)."""
 
     def on_multirun_end(self, config: DictConfig, **kwargs) -> None:
-        if OmegaConf.select(config, "keep_going", default=False):
-            return
         sweep = Path(str(config.hydra.sweep.dir))
-        failed = [p.parent.name for p in sorted(sweep.glob("*/results.json"))
-                  if json.loads(p.read_text()).get("aggregate", {}).get("error")]
-        if failed:
-            print(f"error: jobs {', '.join(failed)} of the sweep in {sweep} have error episodes "
-                  "(tracebacks in <job>/errors/; keep_going=true exits 0)", file=sys.stderr,
-                  flush=True)
+        lines = failure_summary(sweep, n_jobs=len(list(sweep.glob("*/.hydra"))) or None)
+        if OmegaConf.select(config, "keep_going", default=False):
+            lines = [ln for ln in lines if "error episodes" not in ln]
+        if lines:
+            print("\n".join(lines), file=sys.stderr, flush=True)
             sys.exit(EpisodesFailed.exit_code)
 
 

@@ -1,5 +1,5 @@
 """Sweep presets and launchers: the experiment configs compose, joblib workers get the thread
-limits before jax is imported, and (if the optional Ray launcher is installed) a local Ray run."""
+limits before jax is imported (Ray and submitit sweeps: test_launchers.py)."""
 
 import json
 import subprocess
@@ -8,7 +8,6 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from _sim_apps import REPO
 from hydra import compose, initialize_config_dir
 
 from jaxwheel.config import CONFIG_DIR, register_configs
@@ -131,21 +130,6 @@ def test_joblib_workers_get_thread_limits_before_jax(tmp_path):
         assert "--xla_cpu_multi_thread_eigen=false" in job["XLA_FLAGS"]
         assert job["OMP_NUM_THREADS"] == "1"
         assert job["sum"] == 6.0
-
-
-def test_ray_launcher_on_a_local_instance(tmp_path):
-    pytest.importorskip("hydra_plugins.hydra_ray_launcher", reason="optional extra 'cluster'")
-    parent, jobs = _run_probe(tmp_path, "ray_local", ["hydra.launcher.ray.init.num_cpus=2"])
-    for job in jobs:
-        assert job["pid"] != parent
-        assert "intra_op_parallelism_threads=1" in job["XLA_FLAGS"]
-        assert job["sum"] == 6.0
-
-
-def test_slurm_launcher_config_is_documented():
-    text = (Path(CONFIG_DIR) / "hydra" / "launcher" / "slurm.yaml").read_text()
-    assert "submitit_slurm" in text and "JAXWHEEL_THREADS=1" in text
-    assert "hydra/launcher=slurm" in (REPO / "docs" / "experiments.md").read_text()
 
 
 def test_a_resubmitted_sweep_resumes_each_job_and_shows_progress(tmp_path):

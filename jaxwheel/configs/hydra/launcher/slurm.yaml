@@ -1,7 +1,9 @@
-# A Slurm cluster via hydra-submitit-launcher (pip install hydra-submitit-launcher; not a default
-# dependency): python experiments/evaluate.py -m hydra/launcher=slurm +experiment=gamma_sweep
-# One Slurm job per sweep point, one CPU each (the apps pin XLA to JAXWHEEL_THREADS=1 thread).
-# Set partition/account for your cluster, e.g. hydra.launcher.partition=cpu.
+# A Slurm cluster via hydra-submitit-launcher (extra: pip install 'jaxwheel[slurm]'):
+#   jaxwheel-evaluate -m hydra/launcher=slurm +experiment=gamma_sweep hydra.launcher.partition=cpu
+# One Slurm array task per sweep point. Each job's XLA/BLAS threads = the CPUs Slurm gave it
+# (SLURM_CPUS_PER_TASK, read by jaxwheel.sweeps.job_threads before jax is imported), so
+# cpus_per_task=4 gives 4 threads. hydra/launcher=submitit_local runs the same jobs through
+# submitit's local executor (one process per job, threads from JAXWHEEL_THREADS, default 1).
 defaults:
   - submitit_slurm
   - _self_
@@ -13,6 +15,4 @@ mem_gb: 4
 nodes: 1
 partition: null
 array_parallelism: 64   # max Slurm array tasks running at once
-setup:
-  - export JAXWHEEL_THREADS=1
 submitit_folder: ${hydra.sweep.dir}/.submitit/%j
