@@ -12,6 +12,7 @@ stdin, one per line, each answered by one JSON line on stdout:
     bad_goal nan|zero_q|frame
     bad_scan               a LaserScan whose range count does not match its angles
     bad_cloud no_z|row_step
+    sensor scan|points     relay the LiDAR as LaserScan on /scan or PointCloud2 on /points
     summary                what was received so far
     quit
 
@@ -401,6 +402,8 @@ def main(argv: list[str]) -> int:
             peer.bad_scan()
         elif cmd == "bad_cloud":
             peer.bad_cloud(args[0])
+        elif cmd == "sensor":
+            peer.points = args[0] == "points"
         elif cmd == "summary":
             answer(peer.summary())
             continue
