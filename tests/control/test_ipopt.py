@@ -1,9 +1,9 @@
-"""Ipopt (CasADi) on the MPC's NLP: optimality, constraints, warm starts, and the cross-check
-of the gradient solver against it (jaxwheel.control.ipopt, experiments/crosscheck_ipopt.py)."""
+"""Ipopt (CasADi) on the MPC's NLP: optimality, constraints, warm starts (the callback route,
+jaxwheel.control.ipopt), and the cross-check of the gradient solver against native Ipopt
+(jaxwheel.control.ipopt_crosscheck, experiments/crosscheck_ipopt.py)."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import subprocess
@@ -16,13 +16,8 @@ import pytest
 
 from jaxwheel.control.config import ControllerConfig
 from jaxwheel.control.controller import SlerpMPCController
-from jaxwheel.control.ipopt import (
-    IpoptSettings,
-    crosscheck_problem,
-    evaluate_cost,
-    max_violation,
-    solve_ipopt,
-)
+from jaxwheel.control.ipopt import IpoptSettings, evaluate_cost, max_violation, solve_ipopt
+from jaxwheel.control.ipopt_crosscheck import crosscheck_scenario, make_peers
 from jaxwheel.control.mpc import project
 from jaxwheel.control.problems import ProblemConfig, advance, random_scenario, scenario_problem
 from jaxwheel.errors import ConfigError
@@ -31,8 +26,7 @@ N_PROBLEMS = 4
 SEED = 11
 OPTIONS = IpoptSettings(max_iter=150)
 # The cross-check asserts with the controller's default refinement (L-BFGS, 40 iterations; measured:
-# 95 % of 20 problems within 1 % of Ipopt, median gap +0.02 %). Nothing is overridden.
-CONVERGED: dict = {}
+# 98 % of 53 solved cold problems within 1 % of native Ipopt, docs/ipopt.md). Nothing is overridden.
 SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
@@ -47,12 +41,17 @@ def setup(robot):
 
 
 @pytest.fixture(scope="module")
-def crosscheck_rows(setup):
-    _, settings, _, problems = setup
-    settings = dataclasses.replace(settings, **CONVERGED)
+def crosscheck_rows(setup, robot):
+    """The cross-check's cold rows (one cycle per scenario) against native Ipopt."""
+    cfg, settings, scenarios, _ = setup
+    peers = make_peers(settings, OPTIONS, fatrop=False)
     key = jax.random.PRNGKey(0)
-    return [crosscheck_problem(p, settings, jax.random.fold_in(key, i), OPTIONS, repeats=1)
-            for i, p in enumerate(problems)]
+    rows = []
+    for i, sc in enumerate(scenarios):
+        rows += crosscheck_scenario(sc, lambda s: scenario_problem(SlerpMPCController(cfg, robot), s),
+                                    settings, peers, jax.random.fold_in(key, i), cycles=1,
+                                    repeats=1, dt=cfg.dt, index=i)
+    return rows
 
 
 def _feasible_neighbours(rng, u, u_prev, settings, step, count):
@@ -114,13 +113,14 @@ def test_warm_start_from_the_previous_cycle_matches_a_cold_solve(setup):
 def test_jax_solution_satisfies_bounds_and_acceleration_limits(crosscheck_rows):
     for row in crosscheck_rows:
         assert row["jax_max_violation"] <= 1e-6
-        assert row["ipopt_max_violation"] <= 1e-6
+        assert row["ipopt"]["max_violation"] <= 1e-6
 
 
-def test_jax_cost_within_one_percent_of_ipopt_on_most_problems(crosscheck_rows):
-    passed = [r["jax_cost"] <= 1.01 * r["ipopt_cost"] + 1e-3 for r in crosscheck_rows]
-    gaps = [round(r["rel_gap"], 4) for r in crosscheck_rows]
-    assert sum(passed) >= N_PROBLEMS - 1, f"relative gaps {gaps}"
+def test_jax_cost_within_one_percent_of_ipopt_on_most_solved_problems(crosscheck_rows):
+    solved = [r for r in crosscheck_rows if r["ipopt"]["success"]]
+    passed = [r["jax_cost"] <= 1.01 * r["ipopt"]["cost"] + 1e-9 for r in solved]
+    gaps = [round(r["ipopt"]["rel_gap"], 4) for r in crosscheck_rows]
+    assert len(solved) >= N_PROBLEMS - 1 and sum(passed) >= len(solved) - 1, f"gaps {gaps}"
 
 
 def test_ipopt_settings_are_validated():
