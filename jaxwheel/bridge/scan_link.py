@@ -218,7 +218,8 @@ class ScanSubscriber:
 
     def stop(self) -> None:
         self._stop.set()
-        self._thread.join(timeout=2.0)
+        if self._thread.ident is not None:  # (a start-up that failed before start())
+            self._thread.join(timeout=2.0)
 
     def _run(self) -> None:
         if self.thread_init is not None:

@@ -75,6 +75,12 @@ def test_scan_publisher_to_subscriber_over_loopback():
     assert [float(m.ranges[0]) for m in got] == [0, 1, 2, 3, 4]
 
 
+def test_a_subscriber_never_started_stops():
+    """A start-up that fails after the subscriber is made (e.g. a bad ros2.interface) shuts it
+    down before start(): one error line, not a RuntimeError from join()."""
+    ScanSubscriber("127.0.0.1", 9, lambda m, t: None).stop()
+
+
 def _dog(**kw):
     return Watchdog(WatchdogConfig(**kw), period_s=0.05, scans_required=True, t0=0.0)
 
