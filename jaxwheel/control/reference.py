@@ -329,10 +329,13 @@ def smooth_path(poses: np.ndarray, sigma_m: float, start_heading: float | None =
     positions and the last heading (the goal's) kept. Rounds the A* path's corners (straight
     stretches at grid angles) into turns of radius ~ sigma / corner angle.
 
-    Heading-aware: the path is extended 3 sigma backwards along ``start_heading`` (the chair's;
-    None or more than 90 deg off the first segment: along the first segment) and forwards
-    along its last segment before smoothing, so the smoothed path leaves the chair along its
-    heading (no turn on the spot to the planner's first segment) and ends straight."""
+    Heading-aware: the path is extended 3 sigma backwards by its mirror image about the line
+    through the chair along ``start_heading`` (the chair's; None or more than 90 deg off the
+    first segment: along the first segment) and forwards along its last segment before
+    smoothing, so the smoothed path leaves the chair exactly along its heading (no turn on the
+    spot to the planner's first segment: the A* path leaves the chair on paper_corridor at
+    -0.8 to -0.97 rad, a straight extension still left the chair 0.3 rad off it; issue 24) and
+    ends straight."""
     from scipy.ndimage import gaussian_filter1d
 
     seg = np.hypot(*np.diff(poses[:, :2], axis=0).T)
@@ -349,8 +352,12 @@ def smooth_path(poses: np.ndarray, sigma_m: float, start_heading: float | None =
         else float(start_heading)
     last = np.arctan2(*(xy[-1] - xy[-2])[::-1])
     tail = ds * np.arange(int(np.ceil(3.0 * sigma_m / ds)), 0, -1)[:, None]
-    xy = np.concatenate([xy[0] - tail * [np.cos(back), np.sin(back)], xy,
-                         xy[-1] + tail[::-1] * [np.cos(last), np.sin(last)]])
+    # behind the start: the path mirrored about the line along ``back`` (its sideways offset
+    # from that line is even in arclength), so the smoothed tangent at the chair is ``back``
+    u = np.array([np.cos(back), np.sin(back)])
+    mirror = np.arange(len(tail), 0, -1).clip(max=len(xy) - 1)
+    head = xy[mirror] - 2.0 * grid[mirror][:, None] * u
+    xy = np.concatenate([head, xy, xy[-1] + tail[::-1] * [np.cos(last), np.sin(last)]])
     xy = gaussian_filter1d(xy, sigma_m / ds, axis=0, mode="nearest")[len(tail):-len(tail)]
     # the chair's and the goal's positions exactly: the offsets the smoothing left at the two
     # ends, faded out by a smoothstep (no kink where the fade ends, issue 24) over 2 sigma from

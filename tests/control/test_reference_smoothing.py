@@ -58,6 +58,13 @@ def test_no_kink_where_the_start_offset_fades_out():
     np.testing.assert_allclose(smooth[0, :2], path[0, :2], atol=1e-9)
 
 
+def test_the_smoothed_path_leaves_the_chair_along_its_heading():
+    # the A* path leaves at 0 rad, the chair faces 0.3 rad: the reference starts at 0.3 rad
+    for heading in (0.3, -0.3):
+        smooth = smooth_path(corner_path(), 0.8, start_heading=heading)
+        assert smooth[0, 2] == pytest.approx(heading, abs=0.03)
+
+
 def reference_turn_rates(path, **kw):
     from jaxwheel.control.reference import build_reference
 
