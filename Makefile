@@ -24,7 +24,7 @@ demo: $(STAMP)
 	$(PY) experiments/navigate.py scenario=paper_corridor  # -> outputs/navigate/<run id>/ (a new one each time)
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check jaxwheel experiments tests
+	$(VENV)/bin/ruff check jaxwheel hydra_plugins experiments tests
 
 # Two pytest workers (one per core); a test file stays on one worker, so its module-scoped
 # fixtures (compiled controllers, exported artifacts) are built once. PYTEST_WORKERS=0 runs serially.
