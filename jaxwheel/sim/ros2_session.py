@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 
 import numpy as np
 
@@ -38,6 +39,7 @@ FRAMES = ("map", "odom", "base_link", "lidar")
 OUTPUTS = ("clock", "tf", "tf_static", "odom", "scan", "points", "cmd_vel", "plan",
            "local_plan", "via_points", "map", "diagnostics")
 WAIT_POLL_S = 0.05  # while waiting for a goal after the last one
+RATE_WINDOW_PERIODS = 50  # /diagnostics' achieved rate_factor: over this many recent periods
 
 
 class SimRos2Session:
@@ -48,7 +50,8 @@ class SimRos2Session:
         self.nav = nav
         self.grid = grid  # the true map (goal bounds, collision moves)
         self.log = log  # the episode's EpisodeLog (events)
-        self.wall0 = time.monotonic()
+        self.wall0 = time.monotonic()  # wall time of sim time 0 (pacing)
+        self.recent: deque = deque(maxlen=RATE_WINDOW_PERIODS)  # (wall, sim time) per period
         self.last_map_t = -math.inf
         self.map_sent: np.ndarray | None = None
         self.path_sent = None
@@ -94,11 +97,18 @@ class SimRos2Session:
             self._wait_for_goal(s, loop)
 
     def _pace(self, t: float) -> None:
-        if self.cfg.rate_factor <= 0:
-            return
-        delay = self.wall0 + t / self.cfg.rate_factor - time.monotonic()
-        if delay > 0:
-            time.sleep(delay)
+        """Sleep until real time x rate_factor reaches ``t``. A loop more than a period behind
+        (the first period's compilation, a stall) goes on from where it is instead of running
+        unpaced until it caught up (a burst RViz would show as a fast-forward)."""
+        factor = self.cfg.rate_factor
+        if factor > 0:
+            now = time.monotonic()
+            delay = self.wall0 + t / factor - now
+            if delay > 0:
+                time.sleep(delay)
+            elif -delay > self.nav.sim.dt / factor:
+                self.wall0 = now - t / factor
+        self.recent.append((time.monotonic(), t))
 
     def _publish(self, s, loop) -> None:
         w, t = self.writers, s.t
@@ -174,8 +184,7 @@ class SimRos2Session:
             "base_link", "lidar", r.lidar_x, r.lidar_y, r.lidar_yaw, 0.0, r.lidar_z)]))
 
     def _diagnostics(self, s):
-        wall = time.monotonic() - self.wall0
-        values = {"sim_time_s": s.t, "rate_factor": s.t / wall if wall > 0 else math.nan,
+        values = {"sim_time_s": s.t, "rate_factor": self._achieved_rate(),
                   "goal_index": s.goals.index, "goals": len(s.goals.goals),
                   "controller_status": s.status, "outcome": s.outcome or "",
                   "goals_received": self.goals_received, "goals_ignored": self.goals_ignored,
@@ -183,6 +192,13 @@ class SimRos2Session:
         return m.DiagnosticArray(convert.header(s.t, ""), [convert.diagnostic_status(
             "jaxwheel_sim: episode", 1 if self.last_ignored else 0,
             self.last_ignored or "ok", values)])
+
+    def _achieved_rate(self) -> float:
+        """Simulated over wall seconds across the last RATE_WINDOW_PERIODS periods."""
+        if len(self.recent) < 2:
+            return math.nan
+        (w0, t0), (w1, t1) = self.recent[0], self.recent[-1]
+        return (t1 - t0) / (w1 - w0) if w1 > w0 else math.nan
 
     # ------------------------------------------------------------------ goals
     def _take_goals(self, s, loop) -> bool:
@@ -246,5 +262,6 @@ class SimRos2Session:
             self.writers["clock"].publish(m.Clock(convert.time_msg(s.t)))
             self._take_goals(s, loop)
         # (the sim clock stood still meanwhile; pacing resumes from here)
+        self.recent.clear()
         self.wall0 = time.monotonic() - (s.t / self.cfg.rate_factor if self.cfg.rate_factor
                                          else 0.0)

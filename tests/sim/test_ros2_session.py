@@ -21,6 +21,7 @@ from jaxwheel.robot import WheelchairParams
 from jaxwheel.ros2 import messages as m
 from jaxwheel.ros2.node import Ros2Node
 from jaxwheel.ros2.topics import topic_spec
+from jaxwheel.sim import ros2_session
 from jaxwheel.sim.config import SimRos2Config
 from jaxwheel.sim.episode import Navigator
 from jaxwheel.sim.localization import se2_compose
@@ -142,3 +143,24 @@ def test_bad_sim_ros2_settings_name_the_field():
                          ({"domain_id": 233}, "domain_id")):
         with pytest.raises(ConfigError, match=f"ros2\\.{name}"):
             SimRos2Config(**fields)
+
+
+def test_pacing_holds_real_time_and_a_late_start_is_no_burst(monkeypatch):
+    """rate_factor 2 on a fake clock: periods ahead are slept to real time x 2; a loop 5 s
+    behind (the first period's compilation) goes on paced from there, not unpaced until it
+    caught up; /diagnostics' rate_factor is the achieved one over recent periods."""
+    clock = [100.0]
+    monkeypatch.setattr(ros2_session.time, "monotonic", lambda: clock[0])
+    monkeypatch.setattr(ros2_session.time, "sleep", lambda s: clock.__setitem__(0, clock[0] + s))
+    session = object.__new__(SimRos2Session)
+    session.cfg = SimRos2Config(rate_factor=2.0)
+    session.nav = SimpleNamespace(sim=SimpleNamespace(dt=0.1))
+    session.wall0, session.recent = clock[0] - 5.0, ros2_session.deque(maxlen=50)
+    walls = []
+    for k in range(1, 21):
+        clock[0] += 0.01  # the loop's own work: 10 ms a period
+        session._pace(0.1 * k)
+        walls.append(clock[0])
+    assert walls[0] == pytest.approx(100.01)  # behind: no sleep, re-anchored
+    assert np.allclose(np.diff(walls), 0.05)  # then 0.1 s of sim time per 0.05 s of wall
+    assert session._achieved_rate() == pytest.approx(2.0)
