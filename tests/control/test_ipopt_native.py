@@ -21,9 +21,9 @@ from jaxwheel.control.cost import (
     total_cost,
 )
 from jaxwheel.control.ipopt import IpoptSettings, casadi, evaluate_cost, max_violation
-from jaxwheel.control.ipopt_native import SUCCESS, NativeNLP, check_grid
+from jaxwheel.control.ipopt_native import SUCCESS, NativeNLP, check_grid, check_stage_hessian
 from jaxwheel.control.problems import ProblemConfig, random_scenario, scenario_problem
-from jaxwheel.errors import ConfigError
+from jaxwheel.errors import ConfigError, JaxwheelError
 
 SEED = 21
 N_PROBLEMS = 3
@@ -163,6 +163,19 @@ def test_fatrop_on_the_stagewise_layout_reaches_ipopts_optimum(variant):
     assert abs(cold.cost - ipopt.cost) <= 1e-6 * abs(ipopt.cost)
     warm = fatrop.solve(problem, warm=cold)
     assert warm.success and abs(warm.cost - ipopt.cost) <= 1e-6 * abs(ipopt.cost)
+
+
+def test_a_hessian_coupling_two_stages_is_refused_for_fatrop():
+    """fatrop would drop Hessian entries outside its stage blocks: check_stage_hessian refuses
+    them (z = [s_0, u_0 | s_1, u_1 | s_2], stride 7, horizon 2)."""
+    from types import SimpleNamespace
+
+    sym = SimpleNamespace(z=casadi.SX.sym("z", 19), stride=7)
+    inside = casadi.Sparsity.triplet(19, 19, [0, 5, 8, 14], [6, 5, 13, 18])
+    check_stage_hessian(inside, sym, 2)  # entries within stages 0, 0, 1, 2
+    coupled = casadi.Sparsity.triplet(19, 19, [5, 0], [12, 1])  # u_0 with u_1
+    with pytest.raises(JaxwheelError, match=r"couples stages \(1 entries, first at z\[5\], z\[12\]"):
+        check_stage_hessian(coupled, sym, 2)
 
 
 def test_bad_input_is_a_config_error(robot):
