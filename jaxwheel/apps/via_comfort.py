@@ -19,7 +19,8 @@ than one suite, one over the suites pooled (the settings that ran all of them), 
   Wilcoxon signed-rank on each comfort metric and on time to goal (pairs where both reached),
   median difference (this - reference) and the two-sided p (not adjusted for multiplicity);
 - a plain sentence per via method: is the reference's ride more directional (less total
-  heading change and less rotation beyond the plan) than that method's, and by how much;
+  heading change and less rotation beyond the plan) than that method's, and by how much
+  (means over the paired episodes);
 - a figure: one panel per comfort metric against time to goal, one point per setting, both
   intervals as error bars (``via_comfort_<suite>.png``; the last block ``via_comfort.png``).
 
@@ -73,8 +74,12 @@ def load_episodes(out: Path, setting: str, suites: list[str]) -> list[dict[str, 
     episodes = []
     for suite in suites:
         path = out / setting / suite / "results.json"
+        partial = path.with_name("episodes.jsonl")  # a run still going or interrupted
         if path.is_file():
             episodes += json.loads(path.read_text())["episodes"]
+        elif partial.is_file():
+            episodes += [json.loads(line) for line in partial.read_text().splitlines()
+                         if line.strip()]
     return episodes
 
 
@@ -111,9 +116,13 @@ def paired(ref_eps, eps, metrics) -> dict[str, Any]:
              if "error" not in (a.get("outcome"), b.get("outcome"))]
     out = {}
     for m in ["time_to_goal_s", *metrics]:
-        a = [metric_values([x], m)[0] for x, _ in pairs]
-        b = [metric_values([y], m)[0] for _, y in pairs]
-        out[m] = vars(stats.wilcoxon_paired(a, b))
+        a = np.array([metric_values([x], m)[0] for x, _ in pairs])
+        b = np.array([metric_values([y], m)[0] for _, y in pairs])
+        both = np.isfinite(a) & np.isfinite(b)
+        # the means over the pairs themselves (the table's means may cover other episodes)
+        out[m] = vars(stats.wilcoxon_paired(list(a), list(b))) | {
+            "reference_mean": float(a[both].mean()) if both.any() else None,
+            "mean": float(b[both].mean()) if both.any() else None}
     return out
 
 
@@ -122,12 +131,16 @@ def cell(iv: dict[str, Any], fmt: str = "{:.3g}") -> str:
 
 
 def directional_sentence(ref: str, name: str, rows: dict, tests: dict) -> str:
-    """Plainly: does the reference turn less than ``name`` (total heading change, excess)?"""
+    """Plainly: does the reference turn less than ``name`` (total heading change, excess), over
+    the episodes both ran?"""
     parts = []
     for m in ("total_heading_change_rad", "excess_rotation_rad"):
         if m not in tests:
             continue
-        t, mine, theirs = tests[m], rows[ref][m]["estimate"], rows[name][m]["estimate"]
+        t = tests[m]
+        mine, theirs = t["reference_mean"], t["mean"]  # over the same episodes
+        if mine is None:
+            continue
         sig = "significant" if t["p_value"] < 0.05 else "not significant"
         parts.append(f"{LABELS[m].split(' [')[0]}: {ref} {mine:.2f} vs {name} {theirs:.2f} rad, "
                      f"{ref} turns {abs(mine - theirs):.2f} rad "
@@ -136,8 +149,7 @@ def directional_sentence(ref: str, name: str, rows: dict, tests: dict) -> str:
                      f"{t['median_difference']:+.2f} rad, Wilcoxon p = {t['p_value']:.3g}, "
                      f"n = {t['n']}: {sig})")
     total = tests["total_heading_change_rad"]
-    less = rows[ref]["total_heading_change_rad"]["estimate"] < \
-        rows[name]["total_heading_change_rad"]["estimate"]
+    less = (total["reference_mean"] or 0.0) < (total["mean"] or 0.0)
     if total["p_value"] >= 0.05:
         verdict = f"not measurably more directional than {name}'s"
     else:
