@@ -560,8 +560,14 @@ def load_config(schema: type, path: str | None = None, overrides: list[str] | No
             node = OmegaConf.merge(node, OmegaConf.from_dotlist(list(overrides)))
         return OmegaConf.to_object(node)
     except OmegaConfBaseException as exc:
-        where = path or schema.__name__
-        raise ConfigError(f"{where}: {exc.msg if hasattr(exc, 'msg') else exc}") from None
+        raise ConfigError(_one_line(exc, path or schema.__name__)) from None
+
+
+def _one_line(exc: OmegaConfBaseException, where: str) -> str:
+    """OmegaConf's error as one line naming the field (its message has the key on another)."""
+    text = str(exc.msg if hasattr(exc, "msg") else exc).splitlines()[0].rstrip(".")
+    key = getattr(exc, "full_key", None)
+    return f"{key}: {text} (in {where} or an override)" if key else f"{where}: {text}"
 
 
 def schema_object(schema: type, node: Any, group: str) -> Any:

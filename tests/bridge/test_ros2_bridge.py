@@ -189,3 +189,11 @@ def test_goal_poses_are_checked_and_odom_goals_moved_to_the_map():
 def test_bad_ros2_settings_name_the_field(overrides, field):
     with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
         load_config(BridgeConfig, None, overrides)
+
+
+@pytest.mark.parametrize("override, field", [("ros2.peers=1.2.3.4", "ros2.peers"),
+                                             ("ros2.domain_id=abc", "ros2.domain_id")])
+def test_a_value_of_the_wrong_type_is_one_line_naming_the_field(override, field):
+    with pytest.raises(ConfigError) as err:
+        load_config(BridgeConfig, None, [override])
+    assert str(err.value).startswith(f"{field}: ") and "\n" not in str(err.value)
