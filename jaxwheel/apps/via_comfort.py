@@ -291,8 +291,15 @@ def hydra_main(cfg: DictConfig) -> dict:
 
 
 def main() -> None:
+    """The console script. A Ctrl-C reaches the evaluate process too (it keeps the episodes it
+    finished: resume=true): one line and status 130, not a traceback."""
     os.environ.setdefault("JAXWHEEL_THREADS", "1")
-    hydra_main()
+    try:
+        hydra_main()
+    except KeyboardInterrupt:
+        print("interrupted: every finished episode is kept under out/; run the same command "
+              "again to resume", file=sys.stderr, flush=True)
+        sys.exit(130)
 
 
 if __name__ == "__main__":
