@@ -19,7 +19,7 @@ def peer_problem(address) -> str | None:
     host, port = _split_port(address)
     if port is not None and not (_PORT.fullmatch(port) and 1 <= int(port) <= 65535):
         return f"peer {address!r}: the port must be 1..65535"
-    if _is_ip(host) or _is_host_name(host):
+    if is_ip(host) or _is_host_name(host):
         return None
     return (f"peer {address!r}: expected an IP address or host name, optionally with :port "
             "(e.g. 192.168.1.20, chair-pc.local, [fe80::1]:7410)")
@@ -35,7 +35,8 @@ def _split_port(address: str) -> tuple[str, str | None]:
     return address, None
 
 
-def _is_ip(text: str) -> bool:
+def is_ip(text: str) -> bool:
+    """An IPv4 or IPv6 address (not a host name)."""
     try:
         ipaddress.ip_address(text)
     except ValueError:

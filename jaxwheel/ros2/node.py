@@ -13,7 +13,6 @@ to discover, for networks without multicast) build the XML configuration of the 
 instead; cyclonedds allows one configuration per domain id in a process.
 """
 
-import ipaddress
 import logging
 import os
 import socket
@@ -30,7 +29,7 @@ from cyclonedds.topic import Topic
 
 from jaxwheel.errors import ConfigError
 from jaxwheel.ros2 import qos as ros_qos
-from jaxwheel.ros2.network import peer_problem
+from jaxwheel.ros2.network import is_ip, peer_problem
 from jaxwheel.ros2.topics import dds_topic_name
 
 log = logging.getLogger(__name__)
@@ -47,7 +46,7 @@ def cyclonedds_config(interface: str | None = None, peers: tuple[str, ...] = ())
         return None
     general = ""
     if interface:
-        attr = "address" if _is_ip(interface) else "name"
+        attr = "address" if is_ip(interface) else "name"
         general = ("<General><Interfaces>"
                    f"<NetworkInterface {attr}={quoteattr(interface)}/>"
                    "</Interfaces></General>")
@@ -62,20 +61,12 @@ def cyclonedds_config(interface: str | None = None, peers: tuple[str, ...] = ())
 
 def check_interface(interface: str | None) -> None:
     """A clear error for an interface name this host does not have (cyclonedds' is vague)."""
-    if not interface or _is_ip(interface):
+    if not interface or is_ip(interface):
         return
     names = [name for _, name in socket.if_nameindex()]
     if interface not in names:
         raise ConfigError(f"ROS 2 network interface {interface!r}: no such interface on this "
                           f"host (it has {', '.join(names)}); give a name or an IP address")
-
-
-def _is_ip(text: str) -> bool:
-    try:
-        ipaddress.ip_address(text)
-    except ValueError:
-        return False
-    return True
 
 
 # One Domain (configuration) per domain id per process, kept alive while participants use it.
