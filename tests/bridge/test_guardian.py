@@ -50,8 +50,11 @@ def test_sigkill_without_guardian_chair_timeout_brakes(chair, start_proc, artifa
                                                        tmp_path):
     bridge, _ = driving_bridge(chair, start_proc, artifact_dir, tmp_path / "bag",
                                tmp_path / "stats.json", "guardian.enabled=false")
-    timeouts = chair.status()["command_timeouts"]
+    # Killed while commanded to move: the chair's timeout counts only against a moving target
+    # (a bridge braking for a cycle under load, v still > 0, made this test time out).
+    moving = wait_sim(chair, lambda st: st["target"] != [0.0, 0.0] and st["v"] > 0.05)
     t_kill = kill9(bridge)
+    timeouts = moving["command_timeouts"]
     truth = wait_sim(chair, lambda st: st["command_timeouts"] > timeouts and st["v"] == 0.0)
     assert truth["timeout_at"] > t_kill and truth["target"] == [0.0, 0.0]
     assert truth["host_control"] is True  # the timeout brakes; only a release gives it back
