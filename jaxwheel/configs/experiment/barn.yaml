@@ -8,6 +8,12 @@ defaults:
   - override /hydra/launcher: local
 
 suite: suites/barn50.json
+sim:
+  # The planar LiDAR and the true pose, as the README's BARN row and experiment/barn_cluster: with
+  # the RS-Helios + KISS-ICP defaults every BARN episode stops after 2 s ("localization lost").
+  lidar:
+    model: planar
+  localization: "true"
 seeds: 1
 progress: true  # one line per episode per job: [job 3] 12/18 episodes, last: ...
 
