@@ -20,13 +20,12 @@ import json
 import os
 import socket
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 from omegaconf import OmegaConf
 
-from jaxwheel.apps.benchmarks.bridge import _BareLoop, _free_udp_port, _Proc
+from jaxwheel.apps.benchmarks.bridge import _BareLoop, _free_udp_port, _Proc, work_and_artifact
 
 DEFAULTS = {
     "mode": "auto",  # bridge localization.mode
@@ -121,13 +120,7 @@ def pose_errors(truth: list, est: list) -> dict:
 
 def main(argv: list[str] | None = None) -> dict:
     cfg = OmegaConf.merge(OmegaConf.create(DEFAULTS), OmegaConf.from_cli(argv or sys.argv[1:]))
-    work = Path(cfg.work_dir) if cfg.work_dir else Path(tempfile.mkdtemp(prefix="bridge_loc_"))
-    work.mkdir(parents=True, exist_ok=True)
-    artifact = Path(cfg.artifact) if cfg.artifact else work / "artifact"
-    if not (artifact / "manifest.json").exists():
-        from jaxwheel.apps.benchmarks.bridge import export
-
-        export(artifact, cfg.rate_hz, OmegaConf.create({"export_overrides": []}))
+    work, artifact = work_and_artifact(cfg, "bridge_loc_")
     stats_path = work / f"stats_{cfg.mode}.json"
     stats_path.unlink(missing_ok=True)
     load_before = os.getloadavg()

@@ -19,12 +19,11 @@ from __future__ import annotations
 import json
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from jaxwheel.apps.benchmarks.bridge import _BareLoop, _Proc
+from jaxwheel.apps.benchmarks.bridge import _BareLoop, _Proc, work_and_artifact
 
 PEER = Path(__file__).resolve().parents[1] / "tests" / "bridge" / "ros2_peer.py"
 DEFAULTS = {
@@ -92,13 +91,7 @@ def _drive(cfg, peer: _Proc, bridge: _Proc) -> tuple[dict | None, int]:
 
 def main(argv: list[str] | None = None) -> dict:
     cfg = OmegaConf.merge(OmegaConf.create(DEFAULTS), OmegaConf.from_cli(argv or sys.argv[1:]))
-    work = Path(cfg.work_dir) if cfg.work_dir else Path(tempfile.mkdtemp(prefix="bridge_ros2_"))
-    work.mkdir(parents=True, exist_ok=True)
-    artifact = Path(cfg.artifact) if cfg.artifact else work / "artifact"
-    if not (artifact / "manifest.json").exists():
-        from jaxwheel.apps.benchmarks.bridge import export
-
-        export(artifact, cfg.rate_hz, OmegaConf.create({"export_overrides": []}))
+    work, artifact = work_and_artifact(cfg, "bridge_ros2_")
     stats_path = work / "stats_ros2.json"
     stats_path.unlink(missing_ok=True)
     load_before = os.getloadavg()

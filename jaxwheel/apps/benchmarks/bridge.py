@@ -129,6 +129,18 @@ def export(out: Path, rate: float, cfg: DictConfig) -> float:
     return time.perf_counter() - t0
 
 
+def work_and_artifact(cfg: DictConfig, prefix: str) -> tuple[Path, Path]:
+    """The work directory (``cfg.work_dir``, else a new temporary one) and the artifact
+    (``cfg.artifact``, else ``<work>/artifact``, exported at ``cfg.rate_hz`` unless it is there)
+    of a bridge experiment (experiments/bridge_ros2.py, bridge_localization.py)."""
+    work = Path(cfg.work_dir) if cfg.work_dir else Path(tempfile.mkdtemp(prefix=prefix))
+    work.mkdir(parents=True, exist_ok=True)
+    artifact = Path(cfg.artifact) if cfg.artifact else work / "artifact"
+    if not (artifact / "manifest.json").exists():
+        export(artifact, cfg.rate_hz, OmegaConf.create({"export_overrides": []}))
+    return work, artifact
+
+
 def run_rate(rate: float, duration: float, artifact: Path, work: Path, cfg: DictConfig) -> dict:
     a, b = list(cfg.goal_a), list(cfg.goal_b)
     sim = _Proc([sys.executable, "-m", "jaxwheel.bridge.chair_sim",
