@@ -33,3 +33,15 @@ def interrupt_within(exc: BaseException) -> KeyboardInterrupt | None:
         seen.add(id(exc))
         exc = exc.__cause__ or exc.__context__
     return None
+
+
+def exit_on_interrupt(entry, message: str) -> None:
+    """Run a console script's ``entry``; a Ctrl-C ends it with ``message`` on stderr and status
+    130 (what a shell reports for SIGINT), not a traceback."""
+    import sys
+
+    try:
+        entry()
+    except KeyboardInterrupt:
+        print(f"interrupted: {message}", file=sys.stderr, flush=True)
+        sys.exit(130)

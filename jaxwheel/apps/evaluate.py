@@ -37,6 +37,7 @@ from hydra.experimental.callback import Callback  # noqa: E402
 from omegaconf import DictConfig, OmegaConf  # noqa: E402
 
 from jaxwheel.config import register_configs, run_app  # noqa: E402
+from jaxwheel.errors import exit_on_interrupt  # noqa: E402
 from jaxwheel.provenance import config_hash  # noqa: E402
 from jaxwheel.sim.episode_store import Interrupted, signals_raise_interrupted  # noqa: E402
 from jaxwheel.sweeps import failure_summary, sweep_job_guard  # noqa: E402
@@ -176,12 +177,8 @@ class SweepErrors(Callback):
 def main() -> None:
     """The console script. A Ctrl-C of a sweep reaches the launching process too (its jobs
     write their partial results themselves): one line and status 130, not a traceback."""
-    try:
-        hydra_main()
-    except KeyboardInterrupt:
-        print("interrupted: the sweep's jobs keep what they recorded; re-submit it with the "
-              "same hydra.sweep.dir and resume=true", file=sys.stderr, flush=True)
-        sys.exit(130)
+    exit_on_interrupt(hydra_main, "the sweep's jobs keep what they recorded; re-submit it "
+                                  "with the same hydra.sweep.dir and resume=true")
 
 
 if __name__ == "__main__":

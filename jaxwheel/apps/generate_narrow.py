@@ -13,7 +13,6 @@ runs. Same configuration, same files (:mod:`jaxwheel.sim.narrow`).
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import hydra
@@ -21,7 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from jaxwheel.config import check_known_keys, register_configs, run_app, to_object
-from jaxwheel.errors import ConfigError
+from jaxwheel.errors import ConfigError, exit_on_interrupt
 from jaxwheel.sim.narrow import NarrowConfig, generate, write_suite
 
 register_configs()
@@ -70,11 +69,7 @@ def hydra_main(cfg: DictConfig) -> dict:
 def main() -> None:
     """The console script. Scenarios are generated in memory and written at the end (the suite
     JSON last), so a Ctrl-C while generating leaves no files."""
-    try:
-        hydra_main()
-    except KeyboardInterrupt:
-        print("interrupted: no suite written", file=sys.stderr, flush=True)
-        sys.exit(130)
+    exit_on_interrupt(hydra_main, "no suite written")
 
 
 if __name__ == "__main__":

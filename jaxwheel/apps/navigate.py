@@ -9,7 +9,6 @@ rosbag2 (MCAP) log into the Hydra run directory and prints a one-line result.
 """
 
 import os
-import sys
 from pathlib import Path
 
 from jaxwheel.config import set_thread_env
@@ -23,6 +22,7 @@ from hydra.core.hydra_config import HydraConfig  # noqa: E402
 from omegaconf import DictConfig, OmegaConf  # noqa: E402
 
 from jaxwheel.config import register_configs, run_app  # noqa: E402
+from jaxwheel.errors import exit_on_interrupt  # noqa: E402
 
 register_configs()
 
@@ -101,12 +101,7 @@ def name_after_map(cfg: DictConfig, overrides) -> None:
 def main() -> None:
     """The console script: a Ctrl-C ends the episode with one line and status 130, not a
     traceback (the run directory keeps what was written before it: navigate.log)."""
-    try:
-        hydra_main()
-    except KeyboardInterrupt:
-        print("interrupted: the episode was not finished; no summary written", file=sys.stderr,
-              flush=True)
-        sys.exit(130)
+    exit_on_interrupt(hydra_main, "the episode was not finished; no summary written")
 
 
 if __name__ == "__main__":

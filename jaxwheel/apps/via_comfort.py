@@ -43,7 +43,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from jaxwheel import stats
 from jaxwheel.config import register_configs, run_app
-from jaxwheel.errors import ConfigError
+from jaxwheel.errors import ConfigError, exit_on_interrupt
 
 register_configs()
 
@@ -294,12 +294,8 @@ def main() -> None:
     """The console script. A Ctrl-C reaches the evaluate process too (it keeps the episodes it
     finished: resume=true): one line and status 130, not a traceback."""
     os.environ.setdefault("JAXWHEEL_THREADS", "1")
-    try:
-        hydra_main()
-    except KeyboardInterrupt:
-        print("interrupted: every finished episode is kept under out/; run the same command "
-              "again to resume", file=sys.stderr, flush=True)
-        sys.exit(130)
+    exit_on_interrupt(hydra_main, "every finished episode is kept under out/; run the same "
+                                  "command again to resume")
 
 
 if __name__ == "__main__":
