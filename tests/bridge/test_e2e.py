@@ -50,13 +50,20 @@ def wait_sim(sim, predicate, timeout=20.0):
     raise AssertionError(f"simulator never reached the expected state; last {st}")
 
 
-@pytest.fixture
-def sim_with_link(start_sim, room_map, tmp_path):
-    link = tmp_path / "whill"
+PLANAR_180 = ("lidar.n_beams=180", "lidar.range_max=6.0")  # the end-to-end tests' scanner
+
+
+def room_chair(start_sim, room_map, link, *overrides):
+    """The chair simulator in the room at START, its serial link at ``link`` (``sim.link``)."""
     sim = start_sim(f"map_yaml={room_map}", f"start_pose=[{START[0]},{START[1]},{START[2]}]",
-                    f"link_path={link}", "lidar.n_beams=180", "lidar.range_max=6.0")
+                    f"link_path={link}", *overrides)
     sim.link = link
     return sim
+
+
+@pytest.fixture
+def sim_with_link(start_sim, room_map, tmp_path):
+    return room_chair(start_sim, room_map, tmp_path / "whill", *PLANAR_180)
 
 
 def test_drive_to_goal_through_faults(sim_with_link, start_proc, artifact_dir, tmp_path):

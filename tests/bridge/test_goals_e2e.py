@@ -14,7 +14,7 @@ import signal
 import socket
 import time
 
-from test_e2e import START, bag_topics, bridge_args, drain, wait_event
+from test_e2e import PLANAR_180, bag_topics, bridge_args, drain, room_chair, wait_event
 
 PERIOD = 0.05
 SCAN_STALE_S = 1.0  # configs/bridge/bridge.yaml
@@ -52,10 +52,7 @@ def arrived(bridge, seq, timeout=60):
 
 def test_goal_sequence_with_a_safe_stop_bad_goals_and_scans_stopped(
         start_sim, start_proc, room_map, artifact_dir, tmp_path):
-    link = tmp_path / "whill"
-    sim = start_sim(f"map_yaml={room_map}", f"start_pose=[{START[0]},{START[1]},{START[2]}]",
-                    f"link_path={link}", "lidar.n_beams=180", "lidar.range_max=6.0")
-    sim.link = link
+    sim = room_chair(start_sim, room_map, tmp_path / "whill", *PLANAR_180)
     port = free_udp_port()
     # The shipped config (runtime's default --config): scans watched with its scan_stale_s.
     bridge = start_proc(bridge_args(sim, artifact_dir, tmp_path, f"scan_port={sim.scan_port}",

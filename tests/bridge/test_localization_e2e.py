@@ -9,7 +9,7 @@ import json
 import math
 import time
 
-from test_e2e import START, bridge_args, wait_event
+from test_e2e import bridge_args, room_chair, wait_event
 
 GOAL = (-0.2, -1.8, 0.0)  # 1.8 m straight ahead: the odometry's heading drifts ~0.2 rad
 
@@ -38,10 +38,8 @@ def _pose_pairs(sim, bridge, until: float) -> list[tuple[list, list, list]]:
 
 def test_estimated_pose_tracks_the_true_pose(start_sim, start_proc, room_map, artifact_dir,
                                              tmp_path):
-    link = tmp_path / "whill"
-    sim = start_sim(f"map_yaml={room_map}", f"start_pose=[{START[0]},{START[1]},{START[2]}]",
-                    f"link_path={link}", "lidar.model=helios", "wheel_radius_error=[0.06,0.0]")
-    sim.link = link
+    sim = room_chair(start_sim, room_map, tmp_path / "whill", "lidar.model=helios",
+                     "wheel_radius_error=[0.06,0.0]")
     bridge = start_proc(bridge_args(
         sim, artifact_dir, tmp_path, f"scan_port={sim.scan_port}", "watchdog.overrun_periods=6",
         "watchdog.scan_stale_s=1.5",  # a loaded test host: clouds are ~0.7 MB each

@@ -19,7 +19,7 @@ import signal
 import sys
 from pathlib import Path
 
-from test_e2e import START, bridge_args, wait_event
+from test_e2e import PLANAR_180, bridge_args, room_chair, wait_event
 from test_goals_e2e import wait_for
 
 PEER = Path(__file__).with_name("ros2_peer.py")
@@ -76,10 +76,7 @@ def drive_on_points(sim, peer, start_proc, artifact_dir, tmp_path, domain):
 
 def test_goals_over_ros2_drive_the_chair_and_bad_inputs_are_ignored(
         start_sim, start_proc, room_map, artifact_dir, tmp_path):
-    link = tmp_path / "whill"
-    sim = start_sim(f"map_yaml={room_map}", f"start_pose=[{START[0]},{START[1]},{START[2]}]",
-                    f"link_path={link}", "lidar.n_beams=180", "lidar.range_max=6.0")
-    sim.link = link
+    sim = room_chair(start_sim, room_map, tmp_path / "whill", *PLANAR_180)
     domain = private_domain()
     peer = start_proc([sys.executable, str(PEER), str(domain), str(sim.scan_port)])
     peer.read_json("ready", timeout=30)
