@@ -46,8 +46,11 @@ def sweep_cmd(world: Path, launcher: str, sweep_dir: Path, *extra: str) -> list[
 
 
 def run_sweep(world: Path, launcher: str, sweep_dir: Path, *extra: str):
+    # Ray's driver folds log lines that differ only in numbers ("[repeated 3x across
+    # cluster]"), which would hide the workers' own lines the thread test reads.
+    env = {**os.environ, "RAY_DEDUP_LOGS": "0"}
     proc = subprocess.run(sweep_cmd(world, launcher, sweep_dir, *extra), capture_output=True,
-                          text=True, timeout=900, cwd=world)
+                          text=True, timeout=900, cwd=world, env=env)
     assert proc.returncode == 0, proc.stderr[-4000:]
     return proc
 
