@@ -911,6 +911,15 @@ def _drop_repeats(poses: np.ndarray) -> np.ndarray:
     return np.concatenate([poses[:1], poses[1:][~same]])
 
 
+def drivable_settings(cfg: ApproachConfig, robot: WheelchairParams) -> ApproachConfig:
+    """The search settings the robot can drive: no reverse primitives or joins for a robot that
+    cannot reverse (``v_min >= 0``, BARN's Jackal). With them barn_192's passage manoeuvre
+    backed up 0.2 m the Jackal could not drive: it stood there until 'no progress'."""
+    if cfg.reverse and robot.v_min >= 0.0:
+        return replace(cfg, reverse=False)
+    return cfg
+
+
 def plan_approach(
     costmap: Costmap,
     path_poses: np.ndarray,
@@ -947,6 +956,7 @@ def plan_approach(
     goal = np.asarray(goal_pose, dtype=np.float64).reshape(3).copy()
     goal[2] = float(wrap_angle(goal[2]))
     current = np.asarray(current_pose, dtype=np.float64).reshape(3)
+    cfg = drivable_settings(cfg, robot)
     if not cfg.enabled or len(path_poses) == 0:
         return Approach(None, -1, "approach disabled" if not cfg.enabled else "empty path")
     goal_xy = path_poses[-1, :2]  # the goal position the planner resolved (nearest_free)

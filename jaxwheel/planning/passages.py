@@ -26,6 +26,7 @@ from jaxwheel.planning.approach import (
     _drop_repeats,
     approach_field,
     direct_link_poses,
+    drivable_settings,
     pose_clearance,
     pose_free,
     search_manoeuvre,
@@ -320,9 +321,9 @@ def _field(costmap, poses, robot, planner: PlannerConfig, half_extra: float):
     return field._replace(exact=True, required=margin, goal_floor=margin, slope=0.0)
 
 
-def _search_config(planner: PlannerConfig):
+def _search_config(planner: PlannerConfig, robot: WheelchairParams):
     pc = planner.passages
-    return replace(planner.approach, max_expansions=pc.max_expansions,
+    return replace(drivable_settings(planner.approach, robot), max_expansions=pc.max_expansions,
                    preferred_clearance_m=pc.preferred_clearance_m,
                    clearance_weight=pc.clearance_weight,
                    turn_clearance_weight=pc.turn_clearance_weight,
@@ -382,7 +383,7 @@ def _window(poses, current, goal, run, od, robot, planner: PlannerConfig, cursor
         return None, f"passage near ({poses[f0, 0]:.2f}, {poses[f0, 1]:.2f}): no free pose " \
                      "before it"
     manoeuvre, tgt, expansions, status = search_manoeuvre(
-        field, _search_config(planner), root, targets, costs, planner.spacing_m)
+        field, _search_config(planner, robot), root, targets, costs, planner.spacing_m)
     where = f"({poses[f0, 0]:.2f}, {poses[f0, 1]:.2f})"
     if manoeuvre is None:
         why = "budget max_expansions exhausted" if status == 0 else "no collision-free manoeuvre"

@@ -210,6 +210,19 @@ def test_free_turn_at_the_goal_keeps_the_plain_path(bay):
                                   plan(costmap, [1.0, 1.0, 0.0], [5.2, 2.0, math.pi], CFG).poses)
 
 
+def test_a_robot_that_cannot_reverse_is_given_no_reverse_manoeuvre(bay, bay_plan):
+    # Backing into the bay is the only way to face out of it: a robot that cannot reverse
+    # (v_min = 0, BARN's Jackal) gets no manoeuvre it cannot drive, the wheelchair gets it.
+    _, costmap, _ = bay
+    goal, _ = bay_plan
+    start = np.array([1.5, 2.0, 0.0])
+    plain = plan(costmap, start, goal, CFG).poses
+    forward_only = replace(ROBOT, v_min=0.0)
+    for robot, found in ((forward_only, False), (ROBOT, True)):
+        result = plan_approach(costmap, plain, start, goal, robot, CFG.approach, CFG.spacing_m)
+        assert (result.poses is not None) == found, result.note
+
+
 def test_committed_replan_continues_from_the_current_pose(bay, bay_plan):
     _, costmap, checker = bay
     goal, path = bay_plan

@@ -287,3 +287,21 @@ def test_passage_manoeuvre_starts_at_the_chairs_own_heading():
     assert np.allclose(path.poses[first - 1], start, atol=1e-6) or np.allclose(
         path.poses[0], start, atol=1e-6)
     assert abs(float(np.angle(np.exp(1j * (path.poses[0, 2] - start[2]))))) < 0.1
+
+
+def test_a_robot_that_cannot_reverse_gets_a_forward_manoeuvre():
+    """BARN's Jackal (v_min = 0): the passage search drives forwards only. barn_192's manoeuvre
+    backed up 0.2 m, which the Jackal could not drive, and it stood there until 'no progress';
+    the wheelchair's manoeuvre from this start reverses 5 times."""
+    from dataclasses import replace
+
+    from jaxwheel.control.reference import REVERSE, segment_motions
+
+    grid, start, goal = door_grid([0.80]), (-1.0, -1.5, np.pi / 3), (2.5, 0.0, 0.0)
+    forward_only = replace(ROBOT, v_min=0.0)
+    path = plan(inflate_costmap(grid, forward_only, CFG.costmap), start, goal, CFG,
+                robot=forward_only)
+    assert path.passages, path.passage_note
+    assert not np.any(segment_motions(path.poses)[2] == REVERSE)
+    assert_clear(grid, path.poses)
+    assert np.any(segment_motions(plan_on(grid, start, goal).poses)[2] == REVERSE)
