@@ -23,9 +23,18 @@ class PathSmoothingConfig:
     2. Gradient smoothing (data term ``weight_data``, smoothness term ``weight_smooth``) of the
        densely resampled polyline for ``iterations`` sweeps; a point that would leave free space
        is kept where it was.
+
+    ``string_pull`` replaces step 1 by clearance-keeping string pulling
+    (jaxwheel.planning.string_pull): a straight segment (at most ``shortcut_max_length_m``)
+    replaces a stretch when it touches no impassable cell and keeps, from the impassable cells,
+    at least the smaller of the stretch's own smallest distance and ``string_pull_clearance_m``
+    (inf: never closer than the A* path), so A*'s staircases (diagonal, straight, diagonal
+    across a corridor) become one rise. Off by default (issue 24, docs/comfort.md).
     """
 
     shortcut: bool = True
+    string_pull: bool = False
+    string_pull_clearance_m: float = 0.25
     shortcut_cost_rtol: float = 0.0  # 0: a shortcut must not cost more than the cells it replaces
     shortcut_max_length_m: float = 5.0  # longest straight segment tried (bounds the work)
     iterations: int = 50
@@ -38,6 +47,8 @@ class PathSmoothingConfig:
                 f"must be >= 0, got {self.shortcut_cost_rtol}")
         require(self.shortcut_max_length_m > 0, "shortcut_max_length_m",
                 f"must be > 0 m, got {self.shortcut_max_length_m}")
+        require(self.string_pull_clearance_m >= 0, "string_pull_clearance_m",
+                f"must be >= 0 m (inf: the A* path's own), got {self.string_pull_clearance_m}")
         require(self.iterations >= 0, "iterations", f"must be >= 0, got {self.iterations}")
         require(0 <= self.weight_data <= 1, "weight_data",
                 f"must be in [0, 1], got {self.weight_data}")

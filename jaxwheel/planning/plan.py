@@ -35,6 +35,7 @@ from jaxwheel.planning.path import (
     shortcut,
     wrap_angle,
 )
+from jaxwheel.planning.string_pull import pull_path
 from jaxwheel.robot import WheelchairParams, circumscribed_radius
 
 _COST_NAMES = {
@@ -220,7 +221,10 @@ def _smoothed_poses(costmap: Costmap, traversal: np.ndarray, cells, start_point,
     step = sm.check_step_cells
     spacing = cfg.spacing_m / res
     corners = raw
-    if sm.shortcut:
+    if sm.string_pull:  # and the smoothing below keeps the clearance it kept
+        corners, traversal = pull_path(traversal, raw, step, sm.shortcut_max_length_m / res,
+                                       sm.string_pull_clearance_m / res)
+    elif sm.shortcut:
         corners = shortcut(traversal, raw, step, sm.shortcut_cost_rtol, sm.shortcut_max_length_m / res)
     candidates = []
     if sm.iterations > 0:

@@ -14,6 +14,8 @@ nearest_free_radius_m: 0.5
 spacing_m: 0.05
 smoothing:
   shortcut: true
+  string_pull: false          # clearance-keeping string pulling instead (docs/comfort.md)
+  string_pull_clearance_m: 0.25   # it keeps min(the A* stretch's clearance, this) (inf: the former)
   shortcut_cost_rtol: 0.0
   shortcut_max_length_m: 5.0
   iterations: 50
