@@ -24,11 +24,12 @@ class PathSmoothingConfig:
        densely resampled polyline for ``iterations`` sweeps; a point that would leave free space
        is kept where it was.
 
-    ``string_pull`` replaces step 1 by clearance-keeping string pulling
-    (jaxwheel.planning.string_pull): a straight segment (at most ``shortcut_max_length_m``)
-    replaces a stretch when it touches no impassable cell and keeps, from the impassable cells,
-    at least the smaller of the stretch's own smallest distance and ``string_pull_clearance_m``
-    (inf: never closer than the A* path), so A*'s staircases (diagonal, straight, diagonal
+    ``string_pull``: then clearance-keeping string pulling (jaxwheel.planning.string_pull) of
+    the smoothed path's stretches between narrow-passage manoeuvres (after the passage search;
+    the manoeuvres stay): a straight segment (at most ``shortcut_max_length_m``) replaces a
+    stretch when it touches no impassable cell and keeps, from the impassable cells, at least
+    the smaller of the stretch's own smallest distance and ``string_pull_clearance_m`` (inf:
+    never closer than the smoothed path), so A*'s staircases (diagonal, straight, diagonal
     across a corridor) become one rise. Off by default (issue 24, docs/comfort.md).
     """
 

@@ -35,7 +35,7 @@ from jaxwheel.planning.path import (
     shortcut,
     wrap_angle,
 )
-from jaxwheel.planning.string_pull import pull_path
+from jaxwheel.planning.string_pull import pull_open_stretches
 from jaxwheel.robot import WheelchairParams, circumscribed_radius
 
 _COST_NAMES = {
@@ -184,6 +184,9 @@ def plan(
     if judge:
         found = refine_passages(costmap, od, poses, start, goal, robot, cfg)
         poses, spans, passage_note = found.poses, found.spans, found.note
+    if cfg.smoothing.string_pull:  # the stretches between the narrow-passage manoeuvres
+        poses, spans = pull_open_stretches(costmap.geometry, traversal, poses, spans, cfg)
+    if judge:
         if spans:
             first_join = spans[-1][1]
         if found.reaches_goal:
@@ -221,10 +224,7 @@ def _smoothed_poses(costmap: Costmap, traversal: np.ndarray, cells, start_point,
     step = sm.check_step_cells
     spacing = cfg.spacing_m / res
     corners = raw
-    if sm.string_pull:  # and the smoothing below keeps the clearance it kept
-        corners, traversal = pull_path(traversal, raw, step, sm.shortcut_max_length_m / res,
-                                       sm.string_pull_clearance_m / res)
-    elif sm.shortcut:
+    if sm.shortcut:
         corners = shortcut(traversal, raw, step, sm.shortcut_cost_rtol, sm.shortcut_max_length_m / res)
     candidates = []
     if sm.iterations > 0:

@@ -1,4 +1,4 @@
-"""Clearance-keeping string pulling of the A* cell path (``planner.smoothing.string_pull``).
+"""Clearance-keeping string pulling of the planned path (``planner.smoothing.string_pull``).
 
 An 8-connected A* path that has to rise across a corridor does it in grid steps: diagonal,
 straight, diagonal (a staircase). The chair following it turns left, right, left where one
@@ -12,7 +12,8 @@ inflation's edge: the footprint's inscribed circle just touches an obstacle ther
 the smaller of the stretch's own smallest distance and ``floor`` cells. ``floor = inf``: the
 path never comes closer to an obstacle than the A* path did between the same two points;
 ``floor = 0``: plain line-of-sight string pulling. Greedy: from each kept vertex, the farthest
-admissible later vertex within ``max_length`` cells.
+admissible later vertex within ``max_length`` cells. :func:`pull_open_stretches` applies it to
+the smoothed A* path after the narrow-passage search, between its manoeuvres (they stay).
 
 Geometry in continuous grid coordinates (row, col), as :mod:`jaxwheel.planning.path`; segments
 are sampled every <= ``step`` cells (midpoints of equal sub-segments) as there.
@@ -25,6 +26,8 @@ import math
 import numba
 import numpy as np
 from scipy.ndimage import distance_transform_edt
+
+from jaxwheel.planning.path import headings, resample
 
 
 def clearance_cells(traversal: np.ndarray) -> np.ndarray:
@@ -103,19 +106,52 @@ def string_pull(traversal: np.ndarray, points: np.ndarray, step: float, max_leng
     return points[_pull_kernel(clearance, points, float(step), float(max_length), float(floor))]
 
 
-def pull_path(traversal: np.ndarray, raw: np.ndarray, step: float, max_length: float,
-              floor: float) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`string_pull` of the raw A* polyline, and the traversal grid the later stages
-    (gradient smoothing, the passability check of the resampled path) should use: ``traversal``
-    with the cells closer than min(``floor``, the raw path's smallest clearance) less one cell
-    to an impassable cell made impassable, so smoothing does not give back the clearance the
-    pull kept (the cell of slack: the resampled chords cut the pulled corners by < 1 cell)."""
-    raw = np.ascontiguousarray(raw, dtype=np.float64)
+def _pull_stretch(geometry, traversal, clearance, poses, cfg) -> np.ndarray:
+    """One open stretch of world poses (M, 3), pulled: its end poses kept as they are, between
+    them the pulled polyline resampled at ``cfg.spacing_m`` with tangent headings."""
+    if len(poses) <= 2:
+        return poses
+    res = float(geometry.resolution)
+    sm = cfg.smoothing
+    grid_xy = geometry.world_to_cell_float(poses[:, :2])
+    kept = string_pull(traversal, grid_xy, sm.check_step_cells, sm.shortcut_max_length_m / res,
+                       sm.string_pull_clearance_m / res, clearance)
+    if len(kept) == len(grid_xy):
+        return poses
+    xy = geometry.cell_to_world(resample(kept, cfg.spacing_m / res) - 0.5)
+    xy[0], xy[-1] = poses[0, :2], poses[-1, :2]
+    theta = headings(xy, float(poses[-1, 2]))
+    theta[0] = poses[0, 2] if theta.size > 1 else theta[0]
+    return np.concatenate([xy, theta[:, None]], axis=1)
+
+
+def pull_open_stretches(geometry, traversal: np.ndarray, poses: np.ndarray, spans, cfg
+                        ) -> tuple[np.ndarray, tuple]:
+    """The planned poses (M, 3, world) with every stretch outside the narrow-passage manoeuvres
+    ``spans`` ((first, last) pose indices, jaxwheel.planning.passages) string-pulled on the
+    planner's ``traversal`` grid (``geometry``: its costmap's), and the spans' new indices. The
+    manoeuvres and every stretch's end poses are kept as they are. ``cfg``: the PlannerConfig
+    (spacing_m; smoothing's check_step_cells, shortcut_max_length_m, string_pull_clearance_m).
+
+    The first stretch's start heading stays the plan's (the tangent of the unpulled path there);
+    the reference leaves the chair along the chair's own heading anyway."""
+    poses = np.asarray(poses, dtype=np.float64)
     clearance = clearance_cells(traversal)
-    corners = string_pull(traversal, raw, step, max_length, floor, clearance)
-    cells = np.clip(np.floor(raw).astype(np.int64), 0, np.array(traversal.shape) - 1)
-    keep = min(float(floor), float(clearance[cells[:, 0], cells[:, 1]].min()))
-    return corners, np.where(clearance >= keep - 1.0, traversal, np.inf)
+    bounds = [0, *[i for span in spans for i in span], len(poses) - 1]
+    pieces, new_spans, count = [], [], 0
+    for k in range(0, len(bounds), 2):
+        first, last = bounds[k], bounds[k + 1]
+        piece = _pull_stretch(geometry, traversal, clearance, poses[first:last + 1], cfg)
+        piece = piece[1:] if k > 0 else piece  # its first pose ends the manoeuvre before
+        if k + 2 < len(bounds):  # its last pose starts the next manoeuvre
+            piece = piece[:-1]
+            span = poses[bounds[k + 1]:bounds[k + 2] + 1]
+            pieces += [piece, span]
+            new_spans.append((count + len(piece), count + len(piece) + len(span) - 1))
+            count += len(piece) + len(span)
+        else:
+            pieces.append(piece)
+    return np.concatenate(pieces), tuple(new_spans)
 
 
 def segment_clearance(clearance: np.ndarray, a, b, step: float, skip_blocked: bool = False

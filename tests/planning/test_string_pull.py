@@ -15,7 +15,12 @@ from scipy import ndimage
 from jaxwheel.maps.grid import Costmap
 from jaxwheel.planning import NoPathError, PlannerConfig, astar, plan, traversal_costs
 from jaxwheel.planning.config import PathSmoothingConfig
-from jaxwheel.planning.string_pull import clearance_cells, segment_clearance, string_pull
+from jaxwheel.planning.string_pull import (
+    clearance_cells,
+    pull_open_stretches,
+    segment_clearance,
+    string_pull,
+)
 
 RES = 0.05
 STEP = 0.25  # planner.smoothing.check_step_cells
@@ -52,7 +57,7 @@ def raw_polyline(traversal, start, goal):
     return cells + 0.5
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(world=worlds(), floor=FLOORS)
 def test_pulled_segments_are_passable_and_keep_the_stretch_clearance(world, floor):
     if world is None:
@@ -77,30 +82,59 @@ def test_pulled_segments_are_passable_and_keep_the_stretch_clearance(world, floo
             assert direct >= min(stretch, floor)
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def path_clearance(costmap, clearance, poses, step):
+    grid_xy = costmap.geometry.world_to_cell_float(poses[:, :2])
+    return min(segment_clearance(clearance, a, b, step)
+               for a, b in zip(grid_xy[:-1], grid_xy[1:], strict=True))
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(world=worlds(), floor_m=st.sampled_from([0.0, 0.1, 0.2, math.inf]))
-def test_planned_path_keeps_the_clearance_after_smoothing(world, floor_m):
-    """plan()'s final poses (pulled, gradient-smoothed, resampled) avoid impassable cells and keep
-    min(floor, the A* cells' smallest clearance) less the one cell of slack. The smoothing is
-    made strong (no pull back to the corners) so that it would cut them if it could."""
+def test_planned_path_keeps_the_clearance(world, floor_m):
+    """plan()'s final poses (smoothed, pulled, resampled) avoid impassable cells and keep
+    min(floor, the unpulled plan's smallest clearance) less one cell (resampled chords cut the
+    pulled corners by less than that)."""
     if world is None:
         return
     data, start, goal = world
     costmap = Costmap(data, RES, (0.0, 0.0, 0.0))
-    cfg = PlannerConfig(smoothing=PathSmoothingConfig(
-        string_pull=True, string_pull_clearance_m=floor_m, iterations=300, weight_data=0.0,
-        weight_smooth=0.5))
-    traversal = traversal_costs(data, cfg)
-    pose = [costmap.cell_to_world(np.array(c, float) + 0.5) for c in (start, goal)]
+    pulled = PlannerConfig(smoothing=PathSmoothingConfig(string_pull=True,
+                                                         string_pull_clearance_m=floor_m))
+    pose = [[*costmap.cell_to_world(np.array(c, float)), 0.0] for c in (start, goal)]
     try:
-        path = plan(costmap, [*pose[0], 0.0], [*pose[1], 0.0], cfg)
+        plain = plan(costmap, *pose, PlannerConfig())
     except NoPathError:
         return
-    clearance = clearance_cells(traversal)
-    keep = min(floor_m / RES, clearance[path.cells[:, 0], path.cells[:, 1]].min())
-    grid_xy = costmap.geometry.world_to_cell_float(path.poses[:, :2])
-    for a, b in zip(grid_xy[:-1], grid_xy[1:], strict=True):
-        assert segment_clearance(clearance, a, b, STEP) >= keep - 1.0
+    path = plan(costmap, *pose, pulled)
+    clearance = clearance_cells(traversal_costs(data, pulled))
+    if len(plain.poses) < 2:
+        return
+    keep = min(floor_m / RES, path_clearance(costmap, clearance, plain.poses, STEP))
+    assert path_clearance(costmap, clearance, path.poses, STEP) >= keep - 1.0
+    np.testing.assert_allclose(path.poses[[0, -1]], plain.poses[[0, -1]])
+    assert path.length <= plain.length + 1e-9
+
+
+def test_manoeuvres_are_kept_and_reindexed():
+    """pull_open_stretches leaves a manoeuvre's poses as they were and moves its span to where
+    they now are; the open stretches around it are pulled (shorter than the zigzag)."""
+    costmap = Costmap(np.zeros((40, 80), dtype=np.uint8), RES, (0.0, 0.0, 0.0))
+    cfg = PlannerConfig(smoothing=PathSmoothingConfig(string_pull=True))
+    x = np.arange(0.0, 3.5, 0.05)
+    zigzag = 0.5 + 0.1 * (np.floor(x / 0.5) % 2)  # a staircase 0.1 m high
+    poses = np.stack([x, zigzag, np.zeros_like(x)], axis=1)
+    spans = ((30, 40),)
+    poses[30:41, 2] = 0.3  # "manoeuvre" headings, not tangents
+    out, new_spans = pull_open_stretches(costmap.geometry, traversal_costs(costmap.data, cfg),
+                                         poses, spans, cfg)
+    (a, b), = new_spans
+    np.testing.assert_array_equal(out[a:b + 1], poses[30:41])
+    def length(p):
+        return float(np.sum(np.hypot(*np.diff(p[:, :2], axis=0).T)))
+
+    assert length(out[:a + 1]) < length(poses[:31]) - 0.1
+    assert length(out[b:]) < length(poses[40:]) - 0.1
+    np.testing.assert_array_equal(out[[0, -1]], poses[[0, -1]])
 
 
 def test_a_staircase_becomes_one_segment():

@@ -14,8 +14,8 @@ nearest_free_radius_m: 0.5
 spacing_m: 0.05
 smoothing:
   shortcut: true
-  string_pull: false          # clearance-keeping string pulling instead (docs/comfort.md)
-  string_pull_clearance_m: 0.25   # it keeps min(the A* stretch's clearance, this) (inf: the former)
+  string_pull: false          # then clearance-keeping string pulling between manoeuvres (docs/comfort.md)
+  string_pull_clearance_m: 0.25   # it keeps min(the stretch's clearance, this) (inf: the former)
   shortcut_cost_rtol: 0.0
   shortcut_max_length_m: 5.0
   iterations: 50
