@@ -65,11 +65,19 @@ def test_breakdown_sums_to_total_and_has_every_term(setup):
 def test_batched_cost_equals_per_sequence_cost(setup):
     ctl, _, problem, cost = setup
     u = random_controls(7, (5, N, 2))
-    batched = cost_terms(u, problem, problem.weights, ctl.settings.cost)
+    batched = jax.jit(cost_terms, static_argnums=3)(u, problem, problem.weights,
+                                                    ctl.settings.cost)
     for i in range(5):
         _, single = cost(u[i], problem)
         for k in TERM_NAMES:
             assert float(batched[k][i]) == pytest.approx(float(single[k]), rel=1e-5, abs=1e-7)
+
+
+# Compiled once (in float64 inside enable_x64) for every drawn example, instead of op by op.
+_predict_states = jax.jit(predict_states, static_argnums=2)
+_rollout = jax.jit(rollout, static_argnums=2)
+_rollout_soa = jax.jit(rollout_soa, static_argnums=3, static_argnames="w_abs_max")
+_footprint_clearance = jax.jit(footprint_clearance, static_argnums=2)
 
 
 @given(st.integers(0, 10_000))
@@ -79,8 +87,8 @@ def test_predict_states_equals_robot_rollout(seed):
     u = rng.uniform([-0.2, -0.5], [0.4, 0.5], size=(20, 2))
     with jax.enable_x64(True):
         x0, u = jnp.asarray(x0), jnp.asarray(u)
-        fast = predict_states(x0, u, 0.1)
-        ref = rollout(x0, u, 0.1)
+        fast = _predict_states(x0, u, 0.1)
+        ref = _rollout(x0, u, 0.1)
         np.testing.assert_allclose(fast[:, :2], ref[:, :2], atol=1e-10)
         np.testing.assert_allclose(wrap_angle(fast[:, 2] - ref[:, 2]), 0.0, atol=1e-10)
 
@@ -93,8 +101,8 @@ def test_polynomial_rollout_equals_robot_rollout(seed):
     u = rng.uniform([-0.2, -0.5], [0.4, 0.5], size=(20, 2))
     with jax.enable_x64(True):
         x0, u = jnp.asarray(x0), jnp.asarray(u)
-        r = rollout_soa(x0, u[:, 0], u[:, 1], 0.1, w_abs_max=0.5)
-        ref = rollout(x0, u, 0.1)[1:]
+        r = _rollout_soa(x0, u[:, 0], u[:, 1], 0.1, w_abs_max=0.5)
+        ref = _rollout(x0, u, 0.1)[1:]
         np.testing.assert_allclose(r.x, ref[:, 0], atol=1e-12)
         np.testing.assert_allclose(r.y, ref[:, 1], atol=1e-12)
         np.testing.assert_allclose(wrap_angle(r.heading - ref[:, 2]), 0.0, atol=1e-12)
@@ -128,7 +136,7 @@ def test_obstacle_term_is_zero_far_from_obstacles_and_grows_into_them(setup):
         x = 2.0 - 0.915 - margin + depth
         p = problem._replace(x0=jnp.asarray([x, 1.0, 0.0]))
         values.append(float(cost(stand, p)[1]["obstacle"]))
-        clear = footprint_clearance(p.field, predict_states(p.x0, stand, 0.1), settings)
+        clear = _footprint_clearance(p.field, _predict_states(p.x0, stand, 0.1), settings)
         expected = float(p.weights.obstacle) * float(
             jnp.sum(jnp.maximum(margin - clear[1:], 0.0) ** 2)
         )
@@ -185,7 +193,7 @@ def test_cost_gradients_are_finite(setup):
     def f(u, w):
         return mpc_cost(u, problem, w, ctl.settings.cost)[0]
 
-    gu, gw = jax.grad(f, argnums=(0, 1))(jnp.zeros((N, 2)), problem.weights)
+    gu, gw = jax.jit(jax.grad(f, argnums=(0, 1)))(jnp.zeros((N, 2)), problem.weights)
     assert np.all(np.isfinite(gu))
     assert all(np.isfinite(float(g)) for g in gw)
 
@@ -212,7 +220,8 @@ def test_moving_term_alone_and_the_static_terms_add_up_to_the_cost(setup):
 
     static, moving = jax.jit(split)(u)
     assert float(moving) > 0.0
-    no_moving = cost_terms(u, people, people.weights, settings, include_moving=False)
+    no_moving = jax.jit(cost_terms, static_argnums=3, static_argnames="include_moving")(
+        u, people, people.weights, settings, include_moving=False)
     assert float(jnp.max(jnp.abs(no_moving["moving_obstacle"]))) == 0.0
     assert float(static + moving) == pytest.approx(float(jax.jit(whole)(u)), rel=1e-6)
     g_whole = jax.jit(jax.grad(whole))(u)
@@ -231,8 +240,9 @@ def test_small_and_large_batches_give_the_same_obstacle_term(setup):
     rng = np.random.default_rng(5)
     # Sequences driving into the box ahead, so that the obstacle term is not zero.
     u = jnp.asarray(rng.uniform([0.2, -0.1], [0.4, 0.1], size=(big, N, 2)), jnp.float32)
-    large = cost_terms(u, problem, problem.weights, ctl.settings.cost)["obstacle"]
-    small = cost_terms(u[:4], problem, problem.weights, ctl.settings.cost)["obstacle"]
+    terms = jax.jit(cost_terms, static_argnums=3)
+    large = terms(u, problem, problem.weights, ctl.settings.cost)["obstacle"]
+    small = terms(u[:4], problem, problem.weights, ctl.settings.cost)["obstacle"]
     assert float(jnp.max(large[:4])) > 0.0
     np.testing.assert_allclose(small, large[:4], rtol=1e-5, atol=1e-7)
 

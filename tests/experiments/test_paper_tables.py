@@ -128,14 +128,15 @@ def test_impossible_start_noise_is_a_config_error(repo_dir):
 
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
-    """2 trials x 2 controllers (short MPC, rpp) in a 6 x 3 m room: the real loop end to end."""
+    """2 trials x 2 controllers (short MPC, rpp) in a 6 x 3 m room: the real loop end to end,
+    on FAST's planar scan and true pose (the tables do not depend on the sensing)."""
     tmp = tmp_path_factory.mktemp("paper")
     world = small_world(tmp)
     mpc = [f"+controller_overrides.slerp_mpc.{o.removeprefix('controller.')}"
            for o in FAST if o.startswith("controller.")]
     cfg = compose_app("paper_tables", [
         f"map.path={world}", "name=room", "start=[0.8,1.5,0.0]", "goal=[3.0,1.5,0.0]",
-        "sim.time_limit_s=30", "trials=2", "controllers=[slerp_mpc,rpp]",
+        "sim.time_limit_s=30", "sim.lidar.model=planar", "sim.localization=true", "trials=2", "controllers=[slerp_mpc,rpp]",
         *mpc, "figures.case2_test=2",
         "progress=false"])
     out = tmp / "out"
