@@ -151,8 +151,9 @@ def approach_field(
     c, s = math.cos(yaw), math.sin(yaw)
     gx, gy = c0 * res, r0 * res
     origin = np.array([ox + c * gx - s * gy, oy + s * gx + c * gy, yaw])
-    circles = replace(robot, n_footprint_circles=cfg.footprint_circles or
-                      robot.n_footprint_circles)
+    circles = robot  # (replace() re-validates the robot: ~0.1 ms of each replan's fields)
+    if cfg.footprint_circles and cfg.footprint_circles != robot.n_footprint_circles:
+        circles = replace(robot, n_footprint_circles=cfg.footprint_circles)
     centres, radius = footprint_circles(circles)
     pad = robot.footprint_padding
     rect = np.array([robot.footprint_x_min - pad, robot.footprint_x_max + pad,
