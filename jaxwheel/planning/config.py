@@ -89,7 +89,7 @@ class ApproachConfig:
     primitive_length_m: float = 0.2  # arc length of one motion primitive
     max_curvature: float = 1.0  # 1/m; at the reverse limit 0.2 m/s that is w = 0.2 rad/s
     n_curvatures: int = 5  # odd: -max .. 0 .. +max, straight included
-    reverse: bool = True  # allow driving backwards
+    reverse: bool = True  # allow driving backwards (never for a robot with v_min >= 0)
     rotate_in_place: bool = True  # allow in-place rotations where collision-free
     rotation_step_bins: int = 3  # heading cells per rotation primitive (15 degrees)
     reverse_penalty: float = 1.5  # cost multiplier of backward arc length (slower, no view)

@@ -35,7 +35,7 @@ approach:                     # jaxwheel.planning.approach: Hybrid-A* for the la
   primitive_length_m: 0.2
   max_curvature: 1.0            # 1/m (w = 0.2 rad/s at the 0.2 m/s reverse limit)
   n_curvatures: 5               # odd, straight included
-  reverse: true
+  reverse: true                 # (never for a robot with v_min >= 0: approach.drivable_settings)
   rotate_in_place: true
   rotation_step_bins: 3         # 15 degree in-place turns
   reverse_penalty: 1.5          # cost multiplier of backward driving
