@@ -49,7 +49,7 @@ class PathSmoothingConfig:
         require(self.shortcut_max_length_m > 0, "shortcut_max_length_m",
                 f"must be > 0 m, got {self.shortcut_max_length_m}")
         require(self.string_pull_clearance_m >= 0, "string_pull_clearance_m",
-                f"must be >= 0 m (inf: the A* path's own), got {self.string_pull_clearance_m}")
+                f"must be >= 0 m (inf: the unpulled path's own), got {self.string_pull_clearance_m}")
         require(self.iterations >= 0, "iterations", f"must be >= 0, got {self.iterations}")
         require(0 <= self.weight_data <= 1, "weight_data",
                 f"must be in [0, 1], got {self.weight_data}")
