@@ -10,7 +10,7 @@ _cache = os.environ.get("JAXWHEEL_JAX_CACHE", os.path.expanduser("~/.cache/jaxwh
 if _cache != "off":
     os.makedirs(_cache, exist_ok=True)
     os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", _cache)
-    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1.0")
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")  # as the apps
 
 # One XLA thread per process, as every app sets (jaxwheel.config.set_thread_env) and the export
 # records in its artifact: XLA_FLAGS are part of the compilation cache's key, so with the same

@@ -42,7 +42,9 @@ def enable_compilation_cache(path: str | None = None) -> str | None:
     """Persist XLA compilations across runs (the MPC takes ~10-30 s to compile on a busy CPU).
 
     Directory: ``path``, else ``$JAXWHEEL_JAX_CACHE``, else ``~/.cache/jaxwheel/jax``; the value
-    ``off`` disables it. Only compilations slower than 1 s are stored.
+    ``off`` disables it. Every compilation is stored (``$JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS``,
+    default 0 s): JAX's own default of 1 s leaves the many sub-second ones to compile again in
+    every run, ~1.8 s of a 7.8 s slerp_mpc evaluate run (measured; 26 entries, 0.8 MB).
     """
     import jax
 
@@ -53,7 +55,8 @@ def enable_compilation_cache(path: str | None = None) -> str | None:
     try:
         os.makedirs(path, exist_ok=True)
         jax.config.update("jax_compilation_cache_dir", path)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", float(
+            os.environ.get("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", 0.0)))
     except (OSError, AttributeError):  # read-only home or an old jax: just compile every time
         return None
     return path
