@@ -136,7 +136,9 @@ def main(cfg: DictConfig) -> dict:
     import json
 
     from jaxwheel.provenance import provenance
+    from jaxwheel.sim.app import enable_compilation_cache
 
+    enable_compilation_cache()  # as navigate and evaluate: 33 -> 8.4 s CPU for n_problems=1
     out = {**run_crosscheck(cfg), "provenance": provenance(cfg)}
     path = Path(HydraConfig.get().runtime.output_dir) / "crosscheck.json"
     path.write_text(json.dumps(out, indent=2))

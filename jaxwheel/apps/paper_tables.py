@@ -546,8 +546,10 @@ def run_controllers(cfg, controllers, extra, grid, spec, starts, planned, store,
 @hydra.main(version_base="1.3", config_path="pkg://jaxwheel.configs", config_name="paper_tables")
 @run_app
 def main(cfg: DictConfig) -> dict:
+    from jaxwheel.sim.app import enable_compilation_cache
     from jaxwheel.sim.episode_store import Interrupted
 
+    enable_compilation_cache()  # as navigate and evaluate
     try:
         return run(cfg)
     except Interrupted as exc:
