@@ -233,6 +233,10 @@ class SolverConfig:
 
     n_samples: int = 256  # sampled control sequences besides the fixed candidates (0..thousands)
     n_refine: int = 4  # best candidates refined by gradient iterations
+    # (n_refine 1 with n_samples 0, controller=slerp_mpc_fast: the controller step 2.7x cheaper, the
+    # closed loop 21x instead of 15x real time on paper_corridor with the planar scan and the
+    # true pose, 8/8, but more stalls and 78 % instead of 100 % within 1 % of Ipopt; measured
+    # 2026-12-20, see configs/controller/slerp_mpc_fast.yaml)
     # lbfgs: optax.scale_by_lbfgs + a parallel line search (measured on 50 cross-check problems:
     # 94 % within 1 % of Ipopt at ~2x the step time of adam x 25, which reached 5 %).
     optimizer: str = "lbfgs"
