@@ -14,6 +14,10 @@ the package is a fresh cache, and identical trees (clones of one commit) share t
 first in numba's list of cache locators (``CacheImpl._locator_classes``, not a public API: written
 against numba 0.68, and tests/test_numba_cache.py checks it is consulted); functions outside the package, an unwritable cache directory, ``NUMBA_CACHE_DIR`` set by the
 user or ``JAXWHEEL_NUMBA_CACHE=off`` fall back to numba's own locators.
+
+Importing this module installs the locator. Every module that decorates a cached kernel imports
+it (``from jaxwheel import numba_cache``), and only those: ``import jaxwheel`` stays free of
+numba, so the bridge's guardian process is ready in ~0.1 s.
 """
 
 import functools
@@ -105,3 +109,6 @@ def install() -> None:
     impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # renamed in numba 0.61
     if not any(c.__name__ == "PackageTreeLocator" for c in impl._locator_classes):
         impl._locator_classes.insert(0, make_locator())
+
+
+install()

@@ -16,15 +16,31 @@ import pytest
 from jaxwheel import numba_cache
 from jaxwheel.numba_cache import PACKAGE_DIR, tree_dir, tree_hash
 
-KERNEL_MODULES = sorted(
-    ".".join(p.relative_to(PACKAGE_DIR.parent).with_suffix("").parts)
-    for p in PACKAGE_DIR.rglob("*.py") if "numba.njit(cache=True" in p.read_text())
+KERNEL_FILES = sorted(p for p in PACKAGE_DIR.rglob("*.py")
+                      if "numba.njit(" in (text := p.read_text()) and "cache=True" in text)
+KERNEL_MODULES = [".".join(p.relative_to(PACKAGE_DIR.parent).with_suffix("").parts)
+                  for p in KERNEL_FILES]
+INSTALL = "from jaxwheel import numba_cache  # noqa: F401"
 
 
 def cached_dispatchers(module):
     return [v for v in vars(module).values()
             if isinstance(v, numba.core.registry.CPUDispatcher) and v._cache is not None
             and v.py_func.__module__ == module.__name__]
+
+
+def test_every_module_with_a_cached_kernel_installs_the_locator():
+    assert len(KERNEL_FILES) >= 14
+    for path in KERNEL_FILES:
+        assert INSTALL in path.read_text(), f"{path}: import jaxwheel.numba_cache before numba"
+
+
+def test_importing_jaxwheel_or_the_guardian_imports_no_numba():
+    """The guardian (python -m jaxwheel.bridge.guardian) must be ready in ~0.1 s."""
+    probe = "import sys, jaxwheel, jaxwheel.bridge.guardian; print('numba' in sys.modules)"
+    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.stdout.strip() == "False", proc.stderr[-2000:]
 
 
 @pytest.mark.parametrize("name", KERNEL_MODULES)

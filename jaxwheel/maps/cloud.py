@@ -27,6 +27,8 @@ import math
 import numba
 import numpy as np
 
+from jaxwheel import numba_cache  # noqa: F401  (kernels cached by source tree)
+
 # Point classes of :meth:`CloudToGrid.classify`.
 NO_RETURN, SEEN, OBSTACLE = 0, 1, 2  # NaN or the chair's own; floor/ceiling/above the band; band
 

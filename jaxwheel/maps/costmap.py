@@ -27,6 +27,7 @@ import numbers
 import numba
 import numpy as np
 
+from jaxwheel import numba_cache  # noqa: F401  (kernels cached by source tree)
 from jaxwheel.maps.config import CostmapConfig
 from jaxwheel.maps.grid import (
     FREE_SPACE,

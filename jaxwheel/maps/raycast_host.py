@@ -17,6 +17,7 @@ import math
 import numba
 import numpy as np
 
+from jaxwheel import numba_cache  # noqa: F401  (kernels cached by source tree)
 from jaxwheel.maps.lidar import prepare_raycast
 
 # Lower bounds lose this much (cells) against rounding; jumps shorter than a cell are not taken.

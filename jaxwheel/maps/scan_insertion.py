@@ -21,6 +21,7 @@ import math
 import numba
 import numpy as np
 
+from jaxwheel import numba_cache  # noqa: F401  (kernels cached by source tree)
 from jaxwheel.maps.config import MapperConfig, hit_offset_cells
 from jaxwheel.maps.grid import FREE, OCCUPIED, UNKNOWN, GridGeometry
 

@@ -44,6 +44,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from jaxwheel import numba_cache  # noqa: F401  (kernels cached by source tree)
 from jaxwheel.maps.costmap import signed_distance
 from jaxwheel.maps.grid import LETHAL_OBSTACLE, NO_INFORMATION, Costmap
 from jaxwheel.planning.config import ApproachConfig

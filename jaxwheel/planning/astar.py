@@ -31,6 +31,7 @@ from collections.abc import Sequence
 import numba
 import numpy as np
 
+from jaxwheel import numba_cache  # noqa: F401  (kernels cached by source tree)
 from jaxwheel.errors import JaxwheelError
 from jaxwheel.planning.heap import heap_grown, heap_pop, heap_push
 

@@ -19,6 +19,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from jaxwheel import numba_cache  # noqa: F401  (kernels cached by source tree)
+
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def before(key_a, tie_a, key_b, tie_b):  # pragma: no cover - compiled

@@ -16,6 +16,7 @@ import numba
 import numpy as np
 
 # The planner's modulo formula, not angles.wrap: plans stay bit for bit (see jaxwheel.angles).
+from jaxwheel import numba_cache  # noqa: F401  (kernels cached by source tree)
 from jaxwheel.angles import wrap_mod as wrap_angle
 
 

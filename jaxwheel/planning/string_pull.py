@@ -27,6 +27,7 @@ import numba
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
+from jaxwheel import numba_cache  # noqa: F401  (kernels cached by source tree)
 from jaxwheel.planning.path import headings, resample
 
 

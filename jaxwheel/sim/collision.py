@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import numba
 import numpy as np
 
+from jaxwheel import numba_cache  # noqa: F401  (kernels cached by source tree)
 from jaxwheel.maps.grid import OccupancyGrid
 from jaxwheel.robot import WheelchairParams
 

@@ -29,6 +29,7 @@ from typing import Any, NamedTuple
 import numba
 import numpy as np
 
+from jaxwheel import numba_cache  # noqa: F401  (kernels cached by source tree)
 from jaxwheel.maps.config import HeliosConfig
 from jaxwheel.sim.objects3d import BodySection, Object3D, pack_objects
 

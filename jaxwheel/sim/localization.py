@@ -262,6 +262,8 @@ def _base_points_kernel(p, R, t, x0, x1, y0, y1, lo, hi):
 def _jit_base_points():
     import numba
 
+    from jaxwheel import numba_cache  # noqa: F401  (kernels cached by source tree)
+
     return numba.njit(cache=True, nogil=True)(_base_points_kernel)
 
 

@@ -33,6 +33,7 @@ import numba
 import numpy as np
 from scipy import ndimage
 
+from jaxwheel import numba_cache  # noqa: F401  (kernels cached by source tree)
 from jaxwheel.maps.grid import OccupancyGrid
 
 FEASIBLE, INFEASIBLE, UNKNOWN = "feasible", "infeasible", "unknown"
