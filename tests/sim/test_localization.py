@@ -19,6 +19,7 @@ from jaxwheel.sim.localization import (
     WheelOdometry,
     WheelOdometryConfig,
     base_points,
+    in_sorted,
     lidar_to_base_matrix,
     se2_compose,
     trajectory_errors,
@@ -135,6 +136,16 @@ def test_registration_points_drop_nan_the_chair_floor_and_ceiling():
                       [1.5, 0.0, 1.8]])  # the ceiling (2.6 m)
     kept = base_points(lidar, MOUNT, BODY, (0.1, 2.0))
     assert np.allclose(kept, [[2.6, 0.2, 0.8]])
+
+
+def test_sorted_membership_equals_isin():
+    # The veto's overlap (LidarOdometry.overlap) uses it in place of np.isin on the map's
+    # sorted voxel keys: the same arrays, empty sets too.
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        table = np.unique(rng.integers(-40, 40, rng.integers(0, 50)))
+        keys = rng.integers(-50, 50, rng.integers(0, 30))
+        assert np.array_equal(in_sorted(keys, table), np.isin(keys, table))
 
 
 def test_trajectory_errors_by_evo():
